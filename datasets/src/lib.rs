@@ -1,0 +1,2 @@
+//! flexarm-datasets (placeholder: filled by its issue).
+#![warn(missing_docs)]

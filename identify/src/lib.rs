@@ -1,0 +1,2 @@
+//! flexarm-identify (placeholder: filled by its issue).
+#![warn(missing_docs)]

@@ -1,0 +1,2 @@
+//! flexarm-ingest (placeholder: filled by its issue).
+#![warn(missing_docs)]

@@ -1,0 +1,2 @@
+//! flexarm-simulate (placeholder: filled by its issue).
+#![warn(missing_docs)]
