@@ -1,6 +1,82 @@
 //! The `flexarm` binary: parses arguments, calls `commands::<name>::run`, picks the exit code.
 
+mod commands;
+mod runfile;
+
+use clap::{Parser, Subcommand};
+
+/// Identify, diagnose and replay force-controlled elastic robot arms.
+#[derive(Debug, Parser)]
+#[command(name = "flexarm", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// The assumed-mode model of a rig: modal data, locked and free models, Eq. 8 matrices.
+    Model(commands::model::Args),
+    /// Critical force gain K_f for a K_v, closed-loop poles, K_f × K_v sweeps.
+    Stability(commands::stability::Args),
+    /// Simulates one run (closed loop Eq. 9 or an open-loop profile) and writes it.
+    Simulate(commands::simulate::Args),
+}
+
 fn main() {
-    eprintln!("flexarm: no commands are built yet");
-    std::process::exit(2);
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Model(a) => commands::model::run(a),
+        Command::Stability(a) => commands::stability::run(a),
+        Command::Simulate(a) => commands::simulate::run(a),
+    };
+    if let Err(err) = result {
+        eprintln!("flexarm: error: {err:#}");
+        std::process::exit(1);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_the_contract_flags() {
+        let c = Cli::try_parse_from([
+            "flexarm",
+            "stability",
+            "--rig",
+            "paper",
+            "--modes",
+            "table",
+            "--kv",
+            "0.05",
+            "--json",
+        ])
+        .unwrap();
+        assert!(matches!(c.command, Command::Stability(a) if a.kv == 0.05 && a.json));
+        let c = Cli::try_parse_from([
+            "flexarm",
+            "simulate",
+            "--law",
+            "hold-then-close",
+            "--preload-nm",
+            "0.5",
+            "--switch-time-s",
+            "2",
+            "--kf",
+            "0.04",
+            "--kv",
+            "0.05",
+            "--fd",
+            "1",
+            "--duration-s",
+            "4",
+        ])
+        .unwrap();
+        assert!(
+            matches!(c.command, Command::Simulate(a) if a.preload_nm == 0.5 && a.switch_time_s == 2.0)
+        );
+        assert!(Cli::try_parse_from(["flexarm", "model", "--modes", "guess"]).is_err());
+    }
 }

@@ -1,2 +1,51 @@
-//! flexarm-simulate (placeholder: filled by its issue).
+//! flexarm-simulate: the physics of a force-controlled elastic arm.
+//!
+//! One flexible link on a direct-drive hub pressing on a tip force sensor, after the seed paper
+//! (*Dynamic Stability of a Force-Controlled Elastic Robot Manipulator*). This crate holds the
+//! rig description, the assumed-mode solver (Eq. 1–2), the locked-contact (Eq. 6) and
+//! free-motion (Appendix A) models, the state space and its zero-order hold (Eq. 7–8), the
+//! explicit force law (Eq. 9), closed-loop stability, and the named parameter set that
+//! identification moves.
+//!
+//! ```
+//! use flexarm_simulate::{ArmModel, Configuration, ModeSource, Rig, stability};
+//! let rig = Rig::paper();
+//! let model = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
+//! let d = model.discretize(Configuration::Locked, rig.sample_period_s).unwrap();
+//! let kf = stability::critical_kf(&d, 0.05, 10.0, 1e-6).unwrap();
+//! assert!((kf - 0.0704).abs() < 5e-4);
+//! ```
+//!
+//! # Limitations
+//! - Small-deflection Bernoulli–Euler link, higher-order (centrifugal) terms of Eq. 3 ignored,
+//!   as in the paper; one joint.
+//! - The mode solver is accurate for the first ~20 modes (β l up to ~60).
+//! - No file formats here: run files are written by the binary and the ingest crate.
+
 #![warn(missing_docs)]
+// Index loops mirror the matrix formulas of the paper (M_ij, Φ_ij) and are kept on purpose.
+#![allow(clippy::needless_range_loop)]
+
+pub mod error;
+pub mod law;
+pub mod linalg;
+pub mod linear;
+pub mod model;
+pub mod modes;
+pub mod params;
+pub mod rig;
+pub mod rng;
+pub mod sim;
+pub mod stability;
+pub mod trace;
+
+pub use error::{Result, SimError};
+pub use law::{ExplicitForce, Law, TorqueProfile};
+pub use model::{
+    ArmModel, Configuration, ContactSeparation, Discrete, Effects, JointFriction, Measurement,
+    ModeSource, SensorFilter, StateSpace,
+};
+pub use modes::{solve_modes, ModalData, ModeShape};
+pub use params::{Param, ParamSet};
+pub use rig::Rig;
+pub use trace::{classify, RunClass, Trace};

@@ -1,0 +1,194 @@
+//! The discrete linear simulator (Eq. 8 under a control law) at the controller rate.
+//!
+//! Each sample `k`: measure `y_k = H x_k` (force), `θ_k`, `θ̇_k`; compute `u_k` from the law;
+//! step `x_{k+1} = Φ x_k + Γ u_k`. The loop is monomorphised for the usual state sizes so that
+//! Φ lives in registers/stack arrays (≈ 10 ns per sample for 6 states).
+
+use crate::law::{ExplicitForce, Law};
+use crate::model::Discrete;
+use crate::trace::Trace;
+
+/// Simulates `n_samples` controller samples from state `x0` (zeros when `None`).
+pub fn simulate_discrete(d: &Discrete, law: &Law, n_samples: usize, x0: Option<&[f64]>) -> Trace {
+    let nx = d.n_x();
+    let mut x = vec![0.0; nx];
+    if let Some(x0) = x0 {
+        x.copy_from_slice(&x0[..nx]);
+    }
+    let has_force = d.continuous.h_force.iter().any(|&v| v != 0.0);
+    let mut tr = Trace::with_capacity(
+        n_samples,
+        d.sample_period_s,
+        has_force,
+        d.continuous.h_strain.is_some(),
+    );
+    tr.t.resize(n_samples, 0.0);
+    tr.tau_cmd.resize(n_samples, 0.0);
+    tr.theta.resize(n_samples, 0.0);
+    tr.theta_dot.resize(n_samples, 0.0);
+    tr.tip_m.resize(n_samples, 0.0);
+    let mut force = vec![0.0; n_samples];
+    macro_rules! go {
+        ($n:literal) => {
+            run_fixed::<$n>(d, law, &x, &mut tr, &mut force)
+        };
+    }
+    match nx {
+        2 => go!(2),
+        4 => go!(4),
+        6 => go!(6),
+        8 => go!(8),
+        10 => go!(10),
+        12 => go!(12),
+        _ => run_dyn(d, law, &x, &mut tr, &mut force),
+    }
+    if has_force {
+        tr.force = force;
+    }
+    tr
+}
+
+fn run_fixed<const N: usize>(
+    d: &Discrete,
+    law: &Law,
+    x0: &[f64],
+    tr: &mut Trace,
+    force: &mut [f64],
+) {
+    let mut phi = [[0.0; N]; N];
+    for (i, row) in phi.iter_mut().enumerate() {
+        row.copy_from_slice(&d.phi[i * N..i * N + N]);
+    }
+    let mut gam = [0.0; N];
+    gam.copy_from_slice(&d.gamma);
+    let mut h = [0.0; N];
+    h.copy_from_slice(&d.continuous.h_force);
+    let mut ht = [0.0; N];
+    ht.copy_from_slice(&d.continuous.h_tip);
+    let hs: Option<[f64; N]> = d.continuous.h_strain.as_ref().map(|v| {
+        let mut a = [0.0; N];
+        a.copy_from_slice(v);
+        a
+    });
+    let mut x = [0.0; N];
+    x.copy_from_slice(x0);
+    let nq = N / 2;
+    let ts = d.sample_period_s;
+    let n = tr.t.len();
+    let mut strain = tr.strain.take();
+    if let Some(s) = strain.as_mut() {
+        s.resize(n, 0.0);
+    }
+    for k in 0..n {
+        let t = k as f64 * ts;
+        let mut f = 0.0;
+        let mut tip = 0.0;
+        for j in 0..N {
+            f += h[j] * x[j];
+            tip += ht[j] * x[j];
+        }
+        let u = law.torque(k, t, f, x[0], x[nq]);
+        tr.t[k] = t;
+        tr.tau_cmd[k] = u;
+        tr.theta[k] = x[0];
+        tr.theta_dot[k] = x[nq];
+        tr.tip_m[k] = tip;
+        force[k] = f;
+        if let (Some(s), Some(hs)) = (strain.as_mut(), hs.as_ref()) {
+            s[k] = (0..N).map(|j| hs[j] * x[j]).sum();
+        }
+        // Φ x first (independent of u), then + Γ u: keeps u off the critical path.
+        let mut xn = [0.0; N];
+        for i in 0..N {
+            xn[i] = dot_fixed(&phi[i], &x) + gam[i] * u;
+        }
+        x = xn;
+    }
+    tr.strain = strain;
+}
+
+fn run_dyn(d: &Discrete, law: &Law, x0: &[f64], tr: &mut Trace, force: &mut [f64]) {
+    let nx = d.n_x();
+    let nq = nx / 2;
+    let mut x = x0.to_vec();
+    let mut xn = vec![0.0; nx];
+    let n = tr.t.len();
+    let mut strain = tr.strain.take();
+    if let Some(s) = strain.as_mut() {
+        s.resize(n, 0.0);
+    }
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(a, b)| a * b).sum::<f64>();
+    for k in 0..n {
+        let t = k as f64 * d.sample_period_s;
+        let f = dot(&d.continuous.h_force, &x);
+        let u = law.torque(k, t, f, x[0], x[nq]);
+        tr.t[k] = t;
+        tr.tau_cmd[k] = u;
+        tr.theta[k] = x[0];
+        tr.theta_dot[k] = x[nq];
+        tr.tip_m[k] = dot(&d.continuous.h_tip, &x);
+        force[k] = f;
+        if let (Some(s), Some(hs)) = (strain.as_mut(), d.continuous.h_strain.as_ref()) {
+            s[k] = dot(hs, &x);
+        }
+        for i in 0..nx {
+            xn[i] = d.gamma[i] * u + dot(&d.phi[i * nx..i * nx + nx], &x);
+        }
+        std::mem::swap(&mut x, &mut xn);
+    }
+    tr.strain = strain;
+}
+
+/// Dot product with a two-way split accumulation (shorter dependency chain than a plain fold).
+#[inline(always)]
+fn dot_fixed<const N: usize>(a: &[f64; N], b: &[f64; N]) -> f64 {
+    let (mut s0, mut s1) = (0.0, 0.0);
+    let mut j = 0;
+    while j + 1 < N {
+        s0 += a[j] * b[j];
+        s1 += a[j + 1] * b[j + 1];
+        j += 2;
+    }
+    if j < N {
+        s0 += a[j] * b[j];
+    }
+    s0 + s1
+}
+
+/// The bare closed loop of Eq. 8 + Eq. 9 for an N-state system, writing only the contact force
+/// (what the benchmark compares with numpy and `scipy.signal.dlsim`). Eq. 9 is linear in the
+/// state, so the loop runs as `x_{k+1} = (Φ + Γ K) x_k + Γ (l − K_f) f_d` with
+/// `K = K_f H − K_v e_θ̇ᵀ`; `f_k = H x_k` is then off the recursion's critical path. Returns the
+/// final state.
+pub fn explicit_force_response<const N: usize>(
+    phi: &[[f64; N]; N],
+    gamma: &[f64; N],
+    h: &[f64; N],
+    law: &ExplicitForce,
+    x0: [f64; N],
+    force_out: &mut [f64],
+) -> [f64; N] {
+    let nq = N / 2;
+    let mut acl = *phi;
+    for i in 0..N {
+        for j in 0..N {
+            let kj = law.kf * h[j] - if j == nq { law.kv } else { 0.0 };
+            acl[i][j] += gamma[i] * kj;
+        }
+    }
+    let c = law.length_m * law.fd - law.kf * law.fd;
+    let mut bcl = [0.0; N];
+    for i in 0..N {
+        bcl[i] = gamma[i] * c;
+    }
+    let mut x = x0;
+    for out in force_out.iter_mut() {
+        *out = dot_fixed(h, &x);
+        let mut xn = [0.0; N];
+        for i in 0..N {
+            xn[i] = dot_fixed(&acl[i], &x) + bcl[i];
+        }
+        x = xn;
+    }
+    x
+}

@@ -1,0 +1,41 @@
+//! One module per subcommand; each exposes `Args` (clap) and `run(args) -> anyhow::Result<()>`.
+
+pub mod model;
+pub mod simulate;
+pub mod stability;
+
+use anyhow::{Context, Result};
+use flexarm_simulate::{ArmModel, ModeSource, Rig};
+
+/// `--modes table|solve`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Modes {
+    /// The rig's tabulated modal data (Table 2 for `paper`).
+    Table,
+    /// Solve Eq. 2 from beam and hub.
+    Solve,
+}
+
+/// Loads a rig by name or file and builds its model.
+pub fn load_model(
+    rig: &str,
+    modes: Option<Modes>,
+    n_modes: Option<usize>,
+) -> Result<(Rig, ArmModel)> {
+    let rig = Rig::load(rig).with_context(|| format!("loading rig `{rig}`"))?;
+    let source = match modes {
+        Some(Modes::Table) => ModeSource::Table,
+        Some(Modes::Solve) => ModeSource::Solve,
+        None if rig.modal_table.is_some() => ModeSource::Table,
+        None => ModeSource::Solve,
+    };
+    let model = ArmModel::from_rig(&rig, source, n_modes)
+        .with_context(|| format!("building the model of rig `{}`", rig.name))?;
+    Ok((rig, model))
+}
+
+/// Prints one JSON object on stdout.
+pub fn print_json(v: &serde_json::Value) -> Result<()> {
+    println!("{}", serde_json::to_string(v)?);
+    Ok(())
+}
