@@ -1,0 +1,54 @@
+//! `flexarm inspect FILE [--profile P] [--json]`.
+
+use anyhow::Context;
+use std::path::PathBuf;
+
+/// Arguments of `flexarm inspect`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The file to describe (CSV, text log, MCAP, Parquet, Arrow IPC).
+    pub file: PathBuf,
+    /// Source profile (TOML) for text logs not in flexarm's CSV form.
+    #[arg(long)]
+    pub profile: Option<PathBuf>,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Run the command.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let profile = args
+        .profile
+        .as_deref()
+        .map(flexarm_ingest::SourceProfile::load)
+        .transpose()?;
+    let report = flexarm_ingest::inspect::inspect(&args.file, profile.as_ref())
+        .with_context(|| format!("cannot inspect {}", args.file.display()))?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print!("{}", report.to_text());
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: Args,
+    }
+
+    #[test]
+    fn parses_flags() {
+        let c = Cli::try_parse_from(["x", "a.mcap", "--json"]).unwrap();
+        assert!(c.args.json);
+        assert_eq!(c.args.file, PathBuf::from("a.mcap"));
+        assert!(Cli::try_parse_from(["x"]).is_err());
+    }
+}

@@ -1,0 +1,4 @@
+//! One module per command; each has `Args` (clap) and `run(args) -> anyhow::Result<()>`.
+
+pub mod ingest;
+pub mod inspect;
