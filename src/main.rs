@@ -21,6 +21,10 @@ enum Command {
     Stability(commands::stability::Args),
     /// Simulates one run (closed loop Eq. 9 or an open-loop profile) and writes it.
     Simulate(commands::simulate::Args),
+    /// Read run files (CSV, MCAP, foreign logs) into canonical run tables (Parquet or Arrow IPC).
+    Ingest(commands::ingest::Args),
+    /// Show what a file holds: topics or columns, types, counts, rates, time span, gaps, metadata.
+    Inspect(commands::inspect::Args),
 }
 
 fn main() {
@@ -29,6 +33,8 @@ fn main() {
         Command::Model(a) => commands::model::run(a),
         Command::Stability(a) => commands::stability::run(a),
         Command::Simulate(a) => commands::simulate::run(a),
+        Command::Ingest(args) => commands::ingest::run(args),
+        Command::Inspect(args) => commands::inspect::run(args),
     };
     if let Err(err) = result {
         eprintln!("flexarm: error: {err:#}");

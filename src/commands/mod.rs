@@ -1,5 +1,7 @@
 //! One module per subcommand; each exposes `Args` (clap) and `run(args) -> anyhow::Result<()>`.
 
+pub mod ingest;
+pub mod inspect;
 pub mod model;
 pub mod simulate;
 pub mod stability;
