@@ -32,6 +32,7 @@
 
 pub mod error;
 pub mod linalg;
+pub mod lm;
 pub mod rng;
 pub mod spectral;
 
