@@ -29,11 +29,15 @@
 //! - The instrumental-variable FRF needs a reference that excites the loop over the band of
 //!   interest; where `γ²_ru` is small it is noisy, not biased.
 #![warn(missing_docs)]
+// Index loops mirror the textbook formulas of the small matrix algorithms here.
+#![allow(clippy::needless_range_loop)]
 
+pub mod dist;
 pub mod error;
 pub mod linalg;
 pub mod lm;
 pub mod rng;
 pub mod spectral;
+pub mod stats;
 
 pub use error::{IdentifyError, Result};

@@ -2,9 +2,6 @@
 //! backend uses for Jacobians). Problems here have a few dozen parameters at most, so plain
 //! loops are fast enough and keep the crate free of a second matrix library.
 
-// Index loops mirror the textbook formulas of these small matrix algorithms.
-#![allow(clippy::needless_range_loop)]
-
 /// Row-major dense matrix: `m[row][col]`.
 pub type Matrix = Vec<Vec<f64>>;
 
