@@ -34,8 +34,10 @@
 
 pub mod dist;
 pub mod error;
+pub mod filter;
 pub mod linalg;
 pub mod lm;
+pub mod rigid;
 pub mod rng;
 pub mod spectral;
 pub mod stats;

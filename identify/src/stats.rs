@@ -144,6 +144,10 @@ pub struct ParameterUncertainty {
     pub covariance: Matrix,
     /// Standard errors; `None` for non-identifiable parameters.
     pub std_err: Vec<Option<f64>>,
+    /// `std_err / |p|`; `None` for non-identifiable parameters. Above about 0.5 the
+    /// interval includes zero: the data determine the parameter's size only poorly (a
+    /// parameter whose true value is zero also shows this).
+    pub relative_std_err: Vec<Option<f64>>,
     /// Two-sided Student-t intervals at `level`; `None` for non-identifiable parameters.
     pub intervals: Vec<Option<(f64, f64)>>,
     /// Whether the data determine each parameter.
@@ -249,6 +253,9 @@ pub fn parameter_uncertainty(
     let std_err: Vec<Option<f64>> = (0..k)
         .map(|j| identifiable[j].then(|| covariance[j][j].sqrt()))
         .collect();
+    let relative_std_err = (0..k)
+        .map(|j| std_err[j].map(|se| se / params[j].abs()))
+        .collect();
     let intervals = (0..k)
         .map(|j| std_err[j].map(|se| (params[j] - tq * se, params[j] + tq * se)))
         .collect();
@@ -265,6 +272,7 @@ pub fn parameter_uncertainty(
         scaled_singular_values: s.s,
         covariance,
         std_err,
+        relative_std_err,
         intervals,
         identifiable,
         level: cfg.level,

@@ -104,3 +104,76 @@ pub fn median(v: &mut [f64]) -> f64 {
         0.5 * (v[n / 2 - 1] + v[n / 2])
     }
 }
+
+/// Truth of a rigid joint: `J θ̈ = τ − τ₀ − b θ̇ − F_c sign(θ̇)` with sticking at rest while
+/// `|τ − τ₀| ≤ F_c`.
+#[derive(Debug, Clone, Copy)]
+pub struct RigidTruth {
+    pub inertia: f64,
+    pub viscous: f64,
+    pub coulomb: f64,
+    pub offset: f64,
+}
+
+/// A sampled closed-loop log: PD position loop at `1/dt` Hz with zero-order hold, the plant
+/// integrated with `substeps` semi-implicit Euler steps per sample, the encoder quantized to
+/// `quantum_rad` and the loop fed that quantized angle.
+pub struct RigidLog {
+    pub theta: Vec<f64>,
+    pub tau: Vec<f64>,
+    pub reference: Vec<f64>,
+}
+
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_rigid_pd(
+    truth: RigidTruth,
+    reference: &dyn Fn(f64) -> f64,
+    kp: f64,
+    kd: f64,
+    dt: f64,
+    n: usize,
+    substeps: usize,
+    quantum_rad: f64,
+) -> RigidLog {
+    let h = dt / substeps as f64;
+    let (mut th, mut v) = (0.0f64, 0.0f64);
+    let mut prev_meas = 0.0;
+    let mut log = RigidLog {
+        theta: Vec::with_capacity(n),
+        tau: Vec::with_capacity(n),
+        reference: Vec::with_capacity(n),
+    };
+    for k in 0..n {
+        let t = k as f64 * dt;
+        let meas = if quantum_rad > 0.0 {
+            (th / quantum_rad).round() * quantum_rad
+        } else {
+            th
+        };
+        let r = reference(t);
+        let r_dot = (reference(t + 1e-6) - reference(t - 1e-6)) / 2e-6;
+        let meas_dot = if k == 0 { 0.0 } else { (meas - prev_meas) / dt };
+        prev_meas = meas;
+        let tau = kp * (r - meas) + kd * (r_dot - meas_dot);
+        log.theta.push(meas);
+        log.tau.push(tau);
+        log.reference.push(r);
+        let drive = tau - truth.offset;
+        for _ in 0..substeps {
+            if v == 0.0 && drive.abs() <= truth.coulomb {
+                continue; // stuck
+            }
+            let sgn = if v != 0.0 { v.signum() } else { drive.signum() };
+            let a = (drive - truth.viscous * v - truth.coulomb * sgn) / truth.inertia;
+            let v_new = v + a * h;
+            // Friction cannot reverse the motion within a step: stop at zero.
+            v = if v != 0.0 && v_new.signum() != v.signum() {
+                0.0
+            } else {
+                v_new
+            };
+            th += v * h;
+        }
+    }
+    log
+}
