@@ -14,7 +14,7 @@ use crate::linalg::cholesky_solve;
 
 /// `(AᵀA)⁻¹Aᵀ` of the Vandermonde matrix on `x = i/m`, `i = −m..m`: row `j` maps the window
 /// to the coefficient of `x^j`.
-fn sg_projection(m: usize, p: usize) -> Vec<Vec<f64>> {
+fn sg_projection(m: usize, p: usize) -> Option<Vec<Vec<f64>>> {
     let xs: Vec<f64> = (-(m as i64)..=m as i64)
         .map(|i| i as f64 / m as f64)
         .collect();
@@ -32,14 +32,13 @@ fn sg_projection(m: usize, p: usize) -> Vec<Vec<f64>> {
     // Column i of (AᵀA)⁻¹Aᵀ solves (AᵀA) c = A_iᵀ.
     let cols: Vec<Vec<f64>> = a
         .iter()
-        .map(|row| {
-            cholesky_solve(&ata, row)
-                .expect("Vandermonde normal matrix is positive definite for p < 2m+1")
-        })
-        .collect();
-    (0..=p)
-        .map(|j| cols.iter().map(|c| c[j]).collect())
-        .collect()
+        .map(|row| cholesky_solve(&ata, row))
+        .collect::<Option<_>>()?;
+    Some(
+        (0..=p)
+            .map(|j| cols.iter().map(|c| c[j]).collect())
+            .collect(),
+    )
 }
 
 /// Weights of the `d`-th derivative of the window polynomial at `x0` (in units of `x = i/m`).
@@ -91,7 +90,14 @@ pub fn savitzky_golay(
     }
     check_finite("x", x)?;
     let m = half_window;
-    let proj = sg_projection(m, poly_order);
+    // Degrees above 8 make the normal matrix numerically singular; refuse them.
+    let proj = sg_projection(m, poly_order)
+        .filter(|_| poly_order <= 8)
+        .ok_or(IdentifyError::InvalidSetting {
+            name: "poly_order",
+            value: poly_order as f64,
+            reason: "Savitzky-Golay degree must be at most 8",
+        })?;
     // x = i/m, so d/dt = (1 / (m Δt)) d/dx.
     let scale = (m as f64 * sample_period_s).powi(deriv as i32);
     let centre = sg_weights(&proj, deriv, 0.0);

@@ -1,10 +1,13 @@
-//! flexarm-identify: the identification machinery of flexarm.
+//! flexarm-identify: the identification machinery of flexarm — spectra, least squares,
+//! statistics and the rigid-joint baseline that the `spectrum` and `identify` commands build
+//! on.
 //!
 //! ```
 //! use flexarm_identify::spectral::{find_resonances_frf, frf_h1, PeakConfig, WelchConfig};
 //! use flexarm_identify::rng::SplitMix64;
 //!
-//! // A lightly damped resonance at fs/8 driven by white noise: y[n] = 2ρcos(θ) y[n-1] - ρ² y[n-2] + u[n-1].
+//! // A lightly damped resonance at fs/8 driven by white noise:
+//! // y[n] = 2ρ cos(θ) y[n-1] − ρ² y[n-2] + u[n-1].
 //! let (fs_hz, rho, theta) = (1000.0, 0.995_f64, std::f64::consts::PI / 4.0);
 //! let mut rng = SplitMix64::new(1);
 //! let u = rng.normal_vec(1 << 15, 1.0);
@@ -19,15 +22,44 @@
 //! # Ok::<(), flexarm_identify::IdentifyError>(())
 //! ```
 //!
+//! # Modules
+//!
+//! - [`spectral`]: Welch PSD/CSD, H1 and instrumental-variable (closed-loop) frequency
+//!   responses, coherence, resonance finding — the PSD of a response to white-noise torque
+//!   is how the seed paper shows its link's natural frequencies (Fig. 6, against Eq. 2).
+//! - [`lm`]: Levenberg–Marquardt as an argmin `Solver` over a [`lm::LeastSquaresProblem`],
+//!   argmin's Nelder–Mead as a derivative-free start, finite-difference Jacobians.
+//! - [`stats`]: fit %, NRMSE, AIC/BIC/FPE, covariance and intervals with identifiability,
+//!   residual whiteness and input–residual correlation tests, the model-error model.
+//! - [`rigid`]: inverse-dynamics least squares of a rigid joint (inertia, viscous and Coulomb
+//!   friction, torque offset) from position and torque logs, open or closed loop.
+//! - [`filter`]: Savitzky–Golay and zero-phase Butterworth filters, finite differences.
+//! - [`dist`], [`linalg`], [`rng`]: the small numerical pieces these need (distribution
+//!   quantiles, dense SVD/Cholesky, a seeded generator).
+//!
 //! # Limitations
 //!
 //! - Spectral estimates are Welch averages with a Hann window: damping from a resonance whose
 //!   half-power bandwidth spans fewer than about 5 bins is biased upward by leakage
 //!   (reported as `bandwidth_bins`); lengthen the segments or fit in the time domain.
+//!   Damping from a PSD alone is about twice as uncertain as from an FRF (the input's own
+//!   randomness does not cancel).
 //! - Resonance finding treats each peak as a single mode; closely spaced modes (within about
-//!   one half-power bandwidth) are not separated.
+//!   one half-power bandwidth) are not separated. Peaks below the coherence threshold
+//!   (default 0.8) are not reported at all.
 //! - The instrumental-variable FRF needs a reference that excites the loop over the band of
 //!   interest; where `γ²_ru` is small it is noisy, not biased.
+//! - Levenberg–Marquardt is a local method and Nelder–Mead is not a global one either: a
+//!   start far from the optimum can end on a plateau (reported as converged with a
+//!   rank-deficient Jacobian — check [`stats::parameter_uncertainty`]). Bounds are not
+//!   supported; keep parameters physical by the parameterization (logs).
+//! - Covariances are the asymptotic `σ² (JᵀJ)⁻¹` of a correctly specified model with white
+//!   residuals; with coloured residuals or model bias the intervals are too narrow (check
+//!   the residual tests). Weighted problems must pass already weighted residuals.
+//! - The rigid-joint regression has no stiction term (slow and reversal samples are dropped
+//!   instead) and is ordinary least squares: encoder noise in `θ̈` biases the inertia toward
+//!   zero (errors in variables), by about 0.5 % with an 18-bit encoder at 1 kHz and the
+//!   default 20 ms smoothing, more with less smoothing.
 #![warn(missing_docs)]
 // Index loops mirror the textbook formulas of the small matrix algorithms here.
 #![allow(clippy::needless_range_loop)]

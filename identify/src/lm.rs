@@ -633,7 +633,7 @@ pub struct NelderMeadSettings {
     /// Initial simplex: `x0` and `x0 + step_j e_j` for each parameter; a step of 0 is
     /// replaced by `0.1 max(|x0_j|, 1e-3)`. See [`NelderMeadSettings::relative`].
     pub simplex_step: Vec<f64>,
-    /// Maximum Nelder–Mead iterations. Default 500 (see [`NelderMeadSettings::new`]).
+    /// Maximum Nelder–Mead iterations (500 from [`NelderMeadSettings::relative`]).
     pub max_iters: u64,
     /// Stop when the standard deviation of the vertex costs falls below this. Default 1e-12.
     pub sd_tolerance: f64,

@@ -249,6 +249,13 @@ pub fn fit_rigid_joint(theta: &[f64], tau: &[f64], cfg: &RigidConfig) -> Result<
             reason: "must be at least 1",
         });
     }
+    if theta.len() < 50 {
+        return Err(IdentifyError::TooShort {
+            name: "theta",
+            len: theta.len(),
+            min: 50,
+        });
+    }
     let sig = filtered_signals(theta, tau, cfg)?;
     let n = theta.len();
     let rms_speed = (sig.velocity.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt();

@@ -460,6 +460,51 @@ pub fn frf_iv(r: &[f64], u: &[f64], y: &[f64], fs_hz: f64, cfg: &WelchConfig) ->
     })
 }
 
+/// What `flexarm spectrum` reports: the resonances of the frequency response from one column
+/// to another, and how they were estimated. Serializes with the keys of the CLI contract
+/// (`resonances`, `fs_hz`) plus the estimator and its resolution.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SpectrumReport {
+    /// Resonances, by frequency.
+    pub resonances: Vec<Resonance>,
+    /// Sampling rate in Hz.
+    pub fs_hz: f64,
+    /// `h1` (open loop) or `instrumental_variable` (closed loop, with a reference).
+    pub estimator: FrfEstimator,
+    /// Welch segment length in samples.
+    pub segment_len: usize,
+    /// Number of averaged segments.
+    pub segments: usize,
+    /// Frequency resolution `fs / segment_len` in Hz.
+    pub resolution_hz: f64,
+}
+
+/// The frequency response from `input` to `output` and its resonances. With a `reference`
+/// (the external signal that drives a closed loop) the instrumental-variable estimate is
+/// used, otherwise H1; H1 on closed-loop data is biased toward `−1/C` (see [`frf_h1`]).
+pub fn spectrum(
+    input: &[f64],
+    output: &[f64],
+    reference: Option<&[f64]>,
+    fs_hz: f64,
+    welch: &WelchConfig,
+    peaks: &PeakConfig,
+) -> Result<(Frf, SpectrumReport)> {
+    let frf = match reference {
+        Some(r) => frf_iv(r, input, output, fs_hz, welch)?,
+        None => frf_h1(input, output, fs_hz, welch)?,
+    };
+    let report = SpectrumReport {
+        resonances: find_resonances_frf(&frf, peaks),
+        fs_hz,
+        estimator: frf.estimator,
+        segment_len: welch.segment_len(),
+        segments: frf.segments,
+        resolution_hz: fs_hz / welch.segment_len() as f64,
+    };
+    Ok((frf, report))
+}
+
 /// Settings of the resonance finder.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PeakConfig {

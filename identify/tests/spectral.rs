@@ -6,8 +6,8 @@ mod common;
 use common::{median, variance, Sdof};
 use flexarm_identify::rng::SplitMix64;
 use flexarm_identify::spectral::{
-    coherence, find_resonances_frf, find_resonances_psd, frf_h1, frf_iv, welch_csd, welch_psd,
-    DampingMethod, Detrend, PeakConfig, WelchConfig,
+    coherence, find_resonances_frf, find_resonances_psd, frf_h1, frf_iv, spectrum, welch_csd,
+    welch_psd, DampingMethod, Detrend, FrfEstimator, PeakConfig, WelchConfig,
 };
 use flexarm_identify::IdentifyError;
 
@@ -330,6 +330,33 @@ fn closed_loop_h1_is_biased_toward_minus_inverse_controller_iv_is_not() {
     );
     let modes = find_resonances_frf(&iv, &PeakConfig::default());
     assert!(modes.iter().any(|m| (m.hz - 40.0).abs() < 0.5), "{modes:?}");
+    // The `spectrum` entry point picks the IV estimator when given the reference.
+    let (_, report) = spectrum(&u, &y, Some(&r), fs, &cfg, &PeakConfig::default()).unwrap();
+    assert_eq!(report.estimator, FrfEstimator::InstrumentalVariable);
+    let main = report
+        .resonances
+        .iter()
+        .max_by(|a, b| a.peak_value.total_cmp(&b.peak_value))
+        .unwrap();
+    assert!((main.hz - 40.0).abs() < 0.5, "{report:?}");
+    assert!((main.zeta.unwrap() / 0.05 - 1.0).abs() < 0.25, "{report:?}");
+    let (_, biased) = spectrum(&u, &y, None, fs, &cfg, &PeakConfig::default()).unwrap();
+    let bmain = biased
+        .resonances
+        .iter()
+        .max_by(|a, b| a.peak_value.total_cmp(&b.peak_value));
+    eprintln!(
+        "closed-loop resonance (truth 40 Hz, zeta 0.05, |G| peak 10): IV {:.2} Hz zeta {:.4} \
+         peak {:.2}; H1 {:?}",
+        main.hz,
+        main.zeta.unwrap(),
+        main.peak_value,
+        bmain.map(|m| (m.hz, m.zeta, m.peak_value))
+    );
+    let json = serde_json::to_value(&report).unwrap();
+    assert_eq!(json["fs_hz"], 1000.0);
+    assert!(json["resonances"][0]["hz"].is_f64());
+    assert_eq!(json["estimator"], "instrumental_variable");
 }
 
 #[test]
