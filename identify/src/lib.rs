@@ -33,6 +33,8 @@
 //!   residual whiteness and input–residual correlation tests, the model-error model.
 //! - [`rigid`]: inverse-dynamics least squares of a rigid joint (inertia, viscous and Coulomb
 //!   friction, torque offset) from position and torque logs, open or closed loop.
+//! - [`initial`]: starting values from the data: logarithmic decrement of a free decay,
+//!   breakaway torque of a torque ramp.
 //! - [`filter`]: Savitzky–Golay and zero-phase Butterworth filters, finite differences.
 //! - [`dist`], [`linalg`], [`rng`]: the small numerical pieces these need (distribution
 //!   quantiles, dense SVD/Cholesky, a seeded generator).
@@ -67,6 +69,7 @@
 pub mod dist;
 pub mod error;
 pub mod filter;
+pub mod initial;
 pub mod linalg;
 pub mod lm;
 pub mod rigid;

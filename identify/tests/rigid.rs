@@ -3,7 +3,8 @@
 
 mod common;
 
-use common::{simulate_rigid_pd, RigidTruth};
+use common::{simulate_rigid_open, simulate_rigid_pd, RigidTruth};
+use flexarm_identify::initial::breakaway_torque;
 use flexarm_identify::rigid::{fit_rigid_joint, RigidConfig, PARAM_NAMES};
 use flexarm_identify::rng::SplitMix64;
 use flexarm_identify::IdentifyError;
@@ -17,6 +18,11 @@ fn random_case(seed: u64) -> (RigidTruth, common::RigidLog, f64) {
         viscous: rng.log_range(0.03, 0.1),
         coulomb: rng.log_range(0.05, 0.3),
         offset: rng.range(-0.1, 0.1),
+        stiction: 0.0,
+    };
+    let truth = RigidTruth {
+        stiction: truth.coulomb,
+        ..truth
     };
     // Reference: three sines, 0.3–2 Hz, random phases; PD loop at ~15 Hz bandwidth.
     let freqs = [
@@ -191,4 +197,38 @@ fn bad_logs_are_errors() {
         .unwrap()
         .with_butterworth(600.0, 4)
         .is_err());
+}
+
+/// Stiction as its own regime: a slow torque ramp each way from rest breaks away at
+/// `τ₀ ± F_s`, above the Coulomb level the regression sees once moving.
+#[test]
+fn breakaway_on_torque_ramps_finds_static_friction() {
+    for seed in 0..10 {
+        let mut rng = SplitMix64::new(60_000 + seed);
+        let coulomb = rng.range(0.05, 0.3);
+        let truth = RigidTruth {
+            inertia: rng.log_range(0.002, 0.02),
+            viscous: rng.log_range(0.01, 0.1),
+            coulomb,
+            offset: rng.range(-0.05, 0.05),
+            stiction: coulomb * rng.range(1.1, 1.6),
+        };
+        let dt = 1e-3;
+        let rate = 0.2; // N m/s
+        for dir in [1.0, -1.0] {
+            let tau: Vec<f64> = (0..5000).map(|k| dir * rate * k as f64 * dt).collect();
+            let theta = simulate_rigid_open(truth, &tau, dt, 10);
+            let q = std::f64::consts::TAU / (1 << 18) as f64;
+            let theta_q: Vec<f64> = theta.iter().map(|t| (t / q).round() * q).collect();
+            let b = breakaway_torque(&theta_q, &tau, 3.0 * q).unwrap().unwrap();
+            let expect = truth.offset + dir * truth.stiction;
+            // The ramp rises 2e-4 N m per sample; detection lags a few samples.
+            assert!(
+                (b.torque_nm - expect).abs() < 0.01 * truth.stiction + 0.003,
+                "seed {seed} dir {dir}: {} vs {expect} ({truth:?})",
+                b.torque_nm
+            );
+            assert!(b.torque_nm.abs() > (truth.offset + dir * truth.coulomb).abs());
+        }
+    }
 }

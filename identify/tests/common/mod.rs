@@ -106,13 +106,59 @@ pub fn median(v: &mut [f64]) -> f64 {
 }
 
 /// Truth of a rigid joint: `J θ̈ = τ − τ₀ − b θ̇ − F_c sign(θ̇)` with sticking at rest while
-/// `|τ − τ₀| ≤ F_c`.
+/// `|τ − τ₀| ≤ F_s` (static friction `F_s ≥ F_c`).
 #[derive(Debug, Clone, Copy)]
 pub struct RigidTruth {
     pub inertia: f64,
     pub viscous: f64,
     pub coulomb: f64,
     pub offset: f64,
+    pub stiction: f64,
+}
+
+/// Advances the joint over one sample with `substeps` semi-implicit Euler steps under a
+/// constant torque.
+pub fn rigid_sample(
+    truth: &RigidTruth,
+    th: &mut f64,
+    v: &mut f64,
+    tau: f64,
+    dt: f64,
+    substeps: usize,
+) {
+    let h = dt / substeps as f64;
+    let drive = tau - truth.offset;
+    for _ in 0..substeps {
+        if *v == 0.0 && drive.abs() <= truth.stiction {
+            continue; // stuck
+        }
+        let sgn = if *v != 0.0 {
+            v.signum()
+        } else {
+            drive.signum()
+        };
+        let a = (drive - truth.viscous * *v - truth.coulomb * sgn) / truth.inertia;
+        let v_new = *v + a * h;
+        // Friction cannot reverse the motion within a step: stop at zero.
+        *v = if *v != 0.0 && v_new.signum() != v.signum() {
+            0.0
+        } else {
+            v_new
+        };
+        *th += *v * h;
+    }
+}
+
+/// Open-loop response to a sampled torque (zero-order hold).
+pub fn simulate_rigid_open(truth: RigidTruth, tau: &[f64], dt: f64, substeps: usize) -> Vec<f64> {
+    let (mut th, mut v) = (0.0, 0.0);
+    tau.iter()
+        .map(|&t| {
+            let out = th;
+            rigid_sample(&truth, &mut th, &mut v, t, dt, substeps);
+            out
+        })
+        .collect()
 }
 
 /// A sampled closed-loop log: PD position loop at `1/dt` Hz with zero-order hold, the plant
@@ -135,7 +181,6 @@ pub fn simulate_rigid_pd(
     substeps: usize,
     quantum_rad: f64,
 ) -> RigidLog {
-    let h = dt / substeps as f64;
     let (mut th, mut v) = (0.0f64, 0.0f64);
     let mut prev_meas = 0.0;
     let mut log = RigidLog {
@@ -158,22 +203,7 @@ pub fn simulate_rigid_pd(
         log.theta.push(meas);
         log.tau.push(tau);
         log.reference.push(r);
-        let drive = tau - truth.offset;
-        for _ in 0..substeps {
-            if v == 0.0 && drive.abs() <= truth.coulomb {
-                continue; // stuck
-            }
-            let sgn = if v != 0.0 { v.signum() } else { drive.signum() };
-            let a = (drive - truth.viscous * v - truth.coulomb * sgn) / truth.inertia;
-            let v_new = v + a * h;
-            // Friction cannot reverse the motion within a step: stop at zero.
-            v = if v != 0.0 && v_new.signum() != v.signum() {
-                0.0
-            } else {
-                v_new
-            };
-            th += v * h;
-        }
+        rigid_sample(&truth, &mut th, &mut v, tau, dt, substeps);
     }
     log
 }
