@@ -162,6 +162,12 @@ pub struct RigidFit {
 }
 
 impl RigidFit {
+    /// `(name, 95 % interval)` pairs in [`PARAM_NAMES`] order (`None`: not identifiable), at
+    /// the level of [`RigidConfig::covariance`].
+    pub fn intervals(&self) -> [(&'static str, Option<(f64, f64)>); 4] {
+        std::array::from_fn(|j| (PARAM_NAMES[j], self.uncertainty.intervals[j]))
+    }
+
     /// `(name, value)` pairs in [`PARAM_NAMES`] order.
     pub fn params(&self) -> [(&'static str, f64); 4] {
         [

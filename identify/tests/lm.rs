@@ -334,3 +334,22 @@ fn nelder_mead_start_then_lm_refinement() {
     assert_eq!(fit.refined.status, FitStatus::Converged);
     assert!((fit.refined.params[0] - 1.0).abs() < 1e-7, "{fit:?}");
 }
+
+/// The solver is an argmin plug-in: it runs under argmin's own `Executor` like any other.
+#[test]
+fn levenberg_marquardt_runs_under_argmins_executor() {
+    use argmin::core::{Executor, State, TerminationReason};
+    use flexarm_identify::lm::{ArgminLsq, LevenbergMarquardt};
+    let problem = Rosenbrock { analytic: true };
+    let solver = LevenbergMarquardt::new(LmSettings::default()).unwrap();
+    let res = Executor::new(ArgminLsq::new(&problem), solver)
+        .configure(|s| s.param(vec![-1.2, 1.0]).max_iters(100))
+        .run()
+        .unwrap();
+    assert_eq!(
+        res.state().get_termination_reason(),
+        Some(&TerminationReason::SolverConverged)
+    );
+    let p = res.state().get_best_param().unwrap();
+    assert!((p[0] - 1.0).abs() < 1e-7 && (p[1] - 1.0).abs() < 1e-7);
+}

@@ -70,6 +70,7 @@ fn closed_loop_rigid_joint_parameters_recovered() {
         let (truth, log, dt) = random_case(seed);
         let cfg = RigidConfig::new(dt).unwrap();
         let fit = fit_rigid_joint(&log.theta, &log.tau, &cfg).unwrap();
+        assert!(fit.intervals().iter().all(|(_, iv)| iv.is_some()));
         let truth_v = [truth.inertia, truth.viscous, truth.coulomb, truth.offset];
         let est = fit.params();
         for j in 0..4 {
