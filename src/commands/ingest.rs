@@ -93,8 +93,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // read and check everything first: a bad input leaves no output at all
     let mut planned: Vec<(PathBuf, PathBuf, RunTable)> = Vec::new();
     for input in &args.runs {
-        let runs = read_run_segments(input, &opts)
-            .with_context(|| format!("cannot ingest {}", input.display()))?;
+        // the library's errors already name the file and the place
+        let runs = read_run_segments(input, &opts)?;
         let n = runs.len();
         for (k, run) in runs.into_iter().enumerate() {
             let suffix = if n > 1 {
@@ -125,8 +125,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let mut reports = Vec::new();
     for (input, out, run) in &planned {
-        flexarm_ingest::write_table(run, out)
-            .with_context(|| format!("cannot write {}", out.display()))?;
+        flexarm_ingest::write_table(run, out)?;
         reports.push(RunReport {
             input: input.display().to_string(),
             output: out.display().to_string(),

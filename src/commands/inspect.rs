@@ -1,6 +1,5 @@
 //! `flexarm inspect FILE [--profile P] [--json]`.
 
-use anyhow::Context;
 use std::path::PathBuf;
 
 /// Arguments of `flexarm inspect`.
@@ -23,8 +22,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .as_deref()
         .map(flexarm_ingest::SourceProfile::load)
         .transpose()?;
-    let report = flexarm_ingest::inspect::inspect(&args.file, profile.as_ref())
-        .with_context(|| format!("cannot inspect {}", args.file.display()))?;
+    // the library's errors already name the file and the place
+    let report = flexarm_ingest::inspect::inspect(&args.file, profile.as_ref())?;
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
