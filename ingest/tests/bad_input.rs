@@ -164,5 +164,5 @@ fn truncated_mcap_reads_its_intact_part_when_asked() {
     opts.mcap.allow_truncated = true;
     let run = read_run(&bad("truncated.mcap"), &opts).unwrap();
     assert_eq!(run.metadata()["truncated"], "true");
-    assert!(run.len() > 0 && run.len() < 20, "{}", run.len());
+    assert!(!run.is_empty() && run.len() < 20, "{}", run.len());
 }
