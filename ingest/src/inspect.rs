@@ -71,6 +71,8 @@ pub struct FileReport {
     pub items: Vec<ItemReport>,
     /// Time span of the whole file, s.
     pub time_span_s: Option<f64>,
+    /// MCAP: log time of the first message, ns since the epoch; item times count from it.
+    pub start_time_unix_ns: Option<u64>,
     /// The file ends in the middle of a record (MCAP).
     pub truncated: bool,
     /// MCAP details.
@@ -164,6 +166,7 @@ pub fn inspect(path: &Path, profile: Option<&SourceProfile>) -> Result<FileRepor
                 metadata: raw.meta.into_iter().map(|(_, k, v)| (k, v)).collect(),
                 time_span_s: (t.len() > 1).then(|| t[t.len() - 1] - t[0]),
                 items,
+                start_time_unix_ns: None,
                 truncated: false,
                 mcap: None,
             })
@@ -193,27 +196,30 @@ pub fn inspect(path: &Path, profile: Option<&SourceProfile>) -> Result<FileRepor
                 metadata: table.metadata().clone(),
                 time_span_s: Some(table.duration_s()),
                 items,
+                start_time_unix_ns: None,
                 truncated: false,
                 mcap: None,
             })
         }
         RunFormat::Mcap => {
             let bytes = std::fs::read(path).map_err(io_err(path, "read"))?;
-            let mut times: BTreeMap<u16, Vec<f64>> = BTreeMap::new();
+            let mut times: BTreeMap<u16, Vec<u64>> = BTreeMap::new();
             let info = scan(&bytes, path, true, |ch, log_time, _| {
-                times.entry(ch.id).or_default().push(log_time as f64 * 1e-9);
+                times.entry(ch.id).or_default().push(log_time);
                 Ok(())
             })?;
             let topics = crate::TopicMap::default();
             let mut items = Vec::new();
-            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            // times relative to the first message: absolute ns do not fit an f64 to the ns
+            let t0 = times.values().filter_map(|t| t.iter().min()).min().copied();
+            let hi_ns = times.values().filter_map(|t| t.iter().max()).max().copied();
             for (id, ch) in &info.channels {
-                let mut t = times.remove(id).unwrap_or_default();
-                t.sort_by(f64::total_cmp);
-                if let (Some(a), Some(b)) = (t.first(), t.last()) {
-                    lo = lo.min(*a);
-                    hi = hi.max(*b);
-                }
+                let mut ns = times.remove(id).unwrap_or_default();
+                ns.sort_unstable();
+                let t: Vec<f64> = ns
+                    .iter()
+                    .map(|x| (x - t0.unwrap_or(0)) as f64 * 1e-9)
+                    .collect();
                 let roles = topics.roles_for(&ch.topic);
                 let role = (!roles.is_empty()).then(|| {
                     roles
@@ -239,7 +245,8 @@ pub fn inspect(path: &Path, profile: Option<&SourceProfile>) -> Result<FileRepor
                 bytes: bytes_len,
                 metadata,
                 items,
-                time_span_s: (hi >= lo).then_some(hi - lo),
+                time_span_s: t0.zip(hi_ns).map(|(a, b)| (b - a) as f64 * 1e-9),
+                start_time_unix_ns: t0,
                 truncated: integrity.cut.is_some(),
                 mcap: Some(McapFacts {
                     has_summary: info.has_summary,

@@ -123,6 +123,10 @@ pub struct Integrity {
     pub intact_records: usize,
     /// The first incomplete record: place, bytes needed, bytes left. `None` for a whole file.
     pub cut: Option<(Place, u64, u64)>,
+    /// Whole chunk records.
+    pub chunks: usize,
+    /// Compression names of those chunks (`""` for none).
+    pub compressions: BTreeSet<String>,
 }
 
 impl Integrity {
@@ -165,6 +169,8 @@ pub fn check_integrity(bytes: &[u8], path: &Path) -> Result<Integrity> {
                 file_bytes,
                 intact_bytes: 0,
                 intact_records: 0,
+                chunks: 0,
+                compressions: BTreeSet::new(),
                 cut: Some((
                     Place::Record {
                         index: 0,
@@ -182,6 +188,8 @@ pub fn check_integrity(bytes: &[u8], path: &Path) -> Result<Integrity> {
     }
     let mut off = magic.len() as u64;
     let mut index = 0usize;
+    let mut chunks = 0usize;
+    let mut compressions = BTreeSet::new();
     loop {
         let place = Place::Record { index, offset: off };
         let left = file_bytes - off;
@@ -191,6 +199,8 @@ pub fn check_integrity(bytes: &[u8], path: &Path) -> Result<Integrity> {
                 file_bytes,
                 intact_bytes: off,
                 intact_records: index,
+                chunks,
+                compressions: compressions.clone(),
                 cut: Some((place, 1 + 8 + FOOTER_LEN + magic.len() as u64, 0)),
             });
         }
@@ -199,6 +209,8 @@ pub fn check_integrity(bytes: &[u8], path: &Path) -> Result<Integrity> {
                 file_bytes,
                 intact_bytes: off,
                 intact_records: index,
+                chunks,
+                compressions: compressions.clone(),
                 cut: Some((place, 9, left)),
             });
         }
@@ -211,8 +223,20 @@ pub fn check_integrity(bytes: &[u8], path: &Path) -> Result<Integrity> {
                 file_bytes,
                 intact_bytes: off,
                 intact_records: index,
+                chunks,
+                compressions: compressions.clone(),
                 cut: Some((place, need, left)),
             });
+        }
+        if opcode == op::CHUNK && len >= 32 {
+            // start(8) end(8) uncompressed_size(8) crc(4) compression(u32 length + text)
+            let c = o + 9 + 28;
+            let clen = u32::from_le_bytes(bytes[c..c + 4].try_into().expect("4 bytes")) as u64;
+            if 32 + clen <= len {
+                let name = &bytes[c + 4..c + 4 + clen as usize];
+                compressions.insert(String::from_utf8_lossy(name).into_owned());
+            }
+            chunks += 1;
         }
         off += need;
         index += 1;
@@ -223,6 +247,8 @@ pub fn check_integrity(bytes: &[u8], path: &Path) -> Result<Integrity> {
                     file_bytes,
                     intact_bytes: off,
                     intact_records: index,
+                    chunks,
+                    compressions,
                     cut: Some((
                         Place::Record { index, offset: off },
                         magic.len() as u64,
@@ -234,6 +260,8 @@ pub fn check_integrity(bytes: &[u8], path: &Path) -> Result<Integrity> {
                 file_bytes,
                 intact_bytes: file_bytes,
                 intact_records: index,
+                chunks,
+                compressions,
                 cut: None,
             });
         }
@@ -269,7 +297,7 @@ pub struct ScanInfo {
     pub indexed: bool,
     /// The file has a summary section.
     pub has_summary: bool,
-    /// Number of chunks seen (indexed) or read (linear).
+    /// Number of whole chunk records.
     pub chunks: usize,
     /// Compression names of the chunks (`""` for none).
     pub compressions: BTreeSet<String>,
@@ -296,6 +324,8 @@ pub fn scan(
         return Err(integrity.error(path).expect("cut"));
     }
     let mut info = ScanInfo {
+        chunks: integrity.chunks,
+        compressions: integrity.compressions.clone(),
         integrity: Some(integrity.clone()),
         ..Default::default()
     };
@@ -384,9 +414,7 @@ fn indexed_scan(
                 limit_bytes: MAX_CHUNK_BYTES,
             });
         }
-        info.compressions.insert(ci.compression.clone());
     }
-    info.chunks = summary.chunk_indexes.len();
     // count the messages the message indexes promise; a file whose statistics count more has
     // messages outside chunks, which only a linear read sees
     if let Some(stats) = &summary.stats {
@@ -570,10 +598,6 @@ fn linear_scan(
                     }
                     Record::Metadata(m) => {
                         info.metadata.insert(m.name, m.metadata);
-                    }
-                    Record::Chunk { header, .. } => {
-                        info.chunks += 1;
-                        info.compressions.insert(header.compression);
                     }
                     _ => {}
                 }

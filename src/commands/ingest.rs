@@ -140,7 +140,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         });
     }
     if args.json {
-        println!("{}", serde_json::json!({ "runs": reports }));
+        use std::io::Write;
+        writeln!(
+            std::io::stdout().lock(),
+            "{}",
+            serde_json::json!({ "runs": reports })
+        )?;
     } else {
         for r in &reports {
             eprintln!(

@@ -1,5 +1,6 @@
 //! `flexarm inspect FILE [--profile P] [--json]`.
 
+use std::io::Write;
 use std::path::PathBuf;
 
 /// Arguments of `flexarm inspect`.
@@ -24,10 +25,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .transpose()?;
     // the library's errors already name the file and the place
     let report = flexarm_ingest::inspect::inspect(&args.file, profile.as_ref())?;
+    // write, not print!: a closed pipe (`| head`) is an error to report, not a panic
+    let mut out = std::io::stdout().lock();
     if args.json {
-        println!("{}", serde_json::to_string(&report)?);
+        writeln!(out, "{}", serde_json::to_string(&report)?)?;
     } else {
-        print!("{}", report.to_text());
+        write!(out, "{}", report.to_text())?;
     }
     Ok(())
 }
