@@ -26,7 +26,9 @@
 // Index loops mirror the matrix formulas of the paper (M_ij, Φ_ij) and are kept on purpose.
 #![allow(clippy::needless_range_loop)]
 
+pub mod effects;
 pub mod error;
+pub mod hybrid;
 pub mod law;
 pub mod linalg;
 pub mod linear;

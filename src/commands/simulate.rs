@@ -166,7 +166,8 @@ pub fn run(args: Args) -> Result<()> {
             if args.free { ", --free given" } else { "" }
         );
     }
-    let tr = sim::simulate(&model, contact, &law, args.duration_s).context("simulating the run")?;
+    let tr = sim::simulate(&model, contact, &law, args.duration_s, args.seed)
+        .context("simulating the run")?;
     let reference = match law.explicit() {
         Some(e) => e.fd,
         None => {

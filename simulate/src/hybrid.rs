@@ -1,0 +1,809 @@
+//! The hybrid (piecewise-linear, event-driven) simulator of an [`ArmModel`] with its effects.
+//!
+//! # Method
+//! Between events the model is linear: contact or not × joint stuck / slipping up / slipping
+//! down / no friction. Each such *phase* is a linear system `ẋ = A_p x + B_p w` with
+//! `w = (τ, 1)` (the constant column carries Coulomb friction, the contact gap and the torque
+//! offset). Constraints (tip on sensor, joint stuck) enter through their Lagrange multipliers,
+//! solved from the KKT system `[[M, −W], [Wᵀ, 0]] [q̈; λ] = [rhs; 0]`, so the contact force and
+//! the sticking torque are linear functions of the state too.
+//!
+//! Time is counted in ticks `δ = h / 2^J` (`h` the internal step, `J` the bisection depth).
+//! For each phase visited, the exact zero-order-hold propagators over `2^j` ticks,
+//! `j = 0..=J`, are built once (matrix exponential of one tick, then squaring). A step is one
+//! matrix–vector product. After each step every event function of the phase (gap ≥ 0,
+//! contact force ≥ 0, |sticking torque| ≤ breakaway, slip velocity sign) is checked at the
+//! end point and, through the cubic Hermite interpolant of its value and exact derivative,
+//! inside the step (so a contact that opens and closes within one step is not missed). An
+//! event is then located by bisection on the propagator table to **one tick** (0.95 ns for
+//! the defaults h = 250 µs, J = 18) without any further exponential; the state is exact
+//! (up to round-off) on both sides of the event.
+//!
+//! Events: impact (gap closes) applies Newton's restitution law through the impulse
+//! `Δq̇ = M⁻¹ W Λ` (plastic below a small approach speed, so there is no Zeno chatter);
+//! separation when the contact force would turn tensile; slip when the torque needed to hold
+//! the joint exceeds breakaway; stick when the slip velocity reaches zero and the holding
+//! torque is within breakaway.
+//!
+//! # Limitations
+//! - The contact itself is rigid (infinitely stiff, plus restitution at impact); the sensor's
+//!   compliance is its own spring `k_s`. A penalty contact stiffness is not modelled.
+//! - Friction impulses during impacts are unlimited while stuck (the joint stays stuck
+//!   through an impact) and zero while slipping.
+//! - The actuation delay is rounded to a tick.
+
+use crate::error::{Result, SimError};
+use crate::law::Law;
+use crate::linalg;
+use crate::model::{ArmModel, Effects};
+use crate::rng::Rng;
+use crate::trace::Trace;
+use nalgebra::{DMatrix, DVector};
+
+/// Numerical settings of the hybrid simulator.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HybridOptions {
+    /// Internal steps per controller sample (default 4: h = 250 µs at 1 kHz).
+    pub substeps_per_sample: u32,
+    /// Bisection depth J: events are located to `h / 2^J` (default 18).
+    pub bisection_levels: u32,
+    /// Approach speeds below this (m/s) make an impact plastic (default 1e-4).
+    pub plastic_below_m_s: f64,
+    /// Seed of the measurement noise.
+    pub seed: u64,
+}
+
+impl Default for HybridOptions {
+    fn default() -> Self {
+        HybridOptions {
+            substeps_per_sample: 4,
+            bisection_levels: 18,
+            plastic_below_m_s: 1e-4,
+            seed: 0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Fric {
+    Off,
+    Stick,
+    SlipPos,
+    SlipNeg,
+}
+
+impl Fric {
+    fn index(self) -> usize {
+        match self {
+            Fric::Off => 0,
+            Fric::Stick => 1,
+            Fric::SlipPos => 2,
+            Fric::SlipNeg => 3,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum EventKind {
+    Gap,
+    ContactForce,
+    StickUpper,
+    StickLower,
+    VelPos,
+    VelNeg,
+}
+
+#[derive(Debug, Clone)]
+struct EventFn {
+    kind: EventKind,
+    a: Vec<f64>,
+    b: [f64; 2],
+    da: Vec<f64>,
+    db: [f64; 2],
+    tol: f64,
+}
+
+impl EventFn {
+    #[inline]
+    fn value(&self, x: &[f64], w: [f64; 2]) -> f64 {
+        dot(&self.a, x) + self.b[0] * w[0] + self.b[1] * w[1]
+    }
+    #[inline]
+    fn rate(&self, x: &[f64], w: [f64; 2]) -> f64 {
+        dot(&self.da, x) + self.db[0] * w[0] + self.db[1] * w[1]
+    }
+}
+
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(a, b)| a * b).sum()
+}
+
+struct Phase {
+    /// Propagators over 2^j ticks: (Φ_j row-major nx×nx, Γ_j row-major nx×2).
+    table: Vec<(Vec<f64>, Vec<f64>)>,
+    events: Vec<EventFn>,
+}
+
+/// How the tip meets the sensor in this run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Layout {
+    /// No sensor in front of the tip (Appendix A).
+    Free,
+    /// Tip locked to the sensor (Eq. 6).
+    Locked,
+    /// Sensor as its own mass-spring, unilateral contact.
+    Unilateral,
+}
+
+/// Simulator state between samples.
+#[derive(Debug, Clone)]
+struct State {
+    x: Vec<f64>,
+    contact: bool,
+    fric: Fric,
+}
+
+/// The hybrid simulator of one model and one experiment configuration.
+pub struct HybridSim {
+    model: ArmModel,
+    opts: HybridOptions,
+    layout: Layout,
+    nq: usize,
+    nx: usize,
+    m: DMatrix<f64>,
+    k: DMatrix<f64>,
+    minv: DMatrix<f64>,
+    w_contact: Option<DVector<f64>>,
+    gap_m: f64,
+    restitution: f64,
+    force_row: Vec<f64>,
+    meas_force_row: Vec<f64>,
+    tip_row: Vec<f64>,
+    strain_row: Option<Vec<f64>>,
+    phases: Vec<Option<Phase>>,
+    r_x: DMatrix<f64>,
+    r_w: DMatrix<f64>,
+    a_filter: Option<(usize, f64)>,
+    tick_s: f64,
+    ticks_per_sample: u64,
+    levels: u32,
+    delay_ticks: u64,
+    /// Number of impacts so far.
+    pub impacts: usize,
+    /// Number of phase changes so far.
+    pub events: usize,
+}
+
+impl HybridSim {
+    /// Builds the simulator. `contact`: the sensor is in front of the tip (light contact at
+    /// rest when `contact_separation` has zero gap; locked when that effect is off).
+    pub fn new(model: &ArmModel, contact: bool, opts: HybridOptions) -> Result<HybridSim> {
+        if opts.substeps_per_sample == 0 || opts.bisection_levels > 40 {
+            return Err(SimError::InvalidInput {
+                what: "hybrid options",
+                value: opts.substeps_per_sample as f64,
+                reason: "need >= 1 substep and <= 40 bisection levels",
+            });
+        }
+        let e: &Effects = &model.effects;
+        let layout = match (contact, &model.sensor, &e.contact_separation) {
+            (false, _, _) => Layout::Free,
+            (true, None, _) => {
+                return Err(SimError::MissingRigData {
+                    rig: model.rig.clone(),
+                    what: "force sensor",
+                })
+            }
+            (true, Some(_), None) => Layout::Locked,
+            (true, Some(_), Some(_)) => Layout::Unilateral,
+        };
+        let n_link = model.n_modes() + 1;
+        let (mf, kf) = model.free_matrices();
+        let d_link = model.damping_matrix();
+        let (m, k, d, nq) = match layout {
+            Layout::Free => (mf, kf, d_link, n_link),
+            Layout::Locked => {
+                let (m, k) = model.locked_matrices()?;
+                (m, k, d_link, n_link)
+            }
+            Layout::Unilateral => {
+                let s = model.sensor.as_ref().expect("sensor");
+                let c = e.contact_separation.as_ref().expect("contact effect");
+                let nq = n_link + 1;
+                let mut m = DMatrix::zeros(nq, nq);
+                let mut k = DMatrix::zeros(nq, nq);
+                let mut d = DMatrix::zeros(nq, nq);
+                m.view_mut((0, 0), (n_link, n_link)).copy_from(&mf);
+                k.view_mut((0, 0), (n_link, n_link)).copy_from(&kf);
+                d.view_mut((0, 0), (n_link, n_link)).copy_from(&d_link);
+                m[(n_link, n_link)] = s.mass_kg;
+                k[(n_link, n_link)] = s.stiffness_n_per_m;
+                d[(n_link, n_link)] =
+                    2.0 * c.sensor_zeta * (s.stiffness_n_per_m * s.mass_kg).sqrt();
+                (m, k, d, nq)
+            }
+        };
+        let n_filter = match &e.sensor_filter {
+            Some(f) if layout != Layout::Free => f.order.clamp(1, 2) as usize,
+            _ => 0,
+        };
+        let nx = 2 * nq + n_filter;
+        let minv = m.clone().try_inverse().ok_or(SimError::Singular {
+            context: "mass matrix",
+        })?;
+        let j = model.tip_row();
+        let mut tip_row = vec![0.0; nx];
+        tip_row[..n_link].copy_from_slice(&j);
+        let mut force_row = vec![0.0; nx];
+        let mut w_contact = None;
+        let (mut gap_m, mut restitution) = (0.0, 0.0);
+        match layout {
+            Layout::Free => {}
+            Layout::Locked => {
+                let ks = model.sensor.as_ref().unwrap().stiffness_n_per_m;
+                for i in 0..n_link {
+                    force_row[i] = ks * j[i];
+                }
+            }
+            Layout::Unilateral => {
+                let ks = model.sensor.as_ref().unwrap().stiffness_n_per_m;
+                force_row[n_link] = ks;
+                let mut w = DVector::zeros(nq);
+                for i in 0..n_link {
+                    w[i] = -j[i];
+                }
+                w[n_link] = 1.0;
+                w_contact = Some(w);
+                let c = e.contact_separation.as_ref().unwrap();
+                gap_m = c.gap_m;
+                restitution = c.restitution;
+            }
+        }
+        let strain_row = model.strain_gain.as_ref().map(|(_, g)| {
+            let mut r = vec![0.0; nx];
+            r[1..1 + g.len()].copy_from_slice(g);
+            r
+        });
+        // rhs = R_x x + R_w w with R_x = [−K, −D, 0], R_w = [b, c].
+        let mut r_x = DMatrix::zeros(nq, nx);
+        r_x.view_mut((0, 0), (nq, nq)).copy_from(&(-&k));
+        r_x.view_mut((0, nq), (nq, nq)).copy_from(&(-&d));
+        let mut r_w = DMatrix::zeros(nq, 2);
+        r_w[(0, 0)] = 1.0;
+        r_w[(0, 1)] = model.torque_offset_nm;
+        let mut meas_force_row = force_row.clone();
+        let a_filter = if n_filter > 0 {
+            let f = e.sensor_filter.as_ref().unwrap();
+            meas_force_row = vec![0.0; nx];
+            meas_force_row[2 * nq] = 1.0;
+            Some((n_filter, std::f64::consts::TAU * f.cutoff_hz))
+        } else {
+            None
+        };
+        let sub = 1u64 << opts.bisection_levels;
+        let ticks_per_sample = sub * opts.substeps_per_sample as u64;
+        let tick_s = model.sample_period_s / ticks_per_sample as f64;
+        let delay_ticks = match e.actuation_delay_s {
+            Some(dl) if dl.is_finite() && dl >= 0.0 => (dl / tick_s).round() as u64,
+            Some(dl) => {
+                return Err(SimError::InvalidInput {
+                    what: "actuation_delay_s",
+                    value: dl,
+                    reason: "must be >= 0",
+                })
+            }
+            None => 0,
+        };
+        Ok(HybridSim {
+            model: model.clone(),
+            levels: opts.bisection_levels,
+            opts,
+            layout,
+            nq,
+            nx,
+            m,
+            k,
+            minv,
+            w_contact,
+            gap_m,
+            restitution,
+            force_row,
+            meas_force_row,
+            tip_row,
+            strain_row,
+            phases: (0..8).map(|_| None).collect(),
+            r_x,
+            r_w,
+            a_filter,
+            tick_s,
+            ticks_per_sample,
+            delay_ticks,
+            impacts: 0,
+            events: 0,
+        })
+    }
+
+    /// State dimension.
+    pub fn n_x(&self) -> usize {
+        self.nx
+    }
+
+    /// Internal step h in s.
+    pub fn internal_step_s(&self) -> f64 {
+        self.model.sample_period_s / self.opts.substeps_per_sample as f64
+    }
+
+    /// Event location resolution (one tick) in s.
+    pub fn tick_s(&self) -> f64 {
+        self.tick_s
+    }
+
+    /// Mechanical energy `½ q̇ᵀ M q̇ + ½ qᵀ K q` of a state.
+    pub fn energy(&self, x: &[f64]) -> f64 {
+        let nq = self.nq;
+        let q = DVector::from_column_slice(&x[..nq]);
+        let v = DVector::from_column_slice(&x[nq..2 * nq]);
+        0.5 * v.dot(&(&self.m * &v)) + 0.5 * q.dot(&(&self.k * &q))
+    }
+
+    fn phase_index(contact: bool, fric: Fric) -> usize {
+        (contact as usize) * 4 + fric.index()
+    }
+
+    fn friction(&self) -> Option<&crate::model::JointFriction> {
+        self.model.effects.joint_friction.as_ref()
+    }
+
+    fn build_phase(&self, contact: bool, fric: Fric) -> Result<Phase> {
+        let (nq, nx) = (self.nq, self.nx);
+        let mut cols: Vec<DVector<f64>> = Vec::new();
+        if contact {
+            cols.push(
+                self.w_contact
+                    .clone()
+                    .expect("contact needs the unilateral layout"),
+            );
+        }
+        if fric == Fric::Stick {
+            let mut e = DVector::zeros(nq);
+            e[0] = 1.0;
+            cols.push(e);
+        }
+        let na = cols.len();
+        let mut kkt = DMatrix::zeros(nq + na, nq + na);
+        kkt.view_mut((0, 0), (nq, nq)).copy_from(&self.m);
+        for (c, w) in cols.iter().enumerate() {
+            for i in 0..nq {
+                kkt[(i, nq + c)] = -w[i];
+                kkt[(nq + c, i)] = w[i];
+            }
+        }
+        let mut r_w = self.r_w.clone();
+        if let Some(f) = self.friction() {
+            match fric {
+                Fric::SlipPos => r_w[(0, 1)] -= f.coulomb_nm,
+                Fric::SlipNeg => r_w[(0, 1)] += f.coulomb_nm,
+                _ => {}
+            }
+        }
+        let mut rhs = DMatrix::zeros(nq + na, nx + 2);
+        rhs.view_mut((0, 0), (nq, nx)).copy_from(&self.r_x);
+        rhs.view_mut((0, nx), (nq, 2)).copy_from(&r_w);
+        let sol = kkt.lu().solve(&rhs).ok_or(SimError::Singular {
+            context: "constrained dynamics (KKT)",
+        })?;
+        let mut a = vec![0.0; nx * nx];
+        let mut b = vec![0.0; nx * 2];
+        for i in 0..nq {
+            a[i * nx + nq + i] = 1.0;
+            for jj in 0..nx {
+                a[(nq + i) * nx + jj] = sol[(i, jj)];
+            }
+            b[(nq + i) * 2] = sol[(i, nx)];
+            b[(nq + i) * 2 + 1] = sol[(i, nx + 1)];
+        }
+        if let Some((order, w)) = self.a_filter {
+            let z = 2 * nq;
+            if order == 1 {
+                for jj in 0..nx {
+                    a[z * nx + jj] += w * self.force_row[jj];
+                }
+                a[z * nx + z] -= w;
+            } else {
+                a[z * nx + z + 1] = 1.0;
+                for jj in 0..nx {
+                    a[(z + 1) * nx + jj] += w * w * self.force_row[jj];
+                }
+                a[(z + 1) * nx + z] -= w * w;
+                a[(z + 1) * nx + z + 1] -= std::f64::consts::SQRT_2 * w;
+            }
+        }
+        let lam_row = |c: usize| -> (Vec<f64>, [f64; 2]) {
+            let r = nq + c;
+            (
+                (0..nx).map(|jj| sol[(r, jj)]).collect(),
+                [sol[(r, nx)], sol[(r, nx + 1)]],
+            )
+        };
+        let mut events = Vec::new();
+        let mk = |kind, av: Vec<f64>, bv: [f64; 2], tol| {
+            let mut da = vec![0.0; nx];
+            for jj in 0..nx {
+                da[jj] = (0..nx).map(|i| av[i] * a[i * nx + jj]).sum();
+            }
+            let db = [
+                (0..nx).map(|i| av[i] * b[i * 2]).sum::<f64>(),
+                (0..nx).map(|i| av[i] * b[i * 2 + 1]).sum::<f64>(),
+            ];
+            EventFn {
+                kind,
+                a: av,
+                b: bv,
+                da,
+                db,
+                tol,
+            }
+        };
+        if self.layout == Layout::Unilateral {
+            if contact {
+                let (lx, lw) = lam_row(0);
+                events.push(mk(EventKind::ContactForce, lx, lw, 1e-9));
+            } else {
+                let w = self.w_contact.as_ref().unwrap();
+                let mut av = vec![0.0; nx];
+                av[..nq].copy_from_slice(w.as_slice());
+                events.push(mk(EventKind::Gap, av, [0.0, self.gap_m], 1e-12));
+            }
+        }
+        if let Some(f) = self.friction() {
+            match fric {
+                Fric::Stick => {
+                    let (lx, lw) = lam_row(na - 1);
+                    let neg: Vec<f64> = lx.iter().map(|v| -v).collect();
+                    events.push(mk(
+                        EventKind::StickUpper,
+                        neg,
+                        [-lw[0], f.static_nm - lw[1]],
+                        1e-12,
+                    ));
+                    events.push(mk(
+                        EventKind::StickLower,
+                        lx,
+                        [lw[0], f.static_nm + lw[1]],
+                        1e-12,
+                    ));
+                }
+                Fric::SlipPos | Fric::SlipNeg => {
+                    let mut av = vec![0.0; nx];
+                    av[nq] = if fric == Fric::SlipPos { 1.0 } else { -1.0 };
+                    let kind = if fric == Fric::SlipPos {
+                        EventKind::VelPos
+                    } else {
+                        EventKind::VelNeg
+                    };
+                    events.push(mk(kind, av, [0.0, 0.0], 1e-12));
+                }
+                Fric::Off => {}
+            }
+        }
+        // Propagators: one tick by the matrix exponential, then squaring up to 2^J ticks.
+        let (phi0, gam0) = linalg::zoh(&a, &b, nx, 2, self.tick_s);
+        let mut table = Vec::with_capacity(self.levels as usize + 1);
+        table.push((phi0, gam0));
+        let mut tmp = vec![0.0; nx * nx];
+        for _ in 0..self.levels {
+            let (p, g) = table.last().unwrap();
+            linalg::matmul(p, p, &mut tmp, nx);
+            let mut g2 = g.clone();
+            for i in 0..nx {
+                for c in 0..2 {
+                    g2[i * 2 + c] += (0..nx)
+                        .map(|jj| p[i * nx + jj] * g[jj * 2 + c])
+                        .sum::<f64>();
+                }
+            }
+            table.push((tmp.clone(), g2));
+        }
+        Ok(Phase { table, events })
+    }
+
+    fn ensure_phase(&mut self, contact: bool, fric: Fric) -> Result<usize> {
+        let i = Self::phase_index(contact, fric);
+        if self.phases[i].is_none() {
+            self.phases[i] = Some(self.build_phase(contact, fric)?);
+        }
+        Ok(i)
+    }
+
+    #[inline]
+    fn step(p: &Phase, level: usize, x: &[f64], w: [f64; 2], out: &mut [f64]) {
+        let (phi, gam) = &p.table[level];
+        let n = x.len();
+        for i in 0..n {
+            out[i] = dot(&phi[i * n..i * n + n], x) + gam[2 * i] * w[0] + gam[2 * i + 1] * w[1];
+        }
+    }
+
+    /// True when some event function goes below its tolerance over the step x0 → x1 of
+    /// `len_s` seconds (at the end, or inside by the cubic Hermite interpolant).
+    fn violated(p: &Phase, x0: &[f64], x1: &[f64], w: [f64; 2], len_s: f64) -> bool {
+        for ev in &p.events {
+            let h1 = ev.value(x1, w);
+            if h1 < -ev.tol {
+                return true;
+            }
+            let d0 = ev.rate(x0, w) * len_s;
+            let d1 = ev.rate(x1, w) * len_s;
+            if d0 < 0.0 && d1 > 0.0 {
+                let h0 = ev.value(x0, w);
+                // p'(s) = a s² + b s + c on [0, 1].
+                let qa = 6.0 * h0 + 3.0 * d0 - 6.0 * h1 + 3.0 * d1;
+                let qb = -6.0 * h0 - 4.0 * d0 + 6.0 * h1 - 2.0 * d1;
+                let qc = d0;
+                let herm = |s: f64| {
+                    let s2 = s * s;
+                    let s3 = s2 * s;
+                    h0 * (2.0 * s3 - 3.0 * s2 + 1.0)
+                        + d0 * (s3 - 2.0 * s2 + s)
+                        + h1 * (-2.0 * s3 + 3.0 * s2)
+                        + d1 * (s3 - s2)
+                };
+                let mut roots = [f64::NAN; 2];
+                if qa.abs() < 1e-300 {
+                    if qb != 0.0 {
+                        roots[0] = -qc / qb;
+                    }
+                } else {
+                    let disc = qb * qb - 4.0 * qa * qc;
+                    if disc >= 0.0 {
+                        let sq = disc.sqrt();
+                        roots = [(-qb - sq) / (2.0 * qa), (-qb + sq) / (2.0 * qa)];
+                    }
+                }
+                for s in roots {
+                    if s > 0.0 && s < 1.0 && herm(s) < -ev.tol {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+
+    /// Advances `ticks` ticks under constant input `w`, handling events.
+    fn advance(&mut self, st: &mut State, mut ticks: u64, w: [f64; 2]) -> Result<()> {
+        self.settle(st, w)?;
+        let nx = self.nx;
+        let mut x1 = vec![0.0; nx];
+        let mut xt = vec![0.0; nx];
+        while ticks > 0 {
+            let level = (63 - ticks.leading_zeros()).min(self.levels) as usize;
+            let len = 1u64 << level;
+            let pi = Self::phase_index(st.contact, st.fric);
+            let p = self.phases[pi].as_ref().expect("phase built by settle");
+            Self::step(p, level, &st.x, w, &mut x1);
+            if !Self::violated(p, &st.x, &x1, w, len as f64 * self.tick_s) {
+                std::mem::swap(&mut st.x, &mut x1);
+                ticks -= len;
+                continue;
+            }
+            // Locate: descend the table, keeping every sub-step after which nothing is violated.
+            let mut consumed = 0u64;
+            for j in (0..level).rev() {
+                Self::step(p, j, &st.x, w, &mut xt);
+                if !Self::violated(p, &st.x, &xt, w, (1u64 << j) as f64 * self.tick_s) {
+                    std::mem::swap(&mut st.x, &mut xt);
+                    consumed += 1 << j;
+                }
+            }
+            Self::step(p, 0, &st.x, w, &mut xt);
+            // Within the last tick, place the state where the first crossing event function
+            // is zero by linear interpolation (event functions are linear in x; the error is
+            // O(δ² ẍ), far below the tick itself), then make that transition.
+            let mut first: Option<(f64, EventKind)> = None;
+            for ev in &p.events {
+                let (hb, ha) = (ev.value(&st.x, w), ev.value(&xt, w));
+                if ha < -ev.tol && hb > ha {
+                    let f = (hb / (hb - ha)).clamp(0.0, 1.0);
+                    if first.is_none_or(|(g, _)| f < g) {
+                        first = Some((f, ev.kind));
+                    }
+                }
+            }
+            consumed += 1;
+            match first {
+                Some((frac, kind)) => {
+                    for i in 0..nx {
+                        st.x[i] += frac * (xt[i] - st.x[i]);
+                    }
+                    self.apply_event(st, kind);
+                }
+                None => std::mem::swap(&mut st.x, &mut xt),
+            }
+            ticks -= consumed;
+            self.settle(st, w)?;
+        }
+        Ok(())
+    }
+
+    /// Resolves every violated condition at the current instant (impact, separation, slip,
+    /// stick), possibly several in a row; builds the phases it enters.
+    fn settle(&mut self, st: &mut State, w: [f64; 2]) -> Result<()> {
+        for _ in 0..16 {
+            let pi = self.ensure_phase(st.contact, st.fric)?;
+            let p = self.phases[pi].as_ref().unwrap();
+            let Some(kind) = p
+                .events
+                .iter()
+                .find(|e| e.value(&st.x, w) < -e.tol)
+                .map(|e| e.kind)
+            else {
+                return Ok(());
+            };
+            self.apply_event(st, kind);
+        }
+        // Sixteen transitions at one instant: accept the current phase (a grazing corner case).
+        Ok(())
+    }
+
+    fn apply_event(&mut self, st: &mut State, kind: EventKind) {
+        self.events += 1;
+        match kind {
+            EventKind::Gap => self.impact(st),
+            EventKind::ContactForce => st.contact = false,
+            EventKind::StickUpper => st.fric = Fric::SlipNeg,
+            EventKind::StickLower => st.fric = Fric::SlipPos,
+            EventKind::VelPos | EventKind::VelNeg => {
+                st.x[self.nq] = 0.0;
+                st.fric = Fric::Stick;
+            }
+        }
+    }
+
+    /// Newton impact between tip and sensor: `W q̇⁺ = −e W q̇⁻` (plastic below the threshold);
+    /// the joint stays stuck through the impact when it is stuck.
+    fn impact(&mut self, st: &mut State) {
+        let nq = self.nq;
+        let w = self.w_contact.clone().expect("impact needs contact");
+        // Project the position onto the contact surface (the gap closed within one tick).
+        let g = self.gap_m + w.dot(&DVector::from_column_slice(&st.x[..nq]));
+        st.x[nq - 1] -= g;
+        let v = DVector::from_column_slice(&st.x[nq..2 * nq]);
+        let vn = w.dot(&v);
+        // A bounce needs a real approach speed: otherwise (grazing, or below the plastic
+        // threshold) the tip stays on the sensor and the contact force decides what follows.
+        let bounce = self.restitution > 0.0
+            && self.restitution * (-vn) > self.opts.plastic_below_m_s.max(1e-9);
+        let target_n = if bounce { -self.restitution * vn } else { 0.0 };
+        let mut cols = vec![w.clone()];
+        if st.fric == Fric::Stick {
+            let mut e = DVector::zeros(nq);
+            e[0] = 1.0;
+            cols.push(e);
+        }
+        let wm = DMatrix::from_columns(&cols);
+        let g_mat = wm.transpose() * &self.minv * &wm;
+        let mut target = DVector::zeros(cols.len());
+        target[0] = target_n;
+        let rhs = target - wm.transpose() * &v;
+        if let Some(lam) = g_mat.lu().solve(&rhs) {
+            let dv = &self.minv * &wm * lam;
+            for i in 0..nq {
+                st.x[nq + i] += dv[i];
+            }
+        }
+        self.impacts += 1;
+        st.contact = !bounce;
+    }
+
+    /// Runs `n_samples` controller samples of `law` from state `x0` (rest when `None`).
+    pub fn run(&mut self, law: &Law, n_samples: usize, x0: Option<&[f64]>) -> Result<Trace> {
+        self.run_with_state(law, n_samples, x0).map(|(t, _)| t)
+    }
+
+    /// As [`Self::run`], also returning the state after the last sample's interval.
+    /// Contact at the start is taken from the geometry (gap closed), stick from θ̇ = 0.
+    pub fn run_with_state(
+        &mut self,
+        law: &Law,
+        n_samples: usize,
+        x0: Option<&[f64]>,
+    ) -> Result<(Trace, Vec<f64>)> {
+        let nx = self.nx;
+        let nq = self.nq;
+        let mut x = vec![0.0; nx];
+        if let Some(x0) = x0 {
+            if x0.len() != nx {
+                return Err(SimError::InvalidInput {
+                    what: "initial state length",
+                    value: x0.len() as f64,
+                    reason: "must equal n_x",
+                });
+            }
+            x.copy_from_slice(x0);
+        }
+        let fric = match self.friction() {
+            None => Fric::Off,
+            Some(_) if x[nq] > 0.0 => Fric::SlipPos,
+            Some(_) if x[nq] < 0.0 => Fric::SlipNeg,
+            Some(_) => Fric::Stick,
+        };
+        let contact = self.layout == Layout::Unilateral
+            && self.gap_m + dot(self.w_contact.as_ref().unwrap().as_slice(), &x[..nq]) <= 1e-12;
+        let mut st = State { x, contact, fric };
+        let ts = self.model.sample_period_s;
+        let meas = self.model.measurement.clone();
+        let chain = self.model.chain.clone();
+        let quant = |v: f64, step: Option<f64>| match step {
+            Some(s) if meas.quantize && s > 0.0 => (v / s).round() * s,
+            _ => v,
+        };
+        let q_force = chain.as_ref().map(|c| c.force_per_count_n());
+        let q_theta = chain.as_ref().map(|c| c.angle_per_count_rad());
+        let q_vel = chain.as_ref().map(|c| c.velocity_per_count_rad_s());
+        let q_tau = chain.as_ref().map(|c| c.torque_per_count_nm());
+        let mut rng = Rng::new(self.opts.seed);
+        let has_force = self.layout != Layout::Free;
+        let mut tr = Trace::with_capacity(n_samples, ts, has_force, self.strain_row.is_some());
+        let mut contact_flags = Vec::with_capacity(n_samples);
+        let limit = self.model.effects.torque_saturation_nm;
+        let mut applied: Vec<f64> = Vec::with_capacity(n_samples);
+        let (d_periods, d_offset) = (
+            self.delay_ticks / self.ticks_per_sample,
+            self.delay_ticks % self.ticks_per_sample,
+        );
+        for k in 0..n_samples {
+            let t = k as f64 * ts;
+            let mut noise = |sd: f64| if sd > 0.0 { sd * rng.normal() } else { 0.0 };
+            let force = quant(
+                dot(&self.meas_force_row, &st.x) + noise(meas.force_noise_n),
+                q_force,
+            );
+            let theta = quant(st.x[0] + noise(meas.theta_noise_rad), q_theta);
+            let theta_dot = quant(st.x[nq] + noise(meas.theta_dot_noise_rad_s), q_vel);
+            let u = law.torque(k, t, force, theta, theta_dot);
+            tr.t.push(t);
+            tr.tau_cmd.push(u);
+            tr.theta.push(theta);
+            tr.theta_dot.push(theta_dot);
+            if has_force {
+                tr.force.push(force);
+            }
+            tr.tip_m.push(dot(&self.tip_row, &st.x));
+            if let (Some(s), Some(r)) = (tr.strain.as_mut(), self.strain_row.as_ref()) {
+                s.push(dot(r, &st.x) + noise(meas.strain_noise));
+            }
+            contact_flags.push(self.layout != Layout::Unilateral || st.contact);
+            let mut ua = quant(u, q_tau);
+            if let Some(l) = limit {
+                ua = ua.clamp(-l, l);
+            }
+            applied.push(ua);
+            let cmd = |i: i64| if i >= 0 { applied[i as usize] } else { 0.0 };
+            let k_i = k as i64;
+            if d_offset == 0 {
+                self.advance(
+                    &mut st,
+                    self.ticks_per_sample,
+                    [cmd(k_i - d_periods as i64), 1.0],
+                )?;
+            } else {
+                self.advance(&mut st, d_offset, [cmd(k_i - d_periods as i64 - 1), 1.0])?;
+                self.advance(
+                    &mut st,
+                    self.ticks_per_sample - d_offset,
+                    [cmd(k_i - d_periods as i64), 1.0],
+                )?;
+            }
+            if st.x.iter().any(|v| !v.is_finite()) {
+                break;
+            }
+        }
+        if self.layout == Layout::Unilateral {
+            tr.in_contact = Some(contact_flags);
+        }
+        tr.impacts = self.impacts;
+        Ok((tr, st.x))
+    }
+}

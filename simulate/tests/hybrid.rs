@@ -1,0 +1,261 @@
+//! Limits of the hybrid simulator against independent sources: Eq. 8, the rigid-contact
+//! limit, energy conservation, the friction breakaway, and step-halving convergence.
+
+use flexarm_simulate::hybrid::{HybridOptions, HybridSim};
+use flexarm_simulate::linear::simulate_discrete;
+use flexarm_simulate::{
+    ArmModel, Configuration, ContactSeparation, ExplicitForce, JointFriction, Law, ModeSource, Rig,
+    TorqueProfile,
+};
+
+fn paper() -> (Rig, ArmModel) {
+    let rig = Rig::paper();
+    let m = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
+    (rig, m)
+}
+
+fn explicit(m: &ArmModel, kf: f64, kv: f64, fd: f64) -> Law {
+    Law::Explicit {
+        law: ExplicitForce {
+            kf,
+            kv,
+            fd,
+            length_m: m.length_m,
+        },
+    }
+}
+
+fn max_rel_diff(a: &[f64], b: &[f64]) -> f64 {
+    let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+        / scale
+}
+
+#[test]
+fn no_effects_equals_eq8_sample_for_sample() {
+    let (_, m) = paper();
+    for (contact, law) in [
+        (true, explicit(&m, 0.04, 0.05, 1.0)),
+        (true, explicit(&m, 0.08, 0.05, 1.0)),
+        (
+            false,
+            Law::OpenLoop {
+                profile: TorqueProfile::Step {
+                    torque_nm: 1.0,
+                    start_s: 0.0,
+                },
+            },
+        ),
+    ] {
+        let config = if contact {
+            Configuration::Locked
+        } else {
+            Configuration::Free
+        };
+        let d = m.discretize(config, 1e-3).unwrap();
+        let lin = simulate_discrete(&d, &law, 2000, None);
+        let mut h = HybridSim::new(&m, contact, HybridOptions::default()).unwrap();
+        let hy = h.run(&law, 2000, None).unwrap();
+        assert_eq!(hy.len(), 2000);
+        if contact {
+            let e = max_rel_diff(&hy.force, &lin.force);
+            assert!(e < 1e-6, "force rel diff {e}");
+        }
+        let e = max_rel_diff(&hy.theta, &lin.theta);
+        assert!(e < 1e-6, "theta rel diff {e}");
+        let e = max_rel_diff(&hy.tau_cmd, &lin.tau_cmd);
+        assert!(e < 1e-6, "tau rel diff {e}");
+    }
+}
+
+/// Static preload under the locked model: τ₀ held, contact force τ₀ / l.
+fn preloaded_state(m: &ArmModel, tau0: f64, unilateral: bool) -> Vec<f64> {
+    let z = m.locked_static(tau0).unwrap();
+    let nq = z.len() + unilateral as usize;
+    let mut x = vec![0.0; 2 * nq];
+    x[..z.len()].copy_from_slice(&z);
+    if unilateral {
+        let j = m.tip_row();
+        x[z.len()] = j.iter().zip(&z).map(|(a, b)| a * b).sum();
+    }
+    x
+}
+
+#[test]
+fn never_separating_contact_equals_locked_model() {
+    // Rigid unilateral contact that stays closed is the locked constraint of Eq. 6.
+    let (_, m) = paper();
+    let tau0 = 0.5;
+    let f0 = tau0 / m.length_m;
+    let law = explicit(&m, 0.04, 0.05, f0 + 0.15);
+    let mut lin = HybridSim::new(&m, true, HybridOptions::default()).unwrap();
+    let a = lin
+        .run(&law, 3000, Some(&preloaded_state(&m, tau0, false)))
+        .unwrap();
+    let mut u = m.clone();
+    u.effects.contact_separation = Some(ContactSeparation {
+        gap_m: 0.0,
+        restitution: 0.0,
+        sensor_zeta: 0.0,
+    });
+    let mut hy = HybridSim::new(&u, true, HybridOptions::default()).unwrap();
+    let b = hy
+        .run(&law, 3000, Some(&preloaded_state(&m, tau0, true)))
+        .unwrap();
+    let min_f = a.force.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(
+        min_f > 0.2,
+        "the locked run must stay compressive for this test: {min_f}"
+    );
+    assert!(b.in_contact.as_ref().unwrap().iter().all(|&c| c));
+    assert_eq!(b.impacts, 0);
+    let e = max_rel_diff(&b.force, &a.force);
+    assert!(e < 1e-6, "{e}");
+}
+
+#[test]
+fn elastic_frictionless_undamped_contact_conserves_energy() {
+    // Tip thrown at the sensor across a 0.5 mm gap, no torque: free flight and elastic
+    // impacts (e = 1, no plastic threshold) must keep ½ q̇ᵀMq̇ + ½ qᵀKq. Bound: 5e-8 relative
+    // over 2 s. (The contact phase itself is the locked model, checked above.)
+    let (_, mut m) = paper();
+    m.effects.contact_separation = Some(ContactSeparation {
+        gap_m: 5e-4,
+        restitution: 1.0,
+        sensor_zeta: 0.0,
+    });
+    let opts = HybridOptions {
+        plastic_below_m_s: 0.0,
+        ..Default::default()
+    };
+    let mut sim = HybridSim::new(&m, true, opts.clone()).unwrap();
+    let nx = sim.n_x();
+    let mut x0 = vec![0.0; nx];
+    x0[4] = 0.1; // θ̇ (state: θ, ν₁, ν₂, y_s, θ̇, ...)
+    let e0 = sim.energy(&x0);
+    let law = Law::OpenLoop {
+        profile: TorqueProfile::Step {
+            torque_nm: 0.0,
+            start_s: 0.0,
+        },
+    };
+    let tr = sim.run(&law, 2000, Some(&x0)).unwrap();
+    assert!(tr.impacts >= 5, "impacts {}", tr.impacts);
+    // The same run in 10 ms pieces, with the energy of the state after each piece.
+    let mut sim2 = HybridSim::new(&m, true, opts).unwrap();
+    let mut x = x0.clone();
+    let mut worst: f64 = 0.0;
+    for _ in 0..200 {
+        let (_, xe) = sim2.run_with_state(&law, 10, Some(&x)).unwrap();
+        worst = worst.max((sim2.energy(&xe) - e0).abs() / e0);
+        x = xe;
+    }
+    println!("{} impacts, relative energy drift {worst:.2e}", tr.impacts);
+    assert!(worst < 5e-8, "relative energy drift {worst}");
+}
+
+#[test]
+fn torque_below_breakaway_never_moves_the_joint() {
+    for rig in [Rig::rigid(), Rig::paper()] {
+        let mut m = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
+        m.effects.joint_friction = Some(JointFriction {
+            static_nm: 0.1,
+            coulomb_nm: 0.08,
+            viscous_nms: 0.0,
+        });
+        let below = Law::OpenLoop {
+            profile: TorqueProfile::Ramp {
+                peak_nm: 0.095,
+                rise_s: 1.0,
+            },
+        };
+        let mut sim = HybridSim::new(&m, false, HybridOptions::default()).unwrap();
+        let tr = sim.run(&below, 2000, None).unwrap();
+        assert!(
+            tr.theta.iter().all(|&t| t == 0.0),
+            "{}: joint moved below breakaway",
+            rig.name
+        );
+        let above = Law::OpenLoop {
+            profile: TorqueProfile::Ramp {
+                peak_nm: 0.2,
+                rise_s: 1.0,
+            },
+        };
+        let mut sim = HybridSim::new(&m, false, HybridOptions::default()).unwrap();
+        let tr = sim.run(&above, 2000, None).unwrap();
+        // Breakaway at τ = 0.1: t = 0.5 s on this ramp; the joint is still at 0 before that.
+        assert!(
+            tr.theta[480] == 0.0 && tr.theta[700] > 1e-4,
+            "{}: {} {}",
+            rig.name,
+            tr.theta[480],
+            tr.theta[700]
+        );
+    }
+}
+
+#[test]
+fn rigid_joint_slides_as_the_closed_form() {
+    // Rigid joint, constant torque above breakaway: θ = (τ − τ_c) t² / (2 I).
+    let rig = Rig::rigid();
+    let mut m = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
+    m.effects.joint_friction = Some(JointFriction {
+        static_nm: 0.1,
+        coulomb_nm: 0.06,
+        viscous_nms: 0.0,
+    });
+    let law = Law::OpenLoop {
+        profile: TorqueProfile::Step {
+            torque_nm: 0.3,
+            start_s: 0.0,
+        },
+    };
+    let mut sim = HybridSim::new(&m, false, HybridOptions::default()).unwrap();
+    let tr = sim.run(&law, 101, None).unwrap();
+    let t = 0.1;
+    let want = (0.3 - 0.06) * t * t / (2.0 * rig.hub_inertia_kg_m2);
+    assert!(
+        (tr.theta[100] - want).abs() < 1e-9 * want,
+        "{} vs {want}",
+        tr.theta[100]
+    );
+}
+
+#[test]
+fn halving_the_internal_step_converges() {
+    // As-measured rig in closed loop from light contact (impacts, stick-slip): outputs with
+    // h = 250 µs and h = 125 µs (same event resolution) differ by less than 1e-6 N.
+    let (rig, m) = paper();
+    let mut am = m.as_measured(&rig).unwrap();
+    am.measurement = Default::default();
+    let law = explicit(&m, 0.04, 0.05, 1.0);
+    let run = |sub: u32, levels: u32| {
+        let o = HybridOptions {
+            substeps_per_sample: sub,
+            bisection_levels: levels,
+            ..Default::default()
+        };
+        HybridSim::new(&am, true, o)
+            .unwrap()
+            .run(&law, 3000, None)
+            .unwrap()
+    };
+    let a = run(4, 18);
+    let b = run(8, 17);
+    assert!(a.impacts > 0);
+    let d = a
+        .force
+        .iter()
+        .zip(&b.force)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "impacts {} / {}, max force difference {d:.3e} N",
+        a.impacts, b.impacts
+    );
+    assert!(d < 1e-6, "{d}");
+}
