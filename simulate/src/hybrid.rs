@@ -114,6 +114,26 @@ impl EventFn {
     }
 }
 
+#[inline(always)]
+fn step_fixed<const N: usize>(phi: &[f64], gam: &[f64], x: &[f64], w: [f64; 2], out: &mut [f64]) {
+    let x: &[f64; N] = x.try_into().expect("state length");
+    let phi: &[f64] = &phi[..N * N];
+    for i in 0..N {
+        let row: &[f64; N] = phi[i * N..i * N + N].try_into().expect("row");
+        let (mut s0, mut s1) = (gam[2 * i] * w[0] + gam[2 * i + 1] * w[1], 0.0);
+        let mut j = 0;
+        while j + 1 < N {
+            s0 += row[j] * x[j];
+            s1 += row[j + 1] * x[j + 1];
+            j += 2;
+        }
+        if j < N {
+            s0 += row[j] * x[j];
+        }
+        out[i] = s0 + s1;
+    }
+}
+
 #[inline]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(a, b)| a * b).sum()
@@ -519,9 +539,25 @@ impl HybridSim {
     #[inline]
     fn step(p: &Phase, level: usize, x: &[f64], w: [f64; 2], out: &mut [f64]) {
         let (phi, gam) = &p.table[level];
-        let n = x.len();
-        for i in 0..n {
-            out[i] = dot(&phi[i * n..i * n + n], x) + gam[2 * i] * w[0] + gam[2 * i + 1] * w[1];
+        macro_rules! fixed {
+            ($n:literal) => {
+                step_fixed::<$n>(phi, gam, x, w, out)
+            };
+        }
+        match x.len() {
+            4 => fixed!(4),
+            6 => fixed!(6),
+            8 => fixed!(8),
+            10 => fixed!(10),
+            12 => fixed!(12),
+            14 => fixed!(14),
+            16 => fixed!(16),
+            n => {
+                for i in 0..n {
+                    out[i] =
+                        dot(&phi[i * n..i * n + n], x) + gam[2 * i] * w[0] + gam[2 * i + 1] * w[1];
+                }
+            }
         }
     }
 
@@ -529,13 +565,23 @@ impl HybridSim {
     /// `len_s` seconds (at the end, or inside by the cubic Hermite interpolant).
     fn violated(p: &Phase, x0: &[f64], x1: &[f64], w: [f64; 2], len_s: f64) -> bool {
         for ev in &p.events {
-            let h1 = ev.value(x1, w);
+            let (mut h1, mut r1) = (
+                ev.b[0] * w[0] + ev.b[1] * w[1],
+                ev.db[0] * w[0] + ev.db[1] * w[1],
+            );
+            for ((a, da), x) in ev.a.iter().zip(&ev.da).zip(x1) {
+                h1 += a * x;
+                r1 += da * x;
+            }
             if h1 < -ev.tol {
                 return true;
             }
+            let d1 = r1 * len_s;
+            if d1 <= 0.0 {
+                continue;
+            }
             let d0 = ev.rate(x0, w) * len_s;
-            let d1 = ev.rate(x1, w) * len_s;
-            if d0 < 0.0 && d1 > 0.0 {
+            if d0 < 0.0 {
                 let h0 = ev.value(x0, w);
                 // p'(s) = a s² + b s + c on [0, 1].
                 let qa = 6.0 * h0 + 3.0 * d0 - 6.0 * h1 + 3.0 * d1;

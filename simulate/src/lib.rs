@@ -28,6 +28,7 @@
 
 pub mod effects;
 pub mod error;
+pub mod experiments;
 pub mod hybrid;
 pub mod law;
 pub mod linalg;

@@ -3,7 +3,7 @@
 use super::{load_model, print_json, Modes};
 use crate::runfile::{write_run, Column};
 use anyhow::{bail, Context, Result};
-use flexarm_simulate::{classify, sim, ExplicitForce, Law, TorqueProfile};
+use flexarm_simulate::{classify, sim, Effects, ExplicitForce, Law, TorqueProfile};
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -34,6 +34,12 @@ pub struct Args {
     /// Number of modes.
     #[arg(long)]
     pub n_modes: Option<usize>,
+    /// Effects to switch on, `E1[:k=v],..` (cli.md names): the hybrid model instead of Eq. 8.
+    #[arg(long)]
+    pub effects: Option<String>,
+    /// The "as measured" rig: the effects the paper reports, A/D quantisation and sensor noise.
+    #[arg(long)]
+    pub as_measured: bool,
     /// Control law or open-loop profile.
     #[arg(long, value_enum, default_value = "explicit")]
     pub law: LawKind,
@@ -108,7 +114,39 @@ pub fn run(args: Args) -> Result<()> {
             bail!("{name} = {v}: must be finite and > 0");
         }
     }
-    let (rig, model) = load_model(&args.rig, args.modes, args.n_modes)?;
+    let (rig, mut model) = load_model(&args.rig, args.modes, args.n_modes)?;
+    if args.as_measured {
+        model = model
+            .as_measured(&rig)
+            .context("building the as-measured model")?;
+    }
+    if let Some(spec) = &args.effects {
+        let mut e = Effects::parse(
+            spec,
+            model.n_modes(),
+            model.rig_filter_hz,
+            model.rig_torque_limit_nm,
+        )
+        .context("parsing --effects")?;
+        if args.as_measured {
+            // Explicit effects refine the as-measured set rather than replacing it.
+            let base = model.effects.clone();
+            e.contact_separation = e.contact_separation.or(base.contact_separation);
+            e.joint_friction = e.joint_friction.or(base.joint_friction);
+            e.modal_damping = e.modal_damping.or(base.modal_damping);
+            e.actuation_delay_s = e.actuation_delay_s.or(base.actuation_delay_s);
+            e.sensor_filter = e.sensor_filter.or(base.sensor_filter);
+            e.torque_saturation_nm = e.torque_saturation_nm.or(base.torque_saturation_nm);
+            model.effects = Effects::default();
+        }
+        model = model.with_effects(&rig, e).context("applying --effects")?;
+    }
+    let model_name = if model.effects.is_empty() && model.measurement.is_ideal() {
+        "locked_linear"
+    } else {
+        "hybrid"
+    };
+    let effect_names: Vec<&str> = model.effects.names();
     let contact = !args.free && model.sensor.is_some();
     let explicit = ExplicitForce {
         kf: args.kf,
@@ -209,7 +247,10 @@ pub fn run(args: Args) -> Result<()> {
         if let Some((x, _)) = &model.strain_gain {
             meta.push(("strain_x_m".into(), format!("{x}")));
         }
-        meta.push(("model".into(), "locked_linear".into()));
+        meta.push(("model".into(), model_name.into()));
+        if !effect_names.is_empty() {
+            meta.push(("effects".into(), effect_names.join(" ")));
+        }
         meta.push(("generator".into(), "flexarm simulate".into()));
         let mut cols = vec![
             Column {
@@ -254,8 +295,10 @@ pub fn run(args: Args) -> Result<()> {
             "rig": rig.name,
             "experiment": experiment,
             "contact": contact,
-            "model": "locked_linear",
-            "effects": Vec::<String>::new(),
+            "model": model_name,
+            "effects": effect_names,
+            "impacts": tr.impacts,
+            "samples_out_of_contact": tr.in_contact.as_ref().map(|c| c.iter().filter(|&&c| !c).count()).unwrap_or(0),
             "out": args.out.as_ref().map(|p| p.display().to_string()),
         }));
     }

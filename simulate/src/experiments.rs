@@ -1,0 +1,228 @@
+//! Experiment generators: the runs of run-format.md (`free_random`, `torque_ramp`, `step`,
+//! `closed_loop`, `open_then_closed`) simulated on a model, as in-memory sampled signals plus
+//! run metadata. Writing them to files is the caller's business (binary / datasets crate).
+
+use crate::error::Result;
+use crate::hybrid::{HybridOptions, HybridSim};
+use crate::law::{ExplicitForce, Law, TorqueProfile};
+use crate::model::ArmModel;
+use crate::trace::Trace;
+use serde::{Deserialize, Serialize};
+
+/// The experiment kinds of run-format.md.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ExperimentKind {
+    /// No sensor; band-limited white-noise torque (100 Hz flat, Fig. 6) with a weak PD
+    /// position loop that keeps the arm in range.
+    FreeRandom,
+    /// No sensor; slow triangle torque ramp up and down (reveals breakaway).
+    TorqueRamp,
+    /// 1 N·m open-loop step from light contact (Fig. 7).
+    Step,
+    /// Eq. 9 from light contact (Fig. 9–10).
+    ClosedLoop,
+    /// 0.5 N·m held for 2 s, then Eq. 9 (Fig. 11).
+    OpenThenClosed,
+}
+
+impl ExperimentKind {
+    /// The run-format name.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            ExperimentKind::FreeRandom => "free_random",
+            ExperimentKind::TorqueRamp => "torque_ramp",
+            ExperimentKind::Step => "step",
+            ExperimentKind::ClosedLoop => "closed_loop",
+            ExperimentKind::OpenThenClosed => "open_then_closed",
+        }
+    }
+    /// All kinds.
+    pub fn all() -> [ExperimentKind; 5] {
+        [
+            ExperimentKind::FreeRandom,
+            ExperimentKind::TorqueRamp,
+            ExperimentKind::Step,
+            ExperimentKind::ClosedLoop,
+            ExperimentKind::OpenThenClosed,
+        ]
+    }
+    /// Whether the sensor is in front of the tip.
+    pub fn contact(&self) -> bool {
+        !matches!(
+            self,
+            ExperimentKind::FreeRandom | ExperimentKind::TorqueRamp
+        )
+    }
+}
+
+/// One experiment's settings; [`Experiment::new`] gives the defaults described on each kind.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Experiment {
+    /// Which experiment.
+    pub kind: ExperimentKind,
+    /// Run length in s.
+    pub duration_s: f64,
+    /// Eq. 9 gains (closed_loop, open_then_closed).
+    pub kf: f64,
+    /// Eq. 9 K_v.
+    pub kv: f64,
+    /// Eq. 9 f_d in N.
+    pub fd: f64,
+    /// Step height (step) or ramp peak (torque_ramp) in N·m.
+    pub torque_nm: f64,
+    /// Held torque before the switch (open_then_closed) in N·m.
+    pub preload_nm: f64,
+    /// Switch time (open_then_closed) in s.
+    pub switch_time_s: f64,
+    /// Noise torque standard deviation (free_random) in N·m.
+    pub noise_std_nm: f64,
+    /// Noise band edge (free_random) in Hz.
+    pub noise_bandwidth_hz: f64,
+    /// Position-loop gains (free_random): N·m/rad and N·m·s/rad.
+    pub position_kp: f64,
+    /// Position-loop velocity gain.
+    pub position_kd: f64,
+    /// Seed of the excitation and the measurement noise.
+    pub seed: u64,
+}
+
+impl Experiment {
+    /// Defaults of a kind.
+    pub fn new(kind: ExperimentKind) -> Experiment {
+        let duration_s = match kind {
+            ExperimentKind::FreeRandom | ExperimentKind::TorqueRamp => 10.0,
+            ExperimentKind::Step => 1.0,
+            ExperimentKind::ClosedLoop => 5.0,
+            ExperimentKind::OpenThenClosed => 5.0,
+        };
+        Experiment {
+            kind,
+            duration_s,
+            kf: 0.04,
+            kv: 0.05,
+            fd: 1.0,
+            torque_nm: if kind == ExperimentKind::TorqueRamp {
+                0.15
+            } else {
+                1.0
+            },
+            preload_nm: 0.5,
+            switch_time_s: 2.0,
+            noise_std_nm: 0.2,
+            noise_bandwidth_hz: 100.0,
+            position_kp: 2.0,
+            position_kd: 0.02,
+            seed: 1,
+        }
+    }
+
+    /// The control law of this experiment for a model (link length for the feed-forward).
+    pub fn law(&self, model: &ArmModel) -> Law {
+        let ef = ExplicitForce {
+            kf: self.kf,
+            kv: self.kv,
+            fd: self.fd,
+            length_m: model.length_m,
+        };
+        match self.kind {
+            ExperimentKind::FreeRandom => Law::PositionLoop {
+                profile: TorqueProfile::band_limited_noise(
+                    self.noise_std_nm,
+                    self.noise_bandwidth_hz,
+                    self.duration_s + model.sample_period_s,
+                    model.sample_period_s,
+                    self.seed,
+                ),
+                kp: self.position_kp,
+                kd: self.position_kd,
+            },
+            ExperimentKind::TorqueRamp => Law::OpenLoop {
+                profile: TorqueProfile::Ramp {
+                    peak_nm: self.torque_nm,
+                    rise_s: 0.5 * self.duration_s,
+                },
+            },
+            ExperimentKind::Step => Law::OpenLoop {
+                profile: TorqueProfile::Step {
+                    torque_nm: self.torque_nm,
+                    start_s: 0.0,
+                },
+            },
+            ExperimentKind::ClosedLoop => Law::Explicit { law: ef },
+            ExperimentKind::OpenThenClosed => Law::HoldThenClose {
+                preload_nm: self.preload_nm,
+                switch_time_s: self.switch_time_s,
+                law: ef,
+            },
+        }
+    }
+}
+
+/// A simulated run: signals in the run-format roles plus metadata.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimulatedRun {
+    /// `# key: value` metadata of run-format.md, in order.
+    pub metadata: Vec<(String, String)>,
+    /// The signals.
+    pub trace: Trace,
+}
+
+impl SimulatedRun {
+    /// Metadata value by key.
+    pub fn meta(&self, key: &str) -> Option<&str> {
+        self.metadata
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.as_str())
+    }
+}
+
+/// Simulates one experiment on `model` with the hybrid simulator (every effect of the model
+/// on; with none it is the linear model sample for sample).
+pub fn run_experiment(
+    model: &ArmModel,
+    exp: &Experiment,
+    run_id: &str,
+    opts: HybridOptions,
+) -> Result<SimulatedRun> {
+    let contact = exp.kind.contact() && model.sensor.is_some();
+    let law = exp.law(model);
+    let n = (exp.duration_s / model.sample_period_s).round() as usize + 1;
+    let mut sim = HybridSim::new(
+        model,
+        contact,
+        HybridOptions {
+            seed: exp.seed ^ 0x5eed,
+            ..opts
+        },
+    )?;
+    let trace = sim.run(&law, n, None)?;
+    let mut md: Vec<(String, String)> = vec![
+        ("run_id".into(), run_id.to_string()),
+        ("rig".into(), model.rig.clone()),
+        ("experiment".into(), exp.kind.as_str().into()),
+        (
+            "sample_period_s".into(),
+            format!("{}", model.sample_period_s),
+        ),
+        ("contact".into(), format!("{contact}")),
+        ("controller".into(), law.controller().into()),
+    ];
+    if let Some(e) = law.explicit() {
+        md.push(("kf".into(), format!("{}", e.kf)));
+        md.push(("kv".into(), format!("{}", e.kv)));
+        md.push(("f_d".into(), format!("{}", e.fd)));
+    }
+    if exp.kind == ExperimentKind::OpenThenClosed {
+        md.push(("switch_time_s".into(), format!("{}", exp.switch_time_s)));
+        md.push(("preload_nm".into(), format!("{}", exp.preload_nm)));
+    }
+    if let Some((x, _)) = &model.strain_gain {
+        md.push(("strain_x_m".into(), format!("{x}")));
+    }
+    Ok(SimulatedRun {
+        metadata: md,
+        trace,
+    })
+}
