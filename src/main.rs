@@ -21,6 +21,8 @@ enum Command {
     Stability(commands::stability::Args),
     /// Simulates one run (closed loop Eq. 9 or an open-loop profile) and writes it.
     Simulate(commands::simulate::Args),
+    /// Synthetic campaigns with known hidden effects.
+    Datasets(commands::datasets::Args),
 }
 
 fn main() {
@@ -29,6 +31,7 @@ fn main() {
         Command::Model(a) => commands::model::run(a),
         Command::Stability(a) => commands::stability::run(a),
         Command::Simulate(a) => commands::simulate::run(a),
+        Command::Datasets(a) => commands::datasets::run(a),
     };
     if let Err(err) = result {
         eprintln!("flexarm: error: {err:#}");

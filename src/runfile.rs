@@ -72,7 +72,8 @@ fn write_csv(path: &Path, metadata: &[(String, String)], columns: &[Column<'_>])
                         i + 1
                     );
                 }
-                line.push_str(&format!("{v}"));
+                // Shortest round-trip form; −0 written as 0.
+                line.push_str(&format!("{}", if v == 0.0 { 0.0 } else { v }));
             }
             line.push('\n');
             w.write_all(line.as_bytes())?;

@@ -241,14 +241,46 @@ fn free_step_has_no_force_column() {
 
 #[test]
 fn simulate_with_effects_uses_the_hybrid_model() {
-    let v = json(&["simulate", "--as-measured", "--law", "step", "--duration-s", "0.5", "--json"]);
+    let v = json(&[
+        "simulate",
+        "--as-measured",
+        "--law",
+        "step",
+        "--duration-s",
+        "0.5",
+        "--json",
+    ]);
     assert_eq!(v["model"], "hybrid");
     assert!(v["impacts"].as_u64().unwrap() > 0);
-    assert!(v["effects"].as_array().unwrap().iter().any(|e| e == "contact_separation"));
-    let v = json(&["simulate", "--effects", "joint_friction:static=5,coulomb=4", "--law", "step", "--torque-nm", "1", "--free", "--duration-s", "0.2", "--json"]);
+    assert!(v["effects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|e| e == "contact_separation"));
+    let v = json(&[
+        "simulate",
+        "--effects",
+        "joint_friction:static=5,coulomb=4",
+        "--law",
+        "step",
+        "--torque-nm",
+        "1",
+        "--free",
+        "--duration-s",
+        "0.2",
+        "--json",
+    ]);
     assert_eq!(v["model"], "hybrid");
-    let out = flexarm(&["simulate", "--effects", "joint_friction:stiction=1", "--json"]);
+    let out = flexarm(&[
+        "simulate",
+        "--effects",
+        "joint_friction:stiction=1",
+        "--json",
+    ]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("stiction") && !err.contains("panicked"), "{err}");
+    assert!(
+        err.contains("stiction") && !err.contains("panicked"),
+        "{err}"
+    );
 }

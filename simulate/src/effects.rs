@@ -49,6 +49,9 @@ pub mod defaults {
     pub const FORCE_NOISE_N: f64 = 0.005;
 }
 
+/// Effect names with their explicit `key=value` pairs, in spec order.
+pub type EffectItems = Vec<(&'static str, Vec<(String, f64)>)>;
+
 fn parse_value(spec: &str, key: &str, v: &str) -> Result<f64> {
     let x: f64 = v.parse().map_err(|_| SimError::BadEffect {
         spec: spec.to_string(),
@@ -64,16 +67,10 @@ fn parse_value(spec: &str, key: &str, v: &str) -> Result<f64> {
 }
 
 impl Effects {
-    /// Parses an `--effects` spec; `n_modes` sizes the modal damping, `rig_filter_hz` and
-    /// `rig_torque_limit_nm` give the rig's values used when none are given.
-    pub fn parse(
-        spec: &str,
-        n_modes: usize,
-        rig_filter_hz: Option<f64>,
-        rig_torque_limit_nm: Option<f64>,
-    ) -> Result<Effects> {
-        let mut e = Effects::default();
-        let mut current: Option<&str> = None;
+    /// Splits an `--effects` spec into effect names and their explicit `key=value` pairs,
+    /// checking names and numbers (no magnitudes applied yet).
+    pub fn parse_items(spec: &str) -> Result<EffectItems> {
+        let mut out: EffectItems = Vec::new();
         let bad = |reason: String| SimError::BadEffect {
             spec: spec.to_string(),
             reason,
@@ -83,7 +80,7 @@ impl Effects {
             let head = parts.next().unwrap_or("");
             let mut pairs: Vec<&str> = parts.collect();
             if head.contains('=') {
-                if current.is_none() {
+                if out.is_empty() {
                     return Err(bad(format!("`{head}` has no effect name before it")));
                 }
                 pairs.insert(0, head);
@@ -94,16 +91,37 @@ impl Effects {
                         EFFECT_NAMES.join(", ")
                     ))
                 })?;
-                current = Some(name);
-                e.switch_on(name, n_modes, rig_filter_hz, rig_torque_limit_nm);
+                out.push((name, Vec::new()));
             }
-            let name = current.unwrap();
+            let last = out.last_mut().unwrap();
             for kv in pairs {
                 let (k, v) = kv
                     .split_once('=')
                     .ok_or_else(|| bad(format!("`{kv}`: want key=value")))?;
                 let x = parse_value(spec, k, v)?;
-                e.set(name, k.trim(), x)
+                last.1.push((k.trim().to_string(), x));
+            }
+        }
+        Ok(out)
+    }
+
+    /// Parses an `--effects` spec; `n_modes` sizes the modal damping, `rig_filter_hz` and
+    /// `rig_torque_limit_nm` give the rig's values used when none are given.
+    pub fn parse(
+        spec: &str,
+        n_modes: usize,
+        rig_filter_hz: Option<f64>,
+        rig_torque_limit_nm: Option<f64>,
+    ) -> Result<Effects> {
+        let mut e = Effects::default();
+        let bad = |reason: String| SimError::BadEffect {
+            spec: spec.to_string(),
+            reason,
+        };
+        for (name, pairs) in Effects::parse_items(spec)? {
+            e.switch_on(name, n_modes, rig_filter_hz, rig_torque_limit_nm);
+            for (k, x) in pairs {
+                e.set(name, &k, x)
                     .map_err(|r| bad(format!("{name}: {r}")))?;
             }
         }
@@ -111,7 +129,8 @@ impl Effects {
         Ok(e)
     }
 
-    fn switch_on(
+    /// Switches one effect on with its default magnitude (no-op when already on).
+    pub fn switch_on(
         &mut self,
         name: &str,
         n_modes: usize,
@@ -156,7 +175,8 @@ impl Effects {
         }
     }
 
-    fn set(&mut self, name: &str, key: &str, x: f64) -> std::result::Result<(), String> {
+    /// Sets one magnitude of an effect that is on (`key` short or full parameter name).
+    pub fn set(&mut self, name: &str, key: &str, x: f64) -> std::result::Result<(), String> {
         match (name, key) {
             ("contact_separation", "gap" | "contact_gap_m") => {
                 self.contact_separation.as_mut().unwrap().gap_m = x
