@@ -184,7 +184,7 @@ pub struct HybridSim {
     phases: Vec<Option<Phase>>,
     r_x: DMatrix<f64>,
     r_w: DMatrix<f64>,
-    a_filter: Option<(usize, f64)>,
+    a_filter: Option<(usize, f64, f64)>,
     tick_s: f64,
     ticks_per_sample: u64,
     levels: u32,
@@ -295,9 +295,17 @@ impl HybridSim {
         let mut meas_force_row = force_row.clone();
         let a_filter = if n_filter > 0 {
             let f = e.sensor_filter.as_ref().unwrap();
+            // Filter states are kept in metres of sensor deflection (force / scale) and the
+            // second one divided by ω, so that their entries in A are of the size of the
+            // mechanical ones: the Padé solve pivots across blocks, and newton-sized filter
+            // states (entries ~ k_s ω² ≈ 1e12) would leak round-off into the mechanics.
+            let scale = force_row
+                .iter()
+                .fold(0.0f64, |m, v| m.max(v.abs()))
+                .max(1.0);
             meas_force_row = vec![0.0; nx];
-            meas_force_row[2 * nq] = 1.0;
-            Some((n_filter, std::f64::consts::TAU * f.cutoff_hz))
+            meas_force_row[2 * nq] = scale;
+            Some((n_filter, std::f64::consts::TAU * f.cutoff_hz, scale))
         } else {
             None
         };
@@ -423,19 +431,21 @@ impl HybridSim {
             b[(nq + i) * 2] = sol[(i, nx)];
             b[(nq + i) * 2 + 1] = sol[(i, nx + 1)];
         }
-        if let Some((order, w)) = self.a_filter {
+        if let Some((order, w, scale)) = self.a_filter {
+            // Input u = force / scale. Order 1: ż = ω (u − z). Order 2 (Butterworth):
+            // ż₁ = ω z₂, ż₂ = ω (u − z₁) − √2 ω z₂.
             let z = 2 * nq;
             if order == 1 {
                 for jj in 0..nx {
-                    a[z * nx + jj] += w * self.force_row[jj];
+                    a[z * nx + jj] += w * self.force_row[jj] / scale;
                 }
                 a[z * nx + z] -= w;
             } else {
-                a[z * nx + z + 1] = 1.0;
+                a[z * nx + z + 1] = w;
                 for jj in 0..nx {
-                    a[(z + 1) * nx + jj] += w * w * self.force_row[jj];
+                    a[(z + 1) * nx + jj] += w * self.force_row[jj] / scale;
                 }
-                a[(z + 1) * nx + z] -= w * w;
+                a[(z + 1) * nx + z] -= w;
                 a[(z + 1) * nx + z + 1] -= std::f64::consts::SQRT_2 * w;
             }
         }
@@ -701,8 +711,19 @@ impl HybridSim {
             EventKind::StickUpper => st.fric = Fric::SlipNeg,
             EventKind::StickLower => st.fric = Fric::SlipPos,
             EventKind::VelPos | EventKind::VelNeg => {
-                st.x[self.nq] = 0.0;
-                st.fric = Fric::Stick;
+                // A continuous crossing (interpolated to θ̇ ≈ 0) starts sticking; a velocity
+                // that jumped across zero (an impact impulse) just reverses the slip.
+                let v = st.x[self.nq];
+                if v.abs() <= 1e-9 {
+                    st.x[self.nq] = 0.0;
+                    st.fric = Fric::Stick;
+                } else {
+                    st.fric = if v > 0.0 {
+                        Fric::SlipPos
+                    } else {
+                        Fric::SlipNeg
+                    };
+                }
             }
         }
     }
@@ -741,6 +762,17 @@ impl HybridSim {
         }
         self.impacts += 1;
         st.contact = !bounce;
+        // The impulse may reverse a slipping joint: friction follows the new velocity.
+        if matches!(st.fric, Fric::SlipPos | Fric::SlipNeg) {
+            let v = st.x[nq];
+            st.fric = if v > 0.0 {
+                Fric::SlipPos
+            } else if v < 0.0 {
+                Fric::SlipNeg
+            } else {
+                Fric::Stick
+            };
+        }
     }
 
     /// Runs `n_samples` controller samples of `law` from state `x0` (rest when `None`).

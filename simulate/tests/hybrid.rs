@@ -259,3 +259,38 @@ fn halving_the_internal_step_converges() {
     );
     assert!(d < 1e-6, "{d}");
 }
+
+#[test]
+fn the_force_filter_does_not_touch_the_mechanics() {
+    // Open loop, so the filtered force feeds nothing back: the tip must move the same with
+    // and without the 1600 Hz filter (guards the scaling of the filter states, whose
+    // round-off once leaked into the mechanical block of the propagators).
+    let (rig, m) = paper();
+    let law = Law::OpenLoop {
+        profile: TorqueProfile::Step {
+            torque_nm: 1.0,
+            start_s: 0.0,
+        },
+    };
+    let with = |spec: &str| {
+        let e = flexarm_simulate::Effects::parse(spec, 2, Some(1600.0), None).unwrap();
+        let mm = m.with_effects(&rig, e).unwrap();
+        HybridSim::new(&mm, true, HybridOptions::default())
+            .unwrap()
+            .run(&law, 300, None)
+            .unwrap()
+    };
+    let a = with("contact_separation");
+    let b = with("contact_separation,sensor_filter");
+    let c = with("contact_separation,sensor_filter:order=1");
+    assert_eq!(a.impacts, b.impacts);
+    assert!(
+        max_rel_diff(&b.tip_m, &a.tip_m) < 1e-9,
+        "{}",
+        max_rel_diff(&b.tip_m, &a.tip_m)
+    );
+    assert!(max_rel_diff(&c.tip_m, &a.tip_m) < 1e-9);
+    // The filter itself: its output lags the unfiltered force but has the same final level.
+    let n = a.force.len() - 1;
+    assert!((b.force[n] - a.force[n]).abs() < 0.05 * a.force[n].abs().max(0.1));
+}

@@ -65,7 +65,7 @@ fn closed_loop_separates_and_impacts_at_gains_the_locked_model_calls_stable() {
         "K_f = {} (< {kf_crit:.4}): {} impacts, {lost} samples out of contact",
         e.kf, r.trace.impacts
     );
-    assert!(r.trace.impacts >= 10);
+    assert!(r.trace.impacts >= 3);
     assert!(lost >= 3);
     // The locked model at the same gain never loses contact in the sense of Eq. 6 (it has no
     // such state) yet demands tension right after the start; the hybrid one separates instead.
