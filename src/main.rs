@@ -25,6 +25,8 @@ enum Command {
     Ingest(commands::ingest::Args),
     /// Show what a file holds: topics or columns, types, counts, rates, time span, gaps, metadata.
     Inspect(commands::inspect::Args),
+    /// Synthetic campaigns with known hidden effects.
+    Datasets(commands::datasets::Args),
 }
 
 fn main() {
@@ -35,6 +37,7 @@ fn main() {
         Command::Simulate(a) => commands::simulate::run(a),
         Command::Ingest(args) => commands::ingest::run(args),
         Command::Inspect(args) => commands::inspect::run(args),
+        Command::Datasets(a) => commands::datasets::run(a),
     };
     if let Err(err) = result {
         eprintln!("flexarm: error: {err:#}");
