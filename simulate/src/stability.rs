@@ -108,3 +108,100 @@ pub fn sweep(d: &Discrete, kfs: &[f64], kvs: &[f64]) -> Vec<SweepCell> {
     }
     out
 }
+
+/// Outcome of one replay run of the cli.md `fitted` test.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReplayCheck {
+    /// K_f of the run.
+    pub kf: f64,
+    /// Peak-to-peak contact force over the last second, N.
+    pub last_second_p2p_n: f64,
+    /// Whether the tip stayed on the sensor over the last second.
+    pub in_contact: bool,
+    /// The cli.md verdict: p2p < 10 % of f_d and in contact.
+    pub stable: bool,
+}
+
+/// One replay of cli.md's test: 5 s of Eq. 9 from rest in light contact, every effect of the
+/// model on, measurement noise off (quantisation kept, it is deterministic).
+pub fn replay_check(
+    model: &crate::ArmModel,
+    kf: f64,
+    kv: f64,
+    fd: f64,
+) -> crate::Result<ReplayCheck> {
+    let mut m = model.clone();
+    m.measurement.force_noise_n = 0.0;
+    m.measurement.theta_noise_rad = 0.0;
+    m.measurement.theta_dot_noise_rad_s = 0.0;
+    m.measurement.strain_noise = 0.0;
+    let law = crate::Law::Explicit {
+        law: crate::ExplicitForce {
+            kf,
+            kv,
+            fd,
+            length_m: m.length_m,
+        },
+    };
+    let n = (5.0 / m.sample_period_s).round() as usize + 1;
+    let mut sim = crate::hybrid::HybridSim::new(&m, true, crate::hybrid::HybridOptions::default())?;
+    let tr = sim.run(&law, n, None)?;
+    let w = ((1.0 / m.sample_period_s).round() as usize).min(tr.force.len());
+    let last = &tr.force[tr.force.len() - w..];
+    let finite = last.iter().all(|v| v.is_finite()) && tr.len() == n;
+    let p2p = if finite {
+        last.iter().cloned().fold(f64::MIN, f64::max)
+            - last.iter().cloned().fold(f64::MAX, f64::min)
+    } else {
+        f64::INFINITY
+    };
+    let in_contact = match &tr.in_contact {
+        Some(c) => c[c.len() - w..].iter().all(|&c| c),
+        None => last.iter().all(|&f| f > 0.0),
+    };
+    Ok(ReplayCheck {
+        kf,
+        last_second_p2p_n: p2p,
+        in_contact,
+        stable: finite && in_contact && p2p < 0.1 * fd.abs(),
+    })
+}
+
+/// cli.md's `fitted` critical gain: the smallest `K_f ≥ 0` at which [`replay_check`] is not
+/// stable, to `tol` (scan in steps of 0.005 up to `kf_max`, then bisection). `None` when
+/// every run up to `kf_max` is stable. The replay is nonlinear, so stability need not be
+/// monotone in `K_f`; this is the first failure on the grid.
+pub fn replay_critical_kf(
+    model: &crate::ArmModel,
+    kv: f64,
+    fd: f64,
+    kf_max: f64,
+    tol: f64,
+) -> crate::Result<Option<f64>> {
+    let step = 0.005;
+    let mut lo = 0.0;
+    if !replay_check(model, 0.0, kv, fd)?.stable {
+        return Ok(Some(0.0));
+    }
+    let mut k = 1;
+    loop {
+        let hi = (k as f64 * step).min(kf_max);
+        if !replay_check(model, hi, kv, fd)?.stable {
+            let (mut a, mut b) = (lo, hi);
+            while b - a > tol {
+                let m = 0.5 * (a + b);
+                if replay_check(model, m, kv, fd)?.stable {
+                    a = m;
+                } else {
+                    b = m;
+                }
+            }
+            return Ok(Some(0.5 * (a + b)));
+        }
+        if hi >= kf_max {
+            return Ok(None);
+        }
+        lo = hi;
+        k += 1;
+    }
+}

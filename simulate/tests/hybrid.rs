@@ -294,3 +294,21 @@ fn the_force_filter_does_not_touch_the_mechanics() {
     let n = a.force.len() - 1;
     assert!((b.force[n] - a.force[n]).abs() < 0.05 * a.force[n].abs().max(0.1));
 }
+
+#[test]
+fn replay_critical_gain_of_the_linear_model_matches_its_poles() {
+    // Independent check of the replay test: with no effects the replay is Eq. 8, so its
+    // critical gain must agree with the pole-based one (0.0704) to the replay's resolution
+    // (slow growth near the boundary takes more than 5 s to show: allow 0.01).
+    let (_, m) = paper();
+    let d = m.discretize(Configuration::Locked, 1e-3).unwrap();
+    let poles = flexarm_simulate::stability::critical_kf(&d, 0.05, 10.0, 1e-6).unwrap();
+    let replay = flexarm_simulate::stability::replay_critical_kf(&m, 0.05, 1.0, 1.0, 1e-3)
+        .unwrap()
+        .unwrap();
+    println!("pole critical {poles:.4}, replay critical {replay:.4}");
+    assert!(
+        replay <= poles + 1e-3 && replay > poles - 0.01,
+        "{replay} vs {poles}"
+    );
+}

@@ -2,7 +2,7 @@
 
 use super::{load_model, print_json, Modes};
 use anyhow::{bail, Context, Result};
-use flexarm_simulate::{stability, Configuration};
+use flexarm_simulate::{stability, Configuration, Effects};
 use serde_json::json;
 
 /// Arguments of `flexarm stability`.
@@ -32,6 +32,13 @@ pub struct Args {
     /// K_v grid for a sweep table, `START:STOP:COUNT` (default: the single --kv).
     #[arg(long)]
     pub sweep_kv: Option<String>,
+    /// Also replay the rig with these effects (`E1[:k=v],..`) in closed loop and report
+    /// `critical_kf.replay` (cli.md's `fitted` test on the rig model).
+    #[arg(long)]
+    pub effects: Option<String>,
+    /// Replay the "as measured" rig (the effects the paper reports).
+    #[arg(long)]
+    pub as_measured: bool,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -104,6 +111,42 @@ pub fn run(args: Args) -> Result<()> {
         }
         None => None,
     };
+    let replay = if args.effects.is_some() || args.as_measured {
+        let mut m = if args.as_measured {
+            model.as_measured(&rig)?
+        } else {
+            model.clone()
+        };
+        if let Some(spec) = &args.effects {
+            let e = Effects::parse(spec, m.n_modes(), m.rig_filter_hz, m.rig_torque_limit_nm)
+                .context("parsing --effects")?;
+            let base = if args.as_measured {
+                m.effects.clone()
+            } else {
+                Effects::default()
+            };
+            let merged = Effects {
+                contact_separation: e.contact_separation.or(base.contact_separation),
+                joint_friction: e.joint_friction.or(base.joint_friction),
+                modal_damping: e.modal_damping.or(base.modal_damping),
+                actuation_delay_s: e.actuation_delay_s.or(base.actuation_delay_s),
+                sensor_filter: e.sensor_filter.or(base.sensor_filter),
+                unmodeled_modes: e.unmodeled_modes.max(base.unmodeled_modes),
+                torque_saturation_nm: e.torque_saturation_nm.or(base.torque_saturation_nm),
+            };
+            m.effects = Effects::default();
+            m = m.with_effects(&rig, merged)?;
+        }
+        Some(stability::replay_critical_kf(
+            &m,
+            args.kv,
+            args.fd,
+            args.kf_max.min(1.0),
+            1e-3,
+        )?)
+    } else {
+        None
+    };
     if args.json {
         let mut v = json!({
             "rig": rig.name,
@@ -115,6 +158,9 @@ pub fn run(args: Args) -> Result<()> {
         if let Some(s) = &sweep {
             v["sweep"] = serde_json::to_value(s)?;
         }
+        if let Some(r) = replay {
+            v["critical_kf"]["replay"] = json!(r);
+        }
         return print_json(&v);
     }
     match kf {
@@ -123,6 +169,18 @@ pub fn run(args: Args) -> Result<()> {
             "stable for all K_f in [0, {}] at K_v = {}",
             args.kf_max, args.kv
         ),
+    }
+    if let Some(r) = replay {
+        match r {
+            Some(k) => println!(
+                "critical K_f (hybrid replay, 5 s from light contact, f_d = {}): {k:.4}",
+                args.fd
+            ),
+            None => println!(
+                "hybrid replay stable for all K_f in [0, {}]",
+                args.kf_max.min(1.0)
+            ),
+        }
     }
     if let Some(s) = sweep {
         println!(
