@@ -2,10 +2,14 @@
 //!
 //! One flexible link on a direct-drive hub pressing on a tip force sensor, after the seed paper
 //! (*Dynamic Stability of a Force-Controlled Elastic Robot Manipulator*). This crate holds the
-//! rig description, the assumed-mode solver (Eq. 1–2), the locked-contact (Eq. 6) and
-//! free-motion (Appendix A) models, the state space and its zero-order hold (Eq. 7–8), the
-//! explicit force law (Eq. 9), closed-loop stability, and the named parameter set that
-//! identification moves.
+//! rig description ([`rig`]), the assumed-mode solver (Eq. 1–2, [`modes`]), the one model type
+//! [`ArmModel`] with switchable [`Effects`] ([`model`], [`effects`]): with no effects it is the
+//! locked-contact model (Eq. 6) or the free-motion model (Appendix A), its state space and
+//! zero-order hold (Eq. 7–8, [`linalg`]) and the discrete simulator ([`linear`]); with effects
+//! it runs in the event-driven hybrid simulator ([`hybrid`]). Also: the explicit force law
+//! (Eq. 9, [`law`]), closed-loop poles, critical gains and sweeps ([`stability`]), the named
+//! parameter set that identification moves ([`params`]) and the experiment generators of
+//! run-format.md ([`experiments`]).
 //!
 //! ```
 //! use flexarm_simulate::{ArmModel, Configuration, ModeSource, Rig, stability};
@@ -14,13 +18,23 @@
 //! let d = model.discretize(Configuration::Locked, rig.sample_period_s).unwrap();
 //! let kf = stability::critical_kf(&d, 0.05, 10.0, 1e-6).unwrap();
 //! assert!((kf - 0.0704).abs() < 5e-4);
+//!
+//! // The same model with the effects the paper reports, in closed loop from light contact.
+//! use flexarm_simulate::experiments::{run_experiment, Experiment, ExperimentKind};
+//! let measured = model.as_measured(&rig).unwrap();
+//! let run = run_experiment(&measured, &Experiment::new(ExperimentKind::ClosedLoop), "cl-01",
+//!                          Default::default()).unwrap();
+//! assert!(run.trace.impacts > 0);
 //! ```
 //!
 //! # Limitations
 //! - Small-deflection Bernoulli–Euler link, higher-order (centrifugal) terms of Eq. 3 ignored,
 //!   as in the paper; one joint.
 //! - The mode solver is accurate for the first ~20 modes (β l up to ~60).
+//! - The contact is rigid with Newton restitution (no penalty stiffness); see [`hybrid`].
 //! - No file formats here: run files are written by the binary and the ingest crate.
+//! - `NOTES.md` beside this crate records the modelling choices and where the model and the
+//!   paper's experiments disagree.
 
 #![warn(missing_docs)]
 // Index loops mirror the matrix formulas of the paper (M_ij, Φ_ij) and are kept on purpose.
