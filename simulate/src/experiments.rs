@@ -226,3 +226,90 @@ pub fn run_experiment(
         trace,
     })
 }
+
+/// What a run's metadata says about how to replay it: the law (Eq. 9 with the logged gains,
+/// hold-then-close, or the logged torque as an open-loop profile) and whether the sensor was
+/// in front of the tip. Keys of run-format.md: `controller`, `kf`, `kv`, `f_d`,
+/// `switch_time_s`, `preload_nm`, `contact`. Unknown or missing values fall back to the
+/// open-loop replay of `tau_cmd`.
+pub fn replay_law(metadata: &[(String, String)], length_m: f64, tau_cmd: &[f64]) -> (Law, bool) {
+    let get = |k: &str| {
+        metadata
+            .iter()
+            .find(|(key, _)| key == k)
+            .map(|(_, v)| v.trim())
+    };
+    let num = |k: &str| {
+        get(k)
+            .and_then(|v| v.parse::<f64>().ok())
+            .filter(|v| v.is_finite())
+    };
+    let contact = get("contact")
+        .map(|v| v.eq_ignore_ascii_case("true"))
+        .unwrap_or(false);
+    let open = Law::OpenLoop {
+        profile: TorqueProfile::Samples {
+            torque_nm: tau_cmd.to_vec(),
+        },
+    };
+    if get("controller") != Some("explicit_force") {
+        return (open, contact);
+    }
+    let (Some(kf), Some(kv), Some(fd)) = (num("kf"), num("kv"), num("f_d")) else {
+        return (open, contact);
+    };
+    let law = ExplicitForce {
+        kf,
+        kv,
+        fd,
+        length_m,
+    };
+    match (num("switch_time_s"), num("preload_nm")) {
+        (Some(switch_time_s), Some(preload_nm)) => (
+            Law::HoldThenClose {
+                preload_nm,
+                switch_time_s,
+                law,
+            },
+            contact,
+        ),
+        _ => (Law::Explicit { law }, contact),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{ModeSource, Rig};
+
+    #[test]
+    fn replay_law_from_generated_metadata_reproduces_the_run() {
+        let rig = Rig::paper();
+        let m = ArmModel::from_rig(&rig, ModeSource::Table, None)
+            .unwrap()
+            .as_measured(&rig)
+            .unwrap();
+        for kind in [
+            ExperimentKind::ClosedLoop,
+            ExperimentKind::OpenThenClosed,
+            ExperimentKind::Step,
+        ] {
+            let e = Experiment::new(kind);
+            let r = run_experiment(&m, &e, "x", HybridOptions::default()).unwrap();
+            let (law, contact) = replay_law(&r.metadata, m.length_m, &r.trace.tau_cmd);
+            assert_eq!(contact, kind.contact());
+            let mut sim = HybridSim::new(
+                &m,
+                contact,
+                HybridOptions {
+                    seed: e.seed ^ 0x5eed,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            let again = sim.run(&law, r.trace.len(), None).unwrap();
+            assert_eq!(again.tau_cmd, r.trace.tau_cmd, "{kind:?}");
+            assert_eq!(again.force, r.trace.force, "{kind:?}");
+        }
+    }
+}
