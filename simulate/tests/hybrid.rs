@@ -312,3 +312,59 @@ fn replay_critical_gain_of_the_linear_model_matches_its_poles() {
         "{replay} vs {poles}"
     );
 }
+
+#[test]
+fn measurement_chain_noise_and_quantisation() {
+    // Open loop, so measurements feed nothing back: noisy − clean is the noise itself.
+    let (_, m) = paper();
+    let law = Law::OpenLoop {
+        profile: TorqueProfile::Step {
+            torque_nm: 0.5,
+            start_s: 0.0,
+        },
+    };
+    let mut noisy = m.clone();
+    noisy.measurement = flexarm_simulate::Measurement {
+        force_noise_n: 0.05,
+        theta_noise_rad: 1e-3,
+        ..Default::default()
+    };
+    let clean = HybridSim::new(&m, true, HybridOptions::default())
+        .unwrap()
+        .run(&law, 20000, None)
+        .unwrap();
+    let n = HybridSim::new(
+        &noisy,
+        true,
+        HybridOptions {
+            seed: 11,
+            ..Default::default()
+        },
+    )
+    .unwrap()
+    .run(&law, 20000, None)
+    .unwrap();
+    let sd = |a: &[f64], b: &[f64]| {
+        let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+        let mean = d.iter().sum::<f64>() / d.len() as f64;
+        (d.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / d.len() as f64).sqrt()
+    };
+    let (sf, st) = (sd(&n.force, &clean.force), sd(&n.theta, &clean.theta));
+    assert!((sf / 0.05 - 1.0).abs() < 0.03, "force noise sd {sf}");
+    assert!((st / 1e-3 - 1.0).abs() < 0.03, "theta noise sd {st}");
+    // Quantisation: measured force on the A/D grid 1/(K_F K_C), θ on the encoder grid.
+    let mut q = m.clone();
+    q.measurement.quantize = true;
+    let tr = HybridSim::new(&q, true, HybridOptions::default())
+        .unwrap()
+        .run(&law, 500, None)
+        .unwrap();
+    let chain = m.chain.clone().unwrap();
+    for (f, th) in tr.force.iter().zip(&tr.theta) {
+        let c = f / chain.force_per_count_n();
+        assert!((c - c.round()).abs() < 1e-9, "force {f} off the A/D grid");
+        let e = th / chain.angle_per_count_rad();
+        assert!((e - e.round()).abs() < 1e-9);
+    }
+    assert!((chain.force_per_count_n() - 1.0 / (0.2787 * 409.6)).abs() < 1e-15);
+}
