@@ -9,7 +9,9 @@
 //! run by `reference_loop.py` (plain numpy loop and `scipy.signal.dlsim`) and the ratios printed.
 
 use criterion::{criterion_group, Criterion, Throughput};
-use flexarm_simulate::linear::{explicit_force_response, simulate_discrete};
+use flexarm_simulate::linear::{
+    explicit_force_response, simulate_discrete, simulate_discrete_into,
+};
 use flexarm_simulate::{ArmModel, Configuration, ExplicitForce, Law, ModeSource, Rig};
 use std::hint::black_box;
 use std::time::Instant;
@@ -52,6 +54,10 @@ fn benches(c: &mut Criterion) {
     let full_law = Law::Explicit { law };
     grp.bench_function("full_trace_100k_samples", |b| {
         b.iter(|| simulate_discrete(&d, black_box(&full_law), N, None))
+    });
+    let mut reuse = simulate_discrete(&d, &full_law, N, None);
+    grp.bench_function("full_trace_reused_buffers_100k_samples", |b| {
+        b.iter(|| simulate_discrete_into(&d, black_box(&full_law), N, None, &mut reuse))
     });
     grp.finish();
     c.bench_function("discretize_6state", |b| {

@@ -10,27 +10,49 @@ use crate::trace::Trace;
 
 /// Simulates `n_samples` controller samples from state `x0` (zeros when `None`).
 pub fn simulate_discrete(d: &Discrete, law: &Law, n_samples: usize, x0: Option<&[f64]>) -> Trace {
+    let mut tr = Trace::default();
+    simulate_discrete_into(d, law, n_samples, x0, &mut tr);
+    tr
+}
+
+/// As [`simulate_discrete`], writing into `tr` and reusing its allocations (for loops that
+/// simulate many runs, e.g. identification; a fresh 100k-sample trace costs more in page
+/// faults than the simulation itself).
+pub fn simulate_discrete_into(
+    d: &Discrete,
+    law: &Law,
+    n_samples: usize,
+    x0: Option<&[f64]>,
+    tr: &mut Trace,
+) {
     let nx = d.n_x();
     let mut x = vec![0.0; nx];
     if let Some(x0) = x0 {
         x.copy_from_slice(&x0[..nx]);
     }
     let has_force = d.continuous.h_force.iter().any(|&v| v != 0.0);
-    let mut tr = Trace::with_capacity(
-        n_samples,
-        d.sample_period_s,
-        has_force,
-        d.continuous.h_strain.is_some(),
-    );
-    tr.t.resize(n_samples, 0.0);
-    tr.tau_cmd.resize(n_samples, 0.0);
-    tr.theta.resize(n_samples, 0.0);
-    tr.theta_dot.resize(n_samples, 0.0);
-    tr.tip_m.resize(n_samples, 0.0);
-    let mut force = vec![0.0; n_samples];
+    tr.sample_period_s = d.sample_period_s;
+    tr.in_contact = None;
+    tr.impacts = 0;
+    for v in [
+        &mut tr.t,
+        &mut tr.tau_cmd,
+        &mut tr.theta,
+        &mut tr.theta_dot,
+        &mut tr.tip_m,
+        &mut tr.force,
+    ] {
+        v.resize(n_samples, 0.0);
+    }
+    match (&mut tr.strain, d.continuous.h_strain.is_some()) {
+        (Some(s), true) => s.resize(n_samples, 0.0),
+        (s @ None, true) => *s = Some(vec![0.0; n_samples]),
+        (s, false) => *s = None,
+    }
+    let mut force = std::mem::take(&mut tr.force);
     macro_rules! go {
         ($n:literal) => {
-            run_fixed::<$n>(d, law, &x, &mut tr, &mut force)
+            run_fixed::<$n>(d, law, &x, tr, &mut force)
         };
     }
     match nx {
@@ -40,12 +62,11 @@ pub fn simulate_discrete(d: &Discrete, law: &Law, n_samples: usize, x0: Option<&
         8 => go!(8),
         10 => go!(10),
         12 => go!(12),
-        _ => run_dyn(d, law, &x, &mut tr, &mut force),
+        _ => run_dyn(d, law, &x, tr, &mut force),
     }
     if has_force {
         tr.force = force;
     }
-    tr
 }
 
 fn run_fixed<const N: usize>(
@@ -81,12 +102,9 @@ fn run_fixed<const N: usize>(
     }
     for k in 0..n {
         let t = k as f64 * ts;
-        let mut f = 0.0;
-        let mut tip = 0.0;
-        for j in 0..N {
-            f += h[j] * x[j];
-            tip += ht[j] * x[j];
-        }
+        // Two-accumulator dots: f is on the recursion's critical path (f → u → x).
+        let f = dot_fixed(&h, &x);
+        let tip = dot_fixed(&ht, &x);
         let u = law.torque(k, t, f, x[0], x[nq]);
         tr.t[k] = t;
         tr.tau_cmd[k] = u;
@@ -95,7 +113,7 @@ fn run_fixed<const N: usize>(
         tr.tip_m[k] = tip;
         force[k] = f;
         if let (Some(s), Some(hs)) = (strain.as_mut(), hs.as_ref()) {
-            s[k] = (0..N).map(|j| hs[j] * x[j]).sum();
+            s[k] = dot_fixed(hs, &x);
         }
         // Φ x first (independent of u), then + Γ u: keeps u off the critical path.
         let mut xn = [0.0; N];
