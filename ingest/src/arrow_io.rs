@@ -28,14 +28,14 @@ impl TableFormat {
 fn arrow_err(path: &Path) -> impl FnOnce(arrow_schema::ArrowError) -> IngestError + '_ {
     move |source| IngestError::Arrow {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     }
 }
 
 fn parquet_err(path: &Path) -> impl FnOnce(parquet::errors::ParquetError) -> IngestError + '_ {
     move |source| IngestError::Parquet {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     }
 }
 

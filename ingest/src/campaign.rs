@@ -31,7 +31,7 @@ pub struct Campaign {
 fn polars_err(path: &Path) -> impl FnOnce(polars::error::PolarsError) -> IngestError + '_ {
     move |source| IngestError::Polars {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     }
 }
 
@@ -166,7 +166,7 @@ pub fn campaign_from_tables(tables: Vec<(PathBuf, RunTable)>, label: &Path) -> R
     )
     .map_err(|source| IngestError::Arrow {
         path: label.to_path_buf(),
-        source,
+        cause: source,
     })?;
     let runs = ipc_to_polars(&runs_batch, label)?;
 
@@ -196,7 +196,7 @@ pub fn campaign_from_tables(tables: Vec<(PathBuf, RunTable)>, label: &Path) -> R
         let batch =
             RecordBatch::try_new(schema.clone(), cols).map_err(|source| IngestError::Arrow {
                 path: label.to_path_buf(),
-                source,
+                cause: source,
             })?;
         let df = ipc_to_polars(&batch, label)?;
         match &mut samples {

@@ -75,14 +75,14 @@ pub struct ChannelFound {
 #[derive(Debug, thiserror::Error)]
 pub enum IngestError {
     /// The operating system refused a read or write.
-    #[error("{path}: {action}: {source}")]
+    #[error("{path}: {action}: {cause}")]
     Io {
         /// File concerned.
         path: PathBuf,
         /// What was being done (`read`, `write`, `rename`, ...).
         action: &'static str,
         /// The underlying error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The file holds no data at all.
     #[error("{path}: empty file: {what}")]
@@ -237,14 +237,14 @@ pub enum IngestError {
         limit_bytes: u64,
     },
     /// The mcap crate refused the file.
-    #[error("{path}: {place}: invalid MCAP: {source}")]
+    #[error("{path}: {place}: invalid MCAP: {cause}")]
     Mcap {
         /// File concerned.
         path: PathBuf,
         /// Where (as far as known).
         place: Place,
         /// The mcap crate's error.
-        source: mcap::McapError,
+        cause: mcap::McapError,
     },
     /// A mapped topic whose encoding or schema this reader does not know.
     #[error("{path}: topic `{topic}` (role {role}) has message encoding `{}`, schema `{}` ({}); expected {expected}", found.message_encoding, found.schema_name, found.schema_encoding)]
@@ -309,28 +309,28 @@ pub enum IngestError {
         reason: String,
     },
     /// Parquet encode/decode error.
-    #[error("{path}: Parquet: {source}")]
+    #[error("{path}: Parquet: {cause}")]
     Parquet {
         /// File concerned.
         path: PathBuf,
         /// Underlying error.
-        source: parquet::errors::ParquetError,
+        cause: parquet::errors::ParquetError,
     },
     /// Arrow encode/decode error.
-    #[error("{path}: Arrow: {source}")]
+    #[error("{path}: Arrow: {cause}")]
     Arrow {
         /// File concerned.
         path: PathBuf,
         /// Underlying error.
-        source: arrow_schema::ArrowError,
+        cause: arrow_schema::ArrowError,
     },
     /// Polars error while building the campaign table.
-    #[error("{path}: campaign table: {source}")]
+    #[error("{path}: campaign table: {cause}")]
     Polars {
         /// Campaign folder or file concerned.
         path: PathBuf,
         /// Underlying error.
-        source: polars::error::PolarsError,
+        cause: polars::error::PolarsError,
     },
     /// A run table that breaks the run-format rules (when built or read back).
     #[error("{path}: {place}: invalid run table: {reason}")]
@@ -354,7 +354,7 @@ pub(crate) fn io_err<'a>(
     move |source| IngestError::Io {
         path: path.to_path_buf(),
         action,
-        source,
+        cause: source,
     }
 }
 

@@ -148,7 +148,7 @@ fn mcap_err(path: &Path, place: Place) -> impl FnOnce(mcap::McapError) -> Ingest
     move |source| IngestError::Mcap {
         path: path.to_path_buf(),
         place,
-        source,
+        cause: source,
     }
 }
 
@@ -235,6 +235,9 @@ pub fn check_integrity(bytes: &[u8], path: &Path) -> Result<Integrity> {
             if 32 + clen <= len {
                 let name = &bytes[c + 4..c + 4 + clen as usize];
                 compressions.insert(String::from_utf8_lossy(name).into_owned());
+                if name.is_empty() {
+                    check_uncompressed_chunk(&bytes[o + 9..o + 9 + len as usize], path, &place)?;
+                }
             }
             chunks += 1;
         }
@@ -266,6 +269,40 @@ pub fn check_integrity(bytes: &[u8], path: &Path) -> Result<Integrity> {
             });
         }
     }
+}
+
+/// The records inside an uncompressed chunk must end where the chunk's records end. The mcap
+/// crate (0.26) subtracts each record's length from the bytes left in such a chunk without a
+/// check: a record claiming more than is left overflows (a panic in debug builds, a wrapped
+/// count and a misread in release). Found by `examples/fuzz.rs`; checked here first.
+fn check_uncompressed_chunk(body: &[u8], path: &Path, place: &Place) -> Result<()> {
+    let eoc = || IngestError::Mcap {
+        path: path.to_path_buf(),
+        place: place.clone(),
+        cause: mcap::McapError::UnexpectedEoc,
+    };
+    // start(8) end(8) uncompressed_size(8) crc(4) compression(u32 + 0 bytes) compressed_size(8)
+    let Some(size) = body.get(32..40) else {
+        return Ok(()); // malformed header: the mcap crate reports it
+    };
+    let records_len = u64::from_le_bytes(size.try_into().expect("8 bytes"));
+    let records = &body[40..];
+    if records_len > records.len() as u64 {
+        return Ok(()); // reported by the mcap crate as a bad chunk length
+    }
+    let records = &records[..records_len as usize];
+    let mut o = 0usize;
+    while o < records.len() {
+        if records.len() - o < 9 {
+            return Err(eoc());
+        }
+        let len = u64::from_le_bytes(records[o + 1..o + 9].try_into().expect("8 bytes"));
+        if len > (records.len() - o - 9) as u64 {
+            return Err(eoc());
+        }
+        o += 9 + len as usize;
+    }
+    Ok(())
 }
 
 fn not_mcap(path: &Path) -> IngestError {
@@ -474,7 +511,7 @@ fn indexed_scan(
                 return Err(IngestError::Mcap {
                     path: path.to_path_buf(),
                     place,
-                    source: mcap::McapError::BadIndex,
+                    cause: mcap::McapError::BadIndex,
                 })
             }
         }
@@ -509,7 +546,7 @@ fn indexed_scan(
                     .ok_or_else(|| IngestError::Mcap {
                         path: path.to_path_buf(),
                         place: Place::File,
-                        source: mcap::McapError::UnknownChannel(header.sequence, header.channel_id),
+                        cause: mcap::McapError::UnknownChannel(header.sequence, header.channel_id),
                     })?;
                 on_msg(ch, header.log_time, data)?;
                 count += 1;
@@ -566,7 +603,7 @@ fn linear_scan(
                                 .ok_or_else(|| IngestError::Mcap {
                                     path: path.to_path_buf(),
                                     place: place.clone(),
-                                    source: mcap::McapError::UnknownSchema(
+                                    cause: mcap::McapError::UnknownSchema(
                                         c.topic.clone(),
                                         c.schema_id,
                                     ),
@@ -588,7 +625,7 @@ fn linear_scan(
                             IngestError::Mcap {
                                 path: path.to_path_buf(),
                                 place: place.clone(),
-                                source: mcap::McapError::UnknownChannel(
+                                cause: mcap::McapError::UnknownChannel(
                                     header.sequence,
                                     header.channel_id,
                                 ),
@@ -663,8 +700,6 @@ pub fn channel_decoder(
 struct RoleAcc {
     topic: String,
     series: Series,
-    /// index within its topic and log time of each sample, for error messages
-    msg_index: Vec<(usize, u64)>,
 }
 
 /// Read an MCAP run into one or more run tables (more than one only with `split_gaps`).
@@ -677,10 +712,11 @@ pub fn read_mcap(path: &Path, opts: &McapReadOptions) -> Result<Vec<RunTable>> {
 pub fn read_mcap_bytes(bytes: &[u8], path: &Path, opts: &McapReadOptions) -> Result<Vec<RunTable>> {
     let mut acc: BTreeMap<Role, RoleAcc> = BTreeMap::new();
     let mut decoders: HashMap<u16, Option<(MsgType, Encoding, Vec<Role>)>> = HashMap::new();
-    let mut topic_counts: HashMap<String, usize> = HashMap::new();
+    // messages seen per channel (the index named in errors)
+    let mut counts: HashMap<u16, usize> = HashMap::new();
     let info = scan(bytes, path, opts.allow_truncated, |ch, log_time, data| {
         let index = {
-            let c = topic_counts.entry(ch.topic.clone()).or_insert(0);
+            let c = counts.entry(ch.id).or_insert(0);
             *c += 1;
             *c - 1
         };
@@ -727,7 +763,6 @@ pub fn read_mcap_bytes(bytes: &[u8], path: &Path, opts: &McapReadOptions) -> Res
             let a = acc.entry(*role).or_insert_with(|| RoleAcc {
                 topic: ch.topic.clone(),
                 series: Series::default(),
-                msg_index: Vec::new(),
             });
             if let Some(&prev) = a.series.times_ns.last() {
                 if t <= prev {
@@ -750,7 +785,6 @@ pub fn read_mcap_bytes(bytes: &[u8], path: &Path, opts: &McapReadOptions) -> Res
             }
             a.series.times_ns.push(t);
             a.series.values.push(v);
-            a.msg_index.push((index, log_time));
         }
         Ok(())
     })?;

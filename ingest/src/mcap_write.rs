@@ -282,7 +282,7 @@ pub fn mcap_bytes(run: &McapRun, opts: &McapWriteOptions, path: &Path) -> Result
     let mcap_err = |e: mcap::McapError| IngestError::Mcap {
         path: path.to_path_buf(),
         place: Place::File,
-        source: e,
+        cause: e,
     };
     let mut cursor = std::io::Cursor::new(Vec::new());
     {

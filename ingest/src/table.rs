@@ -163,7 +163,7 @@ impl RunTable {
         let batch = RecordBatch::try_new(Arc::new(schema), arrays).map_err(|source| {
             IngestError::Arrow {
                 path: path.to_path_buf(),
-                source,
+                cause: source,
             }
         })?;
         Self::from_batch(batch, path)
@@ -358,7 +358,7 @@ impl RunTable {
             .with_schema(Arc::new(schema))
             .map_err(|source| IngestError::Arrow {
                 path: PathBuf::from("<memory>"),
-                source,
+                cause: source,
             })?;
         Self::from_batch(batch, Path::new("<memory>"))
     }
@@ -403,7 +403,7 @@ pub fn write_atomic(
     tmp.persist(path).map_err(|e| IngestError::Io {
         path: path.to_path_buf(),
         action: "rename",
-        source: e.error,
+        cause: e.error,
     })?;
     Ok(())
 }

@@ -166,3 +166,24 @@ fn truncated_mcap_reads_its_intact_part_when_asked() {
     assert_eq!(run.metadata()["truncated"], "true");
     assert!(!run.is_empty() && run.len() < 20, "{}", run.len());
 }
+
+/// Found by `examples/fuzz.rs`: a record inside an uncompressed chunk claiming more bytes
+/// than the chunk has left made the mcap crate's linear reader overflow a subtraction (a panic
+/// in debug builds). Now refused before the crate sees it.
+#[test]
+fn fuzz_finding_uncompressed_chunk_overrun() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/fuzz/uncompressed_chunk_overrun.mcap");
+    for allow_truncated in [false, true] {
+        let mut opts = ReadOptions::default();
+        opts.mcap.allow_truncated = allow_truncated;
+        match read_run(&path, &opts) {
+            Err(IngestError::Mcap {
+                cause: mcap::McapError::UnexpectedEoc,
+                place,
+                ..
+            }) => assert!(matches!(place, flexarm_ingest::Place::Record { .. })),
+            other => panic!("{other:?}"),
+        }
+    }
+}

@@ -198,7 +198,7 @@ fn mcap_crate_test_files_read_or_give_the_right_error() {
         &ReadOptions::default(),
     ) {
         Err(IngestError::Mcap {
-            source: mcap::McapError::UnknownChannel(_, 0),
+            cause: mcap::McapError::UnknownChannel(_, 0),
             ..
         }) => {}
         other => panic!("{other:?}"),
