@@ -855,3 +855,110 @@ fn power_fit(f: &[f64], p: &[f64], f_peak: f64, bw: f64) -> Option<(f64, f64)> {
     }
     Some((fn_hz, zeta2.sqrt()))
 }
+
+/// One record (a run, or a segment of one) for [`spectrum_pooled`]: input, output and the
+/// optional closed-loop reference, sampled together.
+#[derive(Debug, Clone, Copy)]
+pub struct SpectrumRecord<'a> {
+    /// The input `u` (e.g. `tau_cmd`).
+    pub input: &'a [f64],
+    /// The output `y`.
+    pub output: &'a [f64],
+    /// The external reference `r` driving the loop, for the instrumental-variable estimate.
+    pub reference: Option<&'a [f64]>,
+}
+
+/// [`spectrum`] over several records of the same system at the same sampling rate: the Welch
+/// segments of every record are averaged together (ensemble averaging, Bendat & Piersol,
+/// *Random Data*, §11.5), so `K` records of one segment each give a `K`-average estimate with
+/// a meaningful coherence, where one short record alone would give a coherence of 1 by
+/// construction. Records need not have the same length; each must hold at least one segment.
+/// Either every record has a reference (instrumental variable) or none has (H1).
+///
+/// With one record this is exactly [`spectrum`].
+pub fn spectrum_pooled(
+    records: &[SpectrumRecord<'_>],
+    fs_hz: f64,
+    welch: &WelchConfig,
+    peaks: &PeakConfig,
+) -> Result<(Frf, SpectrumReport)> {
+    let Some(first) = records.first() else {
+        return Err(IdentifyError::TooShort {
+            name: "records",
+            len: 0,
+            min: 1,
+        });
+    };
+    let with_reference = first.reference.is_some();
+    let w = Welch::new(fs_hz, welch)?;
+    let pool = |acc: &mut SegmentSpectra, x: &[f64]| acc.bins.extend(w.spectra(x).bins);
+    let (mut su, mut sy, mut sr) = (
+        SegmentSpectra { bins: Vec::new() },
+        SegmentSpectra { bins: Vec::new() },
+        SegmentSpectra { bins: Vec::new() },
+    );
+    for (i, rec) in records.iter().enumerate() {
+        check_same_len("u", rec.input, "y", rec.output)?;
+        check_signal("u", rec.input, welch)?;
+        check_signal("y", rec.output, welch)?;
+        match (rec.reference, with_reference) {
+            (Some(r), true) => {
+                check_same_len("r", r, "u", rec.input)?;
+                check_signal("r", r, welch)?;
+                pool(&mut sr, r);
+            }
+            (None, false) => {}
+            _ => {
+                return Err(IdentifyError::InvalidSetting {
+                    name: "reference",
+                    value: i as f64,
+                    reason: "this record disagrees with the first on having a reference",
+                })
+            }
+        }
+        pool(&mut su, rec.input);
+        pool(&mut sy, rec.output);
+    }
+    let suu = w.auto(&su);
+    let syy = w.auto(&sy);
+    let frf = if with_reference {
+        let sry = w.cross(&sr, &sy);
+        let sru = w.cross(&sr, &su);
+        let srr = w.auto(&sr);
+        Frf {
+            freq_hz: w.freqs(),
+            response: sry
+                .iter()
+                .zip(&sru)
+                .map(|(a, b)| safe_div(*a, *b))
+                .collect(),
+            coherence: coherence_of(&sry, &srr, &syy),
+            input_coherence: Some(coherence_of(&sru, &srr, &suu)),
+            estimator: FrfEstimator::InstrumentalVariable,
+            segments: su.bins.len(),
+        }
+    } else {
+        let suy = w.cross(&su, &sy);
+        Frf {
+            freq_hz: w.freqs(),
+            response: suy
+                .iter()
+                .zip(&suu)
+                .map(|(c, a)| safe_div(*c, Complex64::new(*a, 0.0)))
+                .collect(),
+            coherence: coherence_of(&suy, &suu, &syy),
+            input_coherence: None,
+            estimator: FrfEstimator::H1,
+            segments: su.bins.len(),
+        }
+    };
+    let report = SpectrumReport {
+        resonances: find_resonances_frf(&frf, peaks),
+        fs_hz,
+        estimator: frf.estimator,
+        segment_len: welch.segment_len(),
+        segments: frf.segments,
+        resolution_hz: fs_hz / welch.segment_len() as f64,
+    };
+    Ok((frf, report))
+}
