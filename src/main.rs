@@ -2,6 +2,7 @@
 
 mod commands;
 mod runfile;
+mod svg;
 
 use clap::{Parser, Subcommand};
 
@@ -25,6 +26,8 @@ enum Command {
     Ingest(commands::ingest::Args),
     /// Show what a file holds: topics or columns, types, counts, rates, time span, gaps, metadata.
     Inspect(commands::inspect::Args),
+    /// Frequency response (H1, or instrumental variable in closed loop) and resonances between two columns of runs.
+    Spectrum(commands::spectrum::Args),
 }
 
 fn main() {
@@ -35,6 +38,7 @@ fn main() {
         Command::Simulate(a) => commands::simulate::run(a),
         Command::Ingest(args) => commands::ingest::run(args),
         Command::Inspect(args) => commands::inspect::run(args),
+        Command::Spectrum(args) => commands::spectrum::run(args),
     };
     if let Err(err) = result {
         eprintln!("flexarm: error: {err:#}");

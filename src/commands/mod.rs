@@ -4,6 +4,7 @@ pub mod ingest;
 pub mod inspect;
 pub mod model;
 pub mod simulate;
+pub mod spectrum;
 pub mod stability;
 
 use anyhow::{Context, Result};
