@@ -458,14 +458,23 @@ impl Figure {
         // legend, bottom right, on a white box
         let entries = panel.series.iter().filter(|s| s.label.is_some()).count();
         let box_h = 14.0 * entries as f64 + 6.0;
-        let lx = x0 + pw - 200.0;
+        let longest = panel
+            .series
+            .iter()
+            .filter_map(|s| s.label.as_ref())
+            .map(|l| l.chars().count())
+            .max()
+            .unwrap_or(0);
+        let box_w = 36.0 + 6.2 * longest as f64;
+        let lx = x0 + pw - box_w;
         let mut ly = y0 + ph - box_h + 14.0;
         if entries > 0 {
             let _ = writeln!(
                 s,
-                "<rect x=\"{:.1}\" y=\"{:.1}\" width=\"196\" height=\"{box_h:.1}\" fill=\"white\" fill-opacity=\"0.85\" stroke=\"#ccc\"/>",
+                "<rect x=\"{:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{box_h:.1}\" fill=\"white\" fill-opacity=\"0.85\" stroke=\"#ccc\"/>",
                 lx - 4.0,
-                y0 + ph - box_h - 2.0
+                y0 + ph - box_h - 2.0,
+                box_w
             );
         }
         for ser in panel.series.iter().filter(|s| s.label.is_some()) {

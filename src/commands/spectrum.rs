@@ -15,16 +15,34 @@
 //! JSON (`--json`) is the contract of `cli.md`, `{"resonances": [{"hz", "zeta",
 //! "coherence"}], "fs_hz"}`, plus more keys. `hz` and `coherence` are always numbers; `zeta`
 //! is a number where the damping was resolved and `null` where it was not (no half-power
-//! crossing on either side of the peak; `damping_method` is then `"unresolved"`), because
-//! JSON has no NaN and a made-up number would be worse than none.
+//! crossing on either side of the peak, or an impossible band, see below; `damping_method`
+//! and `bandwidth_bins` are then `"unresolved"` and `null`), because JSON has no NaN and a
+//! made-up number would be worse than none. The key is always present.
 //!
 //! Outputs (`--svg`, `--csv`) are written whole or not at all (temporary file, then rename),
 //! and only after every input has been read and checked.
+//!
+//! Resonances are those of `flexarm_identify::spectral::find_resonances_frf`, except that two
+//! closer than one frequency bin (neighbouring maxima of one noisy peak, refined onto the same
+//! mode) are reported once, the more prominent kept, and that a damping whose half-power band
+//! is not positive or is narrower than the Hann window's own line width (1.44 bins) is
+//! reported as unresolved (`zeta: null`), not as a number.
+//!
+//! # Limitations
+//!
+//! - Runs must be uniformly sampled (every spacing within 1 % of the mean) and share one rate;
+//!   gaps are refused, not interpolated.
+//! - With repeated *deterministic* excitation (the same sweep in every run) the coherence
+//!   across runs measures repeatability: distortion that repeats (saturation harmonics) is
+//!   coherent too. Restrict `--min-hz/--max-hz` to the excited band.
+//! - Damping comes from a local single-mode fit: for outputs that are not single-mode shaped
+//!   near the peak (a hub angle with its rigid-body roll-off and antiresonance) read the
+//!   frequency, not `zeta`.
 
 use anyhow::{bail, Context, Result};
 use flexarm_identify::spectral::{
-    spectrum_pooled, Detrend, Frf, FrfEstimator, PeakConfig, Resonance, SpectrumRecord,
-    SpectrumReport, WelchConfig,
+    spectrum_pooled, DampingMethod, Detrend, Frf, FrfEstimator, PeakConfig, Resonance,
+    SpectrumRecord, SpectrumReport, WelchConfig,
 };
 use flexarm_ingest::{read_run, ReadOptions, RunTable, SourceProfile};
 use std::fmt::Write as _;
@@ -346,6 +364,25 @@ fn merge_duplicates(res: &mut Vec<Resonance>, resolution_hz: f64) {
     *res = kept;
 }
 
+/// The −3 dB width of a Hann window's main lobe, in bins (Harris 1978, Table 1): a peak whose
+/// half-power band is narrower than a pure spectral line's shows no resolved damping.
+const HANN_HALF_POWER_BINS: f64 = 1.44;
+
+/// A half-power bandwidth that is not positive (the one-sided crossing fell on the wrong side
+/// of the refined peak) or narrower than the window's own line width does not measure the
+/// damping: report it as unresolved rather than as a number.
+fn unresolve_impossible(r: &mut Resonance) {
+    let bad_bw = r
+        .bandwidth_bins
+        .is_some_and(|b| !(b.is_finite() && b >= HANN_HALF_POWER_BINS));
+    let bad_zeta = r.zeta.is_some_and(|z| !(z.is_finite() && z > 0.0));
+    if bad_bw || bad_zeta {
+        r.zeta = None;
+        r.bandwidth_bins = None;
+        r.damping_method = DampingMethod::Unresolved;
+    }
+}
+
 /// Reads every run, checks it, and estimates the frequency response and its resonances.
 pub fn analyse(args: &Args) -> Result<Analysis> {
     if !(0.0..=1.0).contains(&args.min_coherence) {
@@ -360,7 +397,7 @@ pub fn analyse(args: &Args) -> Result<Analysis> {
         args.min_hz.unwrap_or(df).max(0.0),
         args.max_hz.unwrap_or(nyquist).min(nyquist),
     );
-    if !(band_hz.0 < band_hz.1) {
+    if !(band_hz.0.is_finite() && band_hz.1.is_finite()) || band_hz.0 >= band_hz.1 {
         bail!(
             "--min-hz/--max-hz: empty band [{}, {}] Hz (Nyquist is {nyquist} Hz)",
             band_hz.0,
@@ -390,6 +427,7 @@ pub fn analyse(args: &Args) -> Result<Analysis> {
         )
     })?;
     merge_duplicates(&mut report.resonances, report.resolution_hz);
+    report.resonances.iter_mut().for_each(unresolve_impossible);
     let h1 = if args.reference.is_some() {
         let plain: Vec<SpectrumRecord<'_>> = records
             .iter()
@@ -848,6 +886,45 @@ mod tests {
         assert_eq!(c.args.max_hz, Some(25.0));
         assert!(Cli::try_parse_from(["x", "a.csv", "--input", "tau_cmd"]).is_err());
         assert!(Cli::try_parse_from(["x", "--input", "a", "--output", "b"]).is_err());
+    }
+
+    fn res(hz: f64, prominence_db: f64, zeta: Option<f64>, bw: Option<f64>) -> Resonance {
+        Resonance {
+            hz,
+            zeta,
+            coherence: Some(0.99),
+            peak_value: 1.0,
+            prominence_db,
+            bandwidth_bins: bw,
+            damping_method: DampingMethod::HalfPowerOneSided,
+        }
+    }
+
+    #[test]
+    fn duplicates_merge_and_impossible_damping_is_unresolved() {
+        let mut v = vec![
+            res(3.0, 10.0, Some(0.1), Some(8.0)),
+            res(17.75, 18.0, Some(0.02), Some(5.5)),
+            res(17.77, 6.0, Some(0.02), Some(8.0)),
+            res(20.0, 9.0, Some(0.04), Some(6.0)),
+        ];
+        merge_duplicates(&mut v, 0.25);
+        let hz: Vec<f64> = v.iter().map(|r| r.hz).collect();
+        assert_eq!(hz, vec![3.0, 17.75, 20.0]);
+        for (zeta, bw, resolved) in [
+            (Some(0.1), Some(8.0), true),
+            (Some(-0.48), Some(-4.5), false),
+            (Some(0.003), Some(0.4), false),
+            (None, None, false),
+        ] {
+            let mut r = res(5.0, 10.0, zeta, bw);
+            unresolve_impossible(&mut r);
+            assert_eq!(r.zeta.is_some(), resolved, "{zeta:?} {bw:?}");
+            if !resolved && zeta.is_some() {
+                assert_eq!(r.damping_method, DampingMethod::Unresolved);
+                assert!(r.bandwidth_bins.is_none());
+            }
+        }
     }
 
     #[test]
