@@ -436,6 +436,41 @@ fn writes_the_figure_and_the_frf_csv_whole() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The same run as flexarm CSV, Parquet and Arrow IPC (written by `flexarm ingest`) gives the
+/// same estimate: the command reads whatever the ingest crate reads.
+#[test]
+fn reads_every_run_table_form_alike() {
+    let dir = tmpdir("forms");
+    let csv = dir.join("run.csv");
+    open_loop_run(&csv, 9, 20_000);
+    let mut results = Vec::new();
+    for ext in ["csv", "parquet", "arrow"] {
+        let path = dir.join(format!("run.{ext}"));
+        if ext != "csv" {
+            let out = flexarm(&["ingest", s(&csv), "--out", s(&path)]);
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        let v = json(&[
+            "spectrum",
+            s(&path),
+            "--input",
+            "tau_cmd",
+            "--output",
+            "theta",
+            "--json",
+        ]);
+        results.push(v["resonances"].clone());
+    }
+    assert!(!results[0].as_array().unwrap().is_empty());
+    assert_eq!(results[0], results[1], "CSV vs Parquet");
+    assert_eq!(results[0], results[2], "CSV vs Arrow IPC");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 fn assert_refused(args: &[&str], needles: &[&str]) {
     let out = flexarm(args);
     let err = String::from_utf8_lossy(&out.stderr);

@@ -25,8 +25,9 @@
 //! Resonances are those of `flexarm_identify::spectral::find_resonances_frf`, except that two
 //! closer than one frequency bin (neighbouring maxima of one noisy peak, refined onto the same
 //! mode) are reported once, the more prominent kept, and that a damping whose half-power band
-//! is not positive or is narrower than the Hann window's own line width (1.44 bins) is
-//! reported as unresolved (`zeta: null`), not as a number.
+//! is not positive or is narrower than the Hann window's own line width (1.44 bins), or whose
+//! ratio is not in `(0, 0.5)` (a broad hump, not a resonance), is reported as unresolved
+//! (`zeta: null`), not as a number.
 //!
 //! # Limitations
 //!
@@ -368,14 +369,22 @@ fn merge_duplicates(res: &mut Vec<Resonance>, resolution_hz: f64) {
 /// half-power band is narrower than a pure spectral line's shows no resolved damping.
 const HANN_HALF_POWER_BINS: f64 = 1.44;
 
+/// Largest damping ratio reported: `ζ = Δf / 2f` holds for light damping only, and an SDOF
+/// response with `ζ ≥ 1/√2` has no peak at all; the local SDOF fit of identify accepts the
+/// same range.
+const MAX_RESONANT_ZETA: f64 = 0.5;
+
 /// A half-power bandwidth that is not positive (the one-sided crossing fell on the wrong side
-/// of the refined peak) or narrower than the window's own line width does not measure the
-/// damping: report it as unresolved rather than as a number.
+/// of the refined peak) or narrower than the window's own line width, or a damping ratio
+/// outside `(0, 0.5)`, does not measure the damping of a resonance: report it as unresolved
+/// rather than as a number.
 fn unresolve_impossible(r: &mut Resonance) {
     let bad_bw = r
         .bandwidth_bins
         .is_some_and(|b| !(b.is_finite() && b >= HANN_HALF_POWER_BINS));
-    let bad_zeta = r.zeta.is_some_and(|z| !(z.is_finite() && z > 0.0));
+    let bad_zeta = r
+        .zeta
+        .is_some_and(|z| !(z.is_finite() && z > 0.0 && z < MAX_RESONANT_ZETA));
     if bad_bw || bad_zeta {
         r.zeta = None;
         r.bandwidth_bins = None;
@@ -915,6 +924,8 @@ mod tests {
             (Some(0.1), Some(8.0), true),
             (Some(-0.48), Some(-4.5), false),
             (Some(0.003), Some(0.4), false),
+            (Some(1.25), Some(366.0), false),
+            (Some(0.49), Some(20.0), true),
             (None, None, false),
         ] {
             let mut r = res(5.0, 10.0, zeta, bw);
