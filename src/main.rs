@@ -2,6 +2,7 @@
 
 mod commands;
 mod runfile;
+mod svg;
 
 use clap::{Parser, Subcommand};
 
@@ -27,6 +28,8 @@ enum Command {
     Inspect(commands::inspect::Args),
     /// Synthetic campaigns with known hidden effects.
     Datasets(commands::datasets::Args),
+    /// Frequency response (H1, or instrumental variable in closed loop) and resonances between two columns of runs.
+    Spectrum(commands::spectrum::Args),
 }
 
 fn main() {
@@ -38,6 +41,7 @@ fn main() {
         Command::Ingest(args) => commands::ingest::run(args),
         Command::Inspect(args) => commands::inspect::run(args),
         Command::Datasets(a) => commands::datasets::run(a),
+        Command::Spectrum(args) => commands::spectrum::run(args),
     };
     if let Err(err) = result {
         eprintln!("flexarm: error: {err:#}");
