@@ -803,10 +803,10 @@ pub fn frf_csv(args: &Args, a: &Analysis) -> String {
 fn write_whole(path: &Path, text: &str) -> Result<()> {
     flexarm_ingest::write_atomic(path, |w| {
         w.write_all(text.as_bytes())
-            .map_err(|source| flexarm_ingest::IngestError::Io {
+            .map_err(|cause| flexarm_ingest::IngestError::Io {
                 path: path.to_path_buf(),
                 action: "write",
-                source,
+                cause,
             })
     })?;
     Ok(())
