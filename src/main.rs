@@ -1,7 +1,6 @@
 //! The `flexarm` binary: parses arguments, calls `commands::<name>::run`, picks the exit code.
 
 mod commands;
-mod runfile;
 
 use clap::{Parser, Subcommand};
 

@@ -2,11 +2,13 @@
 //!
 //! A campaign is a set of runs of the experiments of run-format.md simulated on the hybrid
 //! model of a rig with some effects switched on, plus a *truth* record (every parameter and
-//! effect magnitude, the measurement chain, the seed and each run's settings) that is written
-//! to a separate file no other command reads. Magnitudes not given in the effect spec are
-//! drawn per seed; everything is deterministic per seed. Files are written through a
-//! [`RunWriter`], so the run format (CSV here; Parquet/MCAP from the ingest crate) can be
-//! swapped without touching the generator.
+//! effect magnitude, the measurement chain, the logger timing, the seed and each run's
+//! settings) that is written to a separate file no other command reads. Magnitudes not given
+//! in the effect spec are drawn per seed; everything is deterministic per seed (same seed,
+//! same bytes). Runs are handed to a [`RunWriter`]; [`DirWriter`] writes them through the
+//! ingest crate's writers as CSV, Parquet, Arrow IPC or MCAP (ROS 2 CDR or JSON messages,
+//! chunked, zstd, the `flexarm.run` metadata record), with the logger timing of
+//! [`LoggerTiming`]: jittered time stamps and one topic at a different rate.
 //!
 //! ```
 //! use flexarm_datasets::{generate, CampaignSpec, MemoryWriter};
@@ -22,10 +24,15 @@
 //! # Limitations
 //! - Runs share one rig and one set of effect magnitudes (a campaign is one physical set-up).
 //! - Timestamp jitter models a logger's clock, not sampling-instant jitter of the controller:
-//!   signals are computed at `k T`, the logged `t` deviates from it.
-//! - No topic at a different rate (that is a property of MCAP recordings, written by ingest).
+//!   signals are computed at `k T`, the logged times deviate from it.
+//! - No dropped or reordered messages: every instant of every topic is written.
+//! - The slower topic exists only in MCAP (a table has one clock).
 
 #![warn(missing_docs)]
+
+pub mod output;
+
+pub use output::{write_run_file, DirWriter, Format, LoggerTiming, SlowSignal};
 
 use flexarm_simulate::experiments::{run_experiment, Experiment, ExperimentKind, SimulatedRun};
 use flexarm_simulate::hybrid::HybridOptions;
@@ -41,13 +48,26 @@ pub enum DatasetsError {
     /// The model could not be built or simulated.
     #[error(transparent)]
     Sim(#[from] SimError),
-    /// A run file could not be written.
+    /// A run file could not be written (the ingest error names the file).
+    #[error(transparent)]
+    Ingest(#[from] flexarm_ingest::IngestError),
+    /// A run could not be written.
     #[error("writing run `{run_id}`: {message}")]
     Write {
         /// The run.
         run_id: String,
-        /// The writer's message (names the file).
+        /// What went wrong (names the file).
         message: String,
+    },
+    /// The campaign folder could not be created or moved into place.
+    #[error("{path}: {action}: {source}")]
+    Io {
+        /// The folder or file.
+        path: PathBuf,
+        /// What was being done.
+        action: &'static str,
+        /// The OS error.
+        source: std::io::Error,
     },
     /// A campaign setting is invalid.
     #[error("invalid campaign setting `{what}`: {reason}")]
@@ -59,19 +79,85 @@ pub enum DatasetsError {
     },
 }
 
-/// Where the runs go. Implemented by the binary's CSV writer and by ingest's writers.
-pub trait RunWriter {
-    /// Writes one run (metadata in order, columns by canonical name) and returns the path.
-    fn write_run(
-        &mut self,
-        run_id: &str,
-        metadata: &[(String, String)],
-        columns: &[(&str, &[f64])],
-    ) -> std::result::Result<PathBuf, String>;
+/// One simulated run as handed to a writer: every signal at the controller instants `k T`.
+#[derive(Debug, Clone, Copy)]
+pub struct RunRecord<'a> {
+    /// Run id (unique in the campaign; the file stem).
+    pub run_id: &'a str,
+    /// Metadata of run-format.md, in order.
+    pub metadata: &'a [(String, String)],
+    /// Controller sample period T, s.
+    pub sample_period_s: f64,
+    /// Signals by canonical column (`tau_cmd`, `theta`, ...), no `t`: value `k` is at `k T`.
+    pub signals: &'a [(&'a str, &'a [f64])],
+    /// Absolute time of `k = 0`, ns since the epoch (`None`: 0, and no metadata key).
+    pub start_time_unix_ns: Option<u64>,
+    /// How the logger times the samples.
+    pub timing: &'a LoggerTiming,
+    /// Seed of the timing draws.
+    pub timing_seed: u64,
 }
 
-/// One run held in memory: id, metadata, named columns.
-pub type MemoryRun = (String, Vec<(String, String)>, Vec<(String, Vec<f64>)>);
+/// Where the runs go ([`DirWriter`] for files, [`MemoryWriter`] for tests and pipelines).
+pub trait RunWriter {
+    /// Writes one run and returns where it went.
+    fn write_run(&mut self, run: &RunRecord<'_>) -> Result<PathBuf, DatasetsError>;
+}
+
+/// One run held in memory (an owned [`RunRecord`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MemoryRun {
+    /// Run id.
+    pub run_id: String,
+    /// Metadata in order.
+    pub metadata: Vec<(String, String)>,
+    /// T, s.
+    pub sample_period_s: f64,
+    /// Signals at `k T`, by column.
+    pub signals: Vec<(String, Vec<f64>)>,
+    /// Absolute time of `k = 0`, ns.
+    pub start_time_unix_ns: Option<u64>,
+    /// Logger timing.
+    pub timing: LoggerTiming,
+    /// Seed of the timing draws.
+    pub timing_seed: u64,
+}
+
+impl MemoryRun {
+    /// A signal by column.
+    pub fn signal(&self, name: &str) -> Option<&[f64]> {
+        self.signals
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v.as_slice())
+    }
+
+    /// A metadata value by key.
+    pub fn meta(&self, key: &str) -> Option<&str> {
+        self.metadata
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.as_str())
+    }
+}
+
+impl From<&RunRecord<'_>> for MemoryRun {
+    fn from(r: &RunRecord<'_>) -> MemoryRun {
+        MemoryRun {
+            run_id: r.run_id.to_string(),
+            metadata: r.metadata.to_vec(),
+            sample_period_s: r.sample_period_s,
+            signals: r
+                .signals
+                .iter()
+                .map(|(n, v)| (n.to_string(), v.to_vec()))
+                .collect(),
+            start_time_unix_ns: r.start_time_unix_ns,
+            timing: r.timing.clone(),
+            timing_seed: r.timing_seed,
+        }
+    }
+}
 
 /// A writer that keeps runs in memory (tests, pipelines).
 #[derive(Debug, Default)]
@@ -81,21 +167,9 @@ pub struct MemoryWriter {
 }
 
 impl RunWriter for MemoryWriter {
-    fn write_run(
-        &mut self,
-        run_id: &str,
-        metadata: &[(String, String)],
-        columns: &[(&str, &[f64])],
-    ) -> std::result::Result<PathBuf, String> {
-        self.runs.push((
-            run_id.to_string(),
-            metadata.to_vec(),
-            columns
-                .iter()
-                .map(|(n, v)| (n.to_string(), v.to_vec()))
-                .collect(),
-        ));
-        Ok(PathBuf::from(format!("memory:{run_id}")))
+    fn write_run(&mut self, run: &RunRecord<'_>) -> Result<PathBuf, DatasetsError> {
+        self.runs.push(MemoryRun::from(run));
+        Ok(PathBuf::from(format!("memory:{}", run.run_id)))
     }
 }
 
@@ -110,8 +184,9 @@ pub struct CampaignSpec {
     pub seed: u64,
     /// Experiments and how many runs of each.
     pub runs: Vec<(ExperimentKind, usize)>,
-    /// Standard deviation of logged timestamp jitter in s (default 20 µs; clipped at ±T/3).
-    pub jitter_s: f64,
+    /// Logger timing (default [`LoggerTiming::campaign`]: 20 µs jitter, strain at half rate;
+    /// a slow `strain` on a rig without a strain gauge becomes a slow `theta`).
+    pub timing: LoggerTiming,
     /// Add the measurement chain (A/D quantisation, sensor noise); default true.
     pub measurement: bool,
 }
@@ -130,7 +205,7 @@ impl CampaignSpec {
                 (ExperimentKind::ClosedLoop, 3),
                 (ExperimentKind::OpenThenClosed, 1),
             ],
-            jitter_s: 20e-6,
+            timing: LoggerTiming::campaign(),
             measurement: true,
         }
     }
@@ -176,6 +251,10 @@ pub struct RunTruth {
     pub impacts: usize,
     /// Samples with the tip off the sensor.
     pub samples_out_of_contact: usize,
+    /// Absolute time of the first command instant, ns since the epoch.
+    pub start_time_unix_ns: u64,
+    /// Seed of the logger-timing draws.
+    pub timing_seed: u64,
 }
 
 /// Everything that made the campaign (never read by the other commands).
@@ -193,8 +272,8 @@ pub struct Truth {
     pub effects: Effects,
     /// The measurement chain.
     pub measurement: Measurement,
-    /// Logged timestamp jitter, s.
-    pub jitter_s: f64,
+    /// Logger timing (jitter, latency, the slower signal) as applied.
+    pub timing: LoggerTiming,
     /// Per run.
     pub runs: Vec<RunTruth>,
 }
@@ -205,6 +284,9 @@ pub struct Campaign {
     /// The truth record.
     pub truth: Truth,
 }
+
+/// 2026-01-01T00:00:00Z in ns since the epoch (before 2038: ROS 2 `Time.sec` is an `i32`).
+const START_2026_UNIX_NS: u64 = 1_767_225_600_000_000_000;
 
 /// Draws the magnitudes the spec leaves open, then applies the given ones.
 fn effects_for(spec: &str, model: &ArmModel, rng: &mut Rng) -> Result<Effects, DatasetsError> {
@@ -273,12 +355,6 @@ pub fn generate(
     spec: &CampaignSpec,
     writer: &mut dyn RunWriter,
 ) -> Result<Campaign, DatasetsError> {
-    if !(spec.jitter_s.is_finite() && spec.jitter_s >= 0.0) {
-        return Err(DatasetsError::BadSpec {
-            what: "jitter_s".into(),
-            reason: "must be finite and >= 0".into(),
-        });
-    }
     if spec.runs.iter().all(|(_, n)| *n == 0) {
         return Err(DatasetsError::BadSpec {
             what: "runs".into(),
@@ -310,6 +386,16 @@ pub fn generate(
         };
     }
     let ts = model.sample_period_s;
+    let mut timing = spec.timing.clone();
+    if let Some(slow) = timing.slow.as_mut() {
+        if slow.column == "strain" && model.strain_gain.is_none() {
+            slow.column = "theta".into();
+        }
+    }
+    timing.validate(ts)?;
+    // Runs ten minutes apart from a whole second within the first day of 2026 (UTC).
+    let campaign_start_ns =
+        START_2026_UNIX_NS + (rng.uniform() * 86_400.0).floor() as u64 * 1_000_000_000;
     let mut runs = Vec::new();
     for (kind, count) in &spec.runs {
         for i in 0..*count {
@@ -332,39 +418,31 @@ pub fn generate(
             let run_id = format!("{}-{:02}", kind.as_str(), i + 1);
             let r: SimulatedRun = run_experiment(&model, &exp, &run_id, HybridOptions::default())?;
             let tr = &r.trace;
-            // Logged timestamps: k T plus clock jitter, clipped so that t stays increasing.
-            let clip = ts / 3.0;
-            let t: Vec<f64> =
-                tr.t.iter()
-                    .map(|&t| {
-                        if spec.jitter_s > 0.0 {
-                            t + (spec.jitter_s * rng.normal()).clamp(-clip, clip)
-                        } else {
-                            t
-                        }
-                    })
-                    .collect();
-            let mut cols: Vec<(&str, &[f64])> = vec![
-                ("t", &t),
+            let mut signals: Vec<(&str, &[f64])> = vec![
                 ("tau_cmd", &tr.tau_cmd),
                 ("theta", &tr.theta),
                 ("theta_dot", &tr.theta_dot),
             ];
             if !tr.force.is_empty() {
-                cols.push(("force", &tr.force));
+                signals.push(("force", &tr.force));
             }
             if let Some(s) = &tr.strain {
-                cols.push(("strain", s));
+                signals.push(("strain", s));
             }
             let mut md = r.metadata.clone();
             md.push(("generator".into(), "flexarm datasets generate".into()));
-            let file =
-                writer
-                    .write_run(&run_id, &md, &cols)
-                    .map_err(|message| DatasetsError::Write {
-                        run_id: run_id.clone(),
-                        message,
-                    })?;
+            let start_time_unix_ns = campaign_start_ns + runs.len() as u64 * 600_000_000_000;
+            let timing_seed = rng.next_u64();
+            let record = RunRecord {
+                run_id: &run_id,
+                metadata: &md,
+                sample_period_s: ts,
+                signals: &signals,
+                start_time_unix_ns: Some(start_time_unix_ns),
+                timing: &timing,
+                timing_seed,
+            };
+            let file = writer.write_run(&record)?;
             runs.push(RunTruth {
                 run_id,
                 file: file.display().to_string(),
@@ -375,6 +453,8 @@ pub fn generate(
                     .as_ref()
                     .map(|c| c.iter().filter(|&&c| !c).count())
                     .unwrap_or(0),
+                start_time_unix_ns,
+                timing_seed,
             });
         }
     }
@@ -390,22 +470,98 @@ pub fn generate(
         params: model.params().to_map(),
         effects: model.effects.clone(),
         measurement: model.measurement.clone(),
-        jitter_s: spec.jitter_s,
+        timing,
         runs,
     };
     Ok(Campaign { truth })
 }
 
+/// Generates a campaign into the folder `out` in `format`, whole or not at all: the runs go
+/// to a temporary sibling folder that is renamed to `out` at the end (`out` must not exist or
+/// be empty). The truth's file names are those under `out`. The truth itself is not written
+/// (see [`write_truth`]; it belongs outside the folder).
+pub fn write_campaign_dir(
+    spec: &CampaignSpec,
+    out: &Path,
+    format: Format,
+) -> Result<Campaign, DatasetsError> {
+    let io = |path: &Path, action: &'static str| {
+        let path = path.to_path_buf();
+        move |source| DatasetsError::Io {
+            path,
+            action,
+            source,
+        }
+    };
+    if out.exists() {
+        let mut entries = std::fs::read_dir(out).map_err(io(out, "read folder"))?;
+        if entries.next().is_some() {
+            return Err(DatasetsError::BadSpec {
+                what: out.display().to_string(),
+                reason: "exists and is not empty; choose a new folder".into(),
+            });
+        }
+    }
+    let parent = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = out
+        .file_name()
+        .ok_or_else(|| DatasetsError::BadSpec {
+            what: out.display().to_string(),
+            reason: "has no folder name".into(),
+        })?
+        .to_string_lossy()
+        .to_string();
+    std::fs::create_dir_all(parent).map_err(io(parent, "create folder"))?;
+    let tmp = parent.join(format!(".{name}.tmp{}", std::process::id()));
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(io(&tmp, "remove stale folder"))?;
+    }
+    std::fs::create_dir(&tmp).map_err(io(&tmp, "create folder"))?;
+    let mut w = DirWriter {
+        dir: tmp.clone(),
+        format,
+    };
+    let result = generate(spec, &mut w).and_then(|c| {
+        if out.exists() {
+            std::fs::remove_dir(out).map_err(io(out, "replace empty folder"))?;
+        }
+        std::fs::rename(&tmp, out).map_err(io(out, "rename temporary folder"))?;
+        Ok(c)
+    });
+    let mut campaign = match result {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&tmp);
+            return Err(e);
+        }
+    };
+    for r in campaign.truth.runs.iter_mut() {
+        if let Some(f) = Path::new(&r.file).file_name() {
+            r.file = out.join(f).display().to_string();
+        }
+    }
+    Ok(campaign)
+}
+
 /// Writes the truth as JSON, whole or not at all (temporary file + rename).
-pub fn write_truth(truth: &Truth, path: &Path) -> std::result::Result<(), String> {
-    let text =
-        serde_json::to_string_pretty(truth).map_err(|e| format!("{}: {e}", path.display()))?;
-    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-    std::fs::write(&tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("{}: {e}", path.display())
-    })
+pub fn write_truth(truth: &Truth, path: &Path) -> Result<(), DatasetsError> {
+    let text = serde_json::to_string_pretty(truth).map_err(|e| DatasetsError::Write {
+        run_id: "truth".into(),
+        message: format!("{}: {e}", path.display()),
+    })?;
+    flexarm_ingest::write_atomic(path, |w| {
+        std::io::Write::write_all(w, text.as_bytes()).map_err(|source| {
+            flexarm_ingest::IngestError::Io {
+                path: path.to_path_buf(),
+                action: "write",
+                source,
+            }
+        })
+    })?;
+    Ok(())
 }
 
 #[cfg(test)]
@@ -442,12 +598,50 @@ mod tests {
             c.truth.effects_on,
             vec!["contact_separation", "joint_friction"]
         );
-        // Jittered timestamps stay strictly increasing; metadata present.
-        let (_, md, cols) = &w.runs[0];
-        let t = &cols[0].1;
-        assert!(t.windows(2).all(|p| p[1] > p[0]));
-        assert!(md.iter().any(|(k, v)| k == "experiment" && v == "step"));
-        assert!(cols.iter().any(|(n, _)| n == "force"));
+        // Metadata and signals present, all of one length.
+        let r = &w.runs[0];
+        assert_eq!(r.meta("experiment"), Some("step"));
+        let n = r.signal("tau_cmd").unwrap().len();
+        assert!(n > 100);
+        assert!(r.signals.iter().all(|(_, v)| v.len() == n));
+        assert!(r.signal("force").is_some() && r.signal("strain").is_some());
+        // Runs ten minutes apart, stamps within 2026 (and before 2038 for ROS 2 Time).
+        let d = w.runs[1].start_time_unix_ns.unwrap() - r.start_time_unix_ns.unwrap();
+        assert_eq!(d, 600_000_000_000);
+        assert!(r.start_time_unix_ns.unwrap() >= START_2026_UNIX_NS);
+    }
+
+    #[test]
+    fn logger_timing_is_checked() {
+        let mut spec = CampaignSpec::new(Rig::paper(), None, 1);
+        spec.runs = vec![(ExperimentKind::Step, 1)];
+        spec.timing.slow.as_mut().unwrap().divisor = 4;
+        let e = generate(&spec, &mut MemoryWriter::default()).unwrap_err();
+        assert!(e.to_string().contains("divisor"), "{e}");
+        spec.timing = LoggerTiming::campaign();
+        spec.timing.latency_s = 0.6e-3;
+        assert!(generate(&spec, &mut MemoryWriter::default()).is_err());
+        spec.timing = LoggerTiming::campaign();
+        spec.timing.jitter_s = f64::NAN;
+        assert!(generate(&spec, &mut MemoryWriter::default()).is_err());
+    }
+
+    #[test]
+    fn table_times_start_at_zero_increase_and_stay_within_the_clip() {
+        let timing = LoggerTiming {
+            jitter_s: 1.0, // absurd: every draw is clipped at T/5
+            ..LoggerTiming::campaign()
+        };
+        let t = timing.table_times(1000, 1e-3, &mut Rng::new(3));
+        assert_eq!(t[0], 0.0);
+        assert!(t.windows(2).all(|w| w[1] > w[0]));
+        for (k, x) in t.iter().enumerate() {
+            assert!((x - k as f64 * 1e-3).abs() <= 0.4e-3 + 1e-12);
+        }
+        assert!(t
+            .iter()
+            .enumerate()
+            .any(|(k, x)| (x - k as f64 * 1e-3).abs() > 0.1e-3));
     }
 
     #[test]

@@ -1,12 +1,12 @@
 //! `flexarm datasets generate`: a synthetic campaign with a separate truth file (issue 3).
 
 use super::print_json;
-use crate::runfile::{write_run, Column};
-use anyhow::{bail, Context, Result};
-use flexarm_datasets::{generate, write_truth, CampaignSpec, RunWriter};
+use anyhow::{Context, Result};
+use flexarm_datasets::{write_campaign_dir, write_truth, CampaignSpec, LoggerTiming, SlowSignal};
 use flexarm_simulate::Rig;
 use serde_json::json;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 /// `flexarm datasets ...`.
 #[derive(Debug, clap::Args)]
@@ -26,10 +26,26 @@ enum Sub {
 pub enum Format {
     /// CSV of run-format.md.
     Csv,
-    /// MCAP with ROS 2 (CDR) messages.
+    /// MCAP with ROS 2 (CDR) messages, chunked, zstd.
     McapRos2,
-    /// MCAP with JSON messages.
+    /// MCAP with JSON messages, chunked, zstd.
     McapJson,
+    /// Parquet run tables (zstd).
+    Parquet,
+    /// Arrow IPC run tables.
+    Arrow,
+}
+
+impl From<Format> for flexarm_datasets::Format {
+    fn from(f: Format) -> Self {
+        match f {
+            Format::Csv => flexarm_datasets::Format::Csv,
+            Format::McapRos2 => flexarm_datasets::Format::McapRos2,
+            Format::McapJson => flexarm_datasets::Format::McapJson,
+            Format::Parquet => flexarm_datasets::Format::Parquet,
+            Format::Arrow => flexarm_datasets::Format::Arrow,
+        }
+    }
 }
 
 /// Arguments of `flexarm datasets generate`.
@@ -57,105 +73,66 @@ pub struct GenerateArgs {
     /// 1 torque_ramp, 2 step, 3 closed_loop, 1 open_then_closed).
     #[arg(long)]
     pub runs: Option<String>,
-    /// Logged timestamp jitter (standard deviation) in s.
+    /// Logged timestamp jitter (standard deviation) in s, clipped at ±T/5.
     #[arg(long, default_value_t = 20e-6)]
     pub jitter_s: f64,
+    /// Mean recorder latency of the stamped MCAP topics (log time − header stamp) in s.
+    #[arg(long, default_value_t = 150e-6)]
+    pub latency_s: f64,
+    /// MCAP: the signal published at a lower rate (`strain`, `theta`, `force`, or `none`).
+    #[arg(long, default_value = "strain")]
+    pub slow_signal: String,
+    /// MCAP: the slow signal is published every N-th command instant (1 to 3).
+    #[arg(long, default_value_t = 2)]
+    pub slow_divisor: usize,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
 }
 
-struct CsvDir {
-    dir: PathBuf,
-}
-
-impl RunWriter for CsvDir {
-    fn write_run(
-        &mut self,
-        run_id: &str,
-        metadata: &[(String, String)],
-        columns: &[(&str, &[f64])],
-    ) -> std::result::Result<PathBuf, String> {
-        let path = self.dir.join(format!("{run_id}.csv"));
-        let cols: Vec<Column<'_>> = columns
-            .iter()
-            .map(|(n, v)| Column { name: n, values: v })
-            .collect();
-        write_run(&path, metadata, &cols).map_err(|e| format!("{e:#}"))?;
-        Ok(path)
-    }
-}
-
 /// Runs the command.
 pub fn run(args: Args) -> Result<()> {
     let Sub::Generate(a) = args.command;
-    if a.format != Format::Csv {
-        bail!(
-            "--format {:?}: MCAP campaigns need the ingest crate's MCAP writer, which this build does not include yet; use --format csv",
-            a.format
-        );
-    }
-    if a.out.exists()
-        && std::fs::read_dir(&a.out)
-            .with_context(|| format!("reading {}", a.out.display()))?
-            .next()
-            .is_some()
-    {
-        bail!(
-            "{}: exists and is not empty; choose a new folder",
-            a.out.display()
-        );
-    }
     let rig = Rig::load(&a.rig).with_context(|| format!("loading rig `{}`", a.rig))?;
     let mut spec = CampaignSpec::new(rig, a.effects.clone(), a.seed);
-    spec.jitter_s = a.jitter_s;
+    spec.timing = LoggerTiming {
+        jitter_s: a.jitter_s,
+        latency_s: a.latency_s,
+        slow: (a.slow_signal != "none").then(|| SlowSignal {
+            column: a.slow_signal.clone(),
+            divisor: a.slow_divisor,
+        }),
+    };
     if let Some(r) = &a.runs {
         spec.runs = CampaignSpec::parse_runs(r)?;
     }
-    // Whole or nothing: build the campaign in a temporary sibling folder, then rename.
-    let parent = a
-        .out
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
-    let name = a
-        .out
-        .file_name()
-        .context("--out has no folder name")?
-        .to_string_lossy()
-        .to_string();
-    let tmp = parent.join(format!(".{name}.tmp{}", std::process::id()));
-    std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-    let mut w = CsvDir { dir: tmp.clone() };
-    let campaign = match generate(&spec, &mut w) {
-        Ok(c) => c,
-        Err(e) => {
-            let _ = std::fs::remove_dir_all(&tmp);
-            return Err(e).context("generating the campaign");
+    let started = Instant::now();
+    let campaign = write_campaign_dir(&spec, &a.out, a.format.into())
+        .with_context(|| format!("generating the campaign in {}", a.out.display()))?;
+    let elapsed_s = started.elapsed().as_secs_f64();
+    let truth = campaign.truth;
+    let truth_path = match &a.truth_out {
+        Some(p) => p.clone(),
+        None => {
+            let parent = a
+                .out
+                .parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .unwrap_or(Path::new("."));
+            let name = a.out.file_name().unwrap_or_default().to_string_lossy();
+            parent.join(format!("{name}.truth.json"))
         }
     };
-    if a.out.exists() {
-        std::fs::remove_dir(&a.out)
-            .with_context(|| format!("replacing empty {}", a.out.display()))?;
+    if let Some(p) = truth_path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(p).with_context(|| format!("creating {}", p.display()))?;
     }
-    std::fs::rename(&tmp, &a.out)
-        .with_context(|| format!("moving {} to {}", tmp.display(), a.out.display()))?;
-    let mut truth = campaign.truth;
-    for r in truth.runs.iter_mut() {
-        let file = Path::new(&r.file)
-            .file_name()
-            .map(|f| a.out.join(f))
-            .unwrap_or_default();
-        r.file = file.display().to_string();
-    }
-    let truth_path = a
-        .truth_out
-        .clone()
-        .unwrap_or_else(|| parent.join(format!("{name}.truth.json")));
-    write_truth(&truth, &truth_path)
-        .map_err(anyhow::Error::msg)
-        .context("writing the truth file")?;
+    write_truth(&truth, &truth_path).context("writing the truth file")?;
+    let bytes: u64 = truth
+        .runs
+        .iter()
+        .filter_map(|r| std::fs::metadata(&r.file).ok())
+        .map(|m| m.len())
+        .sum();
     if a.json {
         return print_json(&json!({
             "out": a.out.display().to_string(),
@@ -163,10 +140,13 @@ pub fn run(args: Args) -> Result<()> {
             "runs": truth.runs.len(),
             "effects": truth.effects_on,
             "seed": a.seed,
+            "format": flexarm_datasets::Format::from(a.format),
+            "bytes": bytes,
+            "elapsed_s": elapsed_s,
         }));
     }
     println!(
-        "wrote {} runs to {} (effects: {}); truth in {}",
+        "wrote {} runs ({bytes} bytes) to {} in {elapsed_s:.2} s (effects: {}); truth in {}",
         truth.runs.len(),
         a.out.display(),
         if truth.effects_on.is_empty() {

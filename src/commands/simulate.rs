@@ -1,8 +1,8 @@
 //! `flexarm simulate`: one run of the model under Eq. 9 or an open-loop profile (cli.md).
 
 use super::{load_model, print_json, Modes};
-use crate::runfile::{write_run, Column};
 use anyhow::{bail, Context, Result};
+use flexarm_datasets::{write_run_file, Format, LoggerTiming, RunRecord};
 use flexarm_simulate::{classify, sim, Effects, ExplicitForce, Law, TorqueProfile};
 use serde_json::json;
 use std::path::PathBuf;
@@ -79,7 +79,8 @@ pub struct Args {
     /// No sensor in front of the tip: free motion (Appendix A).
     #[arg(long)]
     pub free: bool,
-    /// Write the run here (`.csv`).
+    /// Write the run here; the form by extension: `.csv`, `.parquet`, `.arrow`, `.mcap`
+    /// (ROS 2 CDR messages, chunked, zstd; times exact, every topic at the command rate).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Run id written into the run file.
@@ -252,37 +253,35 @@ pub fn run(args: Args) -> Result<()> {
             meta.push(("effects".into(), effect_names.join(" ")));
         }
         meta.push(("generator".into(), "flexarm simulate".into()));
-        let mut cols = vec![
-            Column {
-                name: "t",
-                values: &tr.t,
-            },
-            Column {
-                name: "tau_cmd",
-                values: &tr.tau_cmd,
-            },
-            Column {
-                name: "theta",
-                values: &tr.theta,
-            },
-            Column {
-                name: "theta_dot",
-                values: &tr.theta_dot,
-            },
+        let mut signals: Vec<(&str, &[f64])> = vec![
+            ("tau_cmd", &tr.tau_cmd),
+            ("theta", &tr.theta),
+            ("theta_dot", &tr.theta_dot),
         ];
         if !tr.force.is_empty() {
-            cols.push(Column {
-                name: "force",
-                values: &tr.force,
-            });
+            signals.push(("force", &tr.force));
         }
         if let Some(s) = &tr.strain {
-            cols.push(Column {
-                name: "strain",
-                values: s,
-            });
+            signals.push(("strain", s));
         }
-        write_run(out, &meta, &cols)?;
+        let format = Format::from_path(out).with_context(|| {
+            format!(
+                "{}: unknown run file extension (want .csv, .parquet, .arrow or .mcap)",
+                out.display()
+            )
+        })?;
+        let run_id = meta[0].1.clone();
+        let record = RunRecord {
+            run_id: &run_id,
+            metadata: &meta,
+            sample_period_s: ts,
+            signals: &signals,
+            start_time_unix_ns: None,
+            timing: &LoggerTiming::exact(),
+            timing_seed: 0,
+        };
+        write_run_file(out, format, &record)
+            .with_context(|| format!("writing {}", out.display()))?;
     }
     let final_force = tr.force.last().copied().unwrap_or(0.0);
     let max_abs = tr.force.iter().fold(0.0f64, |m, v| m.max(v.abs()));
