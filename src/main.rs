@@ -15,6 +15,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// The main job: the seed paper's rig end to end on built-in data (writes flexarm-demo/).
+    Demo(commands::demo::Args),
     /// The assumed-mode model of a rig: modal data, locked and free models, Eq. 8 matrices.
     Model(commands::model::Args),
     /// Critical force gain K_f for a K_v, closed-loop poles, K_f × K_v sweeps.
@@ -34,6 +36,7 @@ enum Command {
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Demo(a) => commands::demo::run(a),
         Command::Model(a) => commands::model::run(a),
         Command::Stability(a) => commands::stability::run(a),
         Command::Simulate(a) => commands::simulate::run(a),

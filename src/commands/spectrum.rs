@@ -56,7 +56,9 @@ use crate::svg;
 const DEFAULT_MIN_SEGMENTS: usize = 8;
 /// Shortest segment accepted, in samples.
 const MIN_SEGMENT_LEN: usize = 16;
-/// Largest relative deviation of one sample spacing from the mean spacing.
+/// Largest deviation of a time stamp from the uniform grid, in samples (stamp jitter).
+const GRID_TOLERANCE: f64 = 0.25;
+/// Largest relative disagreement of the metadata's sample period with the mean spacing.
 const UNIFORM_TOLERANCE: f64 = 0.01;
 
 /// Frequency axis of the figure.
@@ -205,17 +207,24 @@ fn uniform_rate(run: &RunTable, path: &Path) -> Result<f64> {
         );
     }
     let mean_dt = (t[n - 1] - t[0]) / (n - 1) as f64;
+    // A controller samples on its own uniform clock; recorders stamp the samples with jitter
+    // (run-format.md). Stamps scattered around the uniform grid `t0 + k T` by less than a
+    // quarter of a sample are that jitter (they shift phase by at most 2π f δ, small below
+    // Nyquist/2), while a gap, a dropped sample or a rate change moves the grid by a whole
+    // sample and is refused.
     for k in 1..n {
-        let dt = t[k] - t[k - 1];
-        if (dt - mean_dt).abs() > UNIFORM_TOLERANCE * mean_dt {
+        let off_grid = t[k] - t[0] - k as f64 * mean_dt;
+        if off_grid.abs() > GRID_TOLERANCE * mean_dt {
+            let dt = t[k] - t[k - 1];
             bail!(
-                "{}: non-uniform sampling: t[{k}] - t[{}] = {dt} s at t = {} s, but the mean \
-                 spacing is {mean_dt} s (more than {}% apart); spectra need a uniform clock \
-                 (split the run at the gap or resample it)",
+                "{}: non-uniform sampling: t[{k}] = {} s is {off_grid:.3e} s off the uniform \
+                 grid of the mean spacing {mean_dt} s (t[{k}] - t[{}] = {dt} s; more than {} \
+                 of a sample: a gap, a dropped sample or a rate change, not stamp jitter); \
+                 spectra need a uniform clock (split the run at the gap or resample it)",
                 path.display(),
-                k - 1,
                 t[k],
-                100.0 * UNIFORM_TOLERANCE
+                k - 1,
+                GRID_TOLERANCE
             );
         }
     }

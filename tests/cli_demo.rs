@@ -1,0 +1,51 @@
+//! `flexarm demo` end to end: the README's main job, checked against the paper's numbers.
+
+use std::process::Command;
+
+#[test]
+fn demo_runs_end_to_end_and_its_numbers_match_the_paper() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let o = Command::new(env!("CARGO_BIN_EXE_flexarm"))
+        .args(["demo", "--json", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "demo failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    // Table 2 from Table 1 through Eq. 2, within the 0.5 % of issue 2.
+    assert!(s["table2_worst_rel_dev"].as_f64().unwrap() < 0.005, "{s}");
+    // The locked-contact critical gain at K_v = 0.05 (NOTES.md: about 0.07).
+    let kf = s["critical_kf"]["locked_linear"].as_f64().unwrap();
+    assert!((kf - 0.0704).abs() < 5e-4, "{kf}");
+    // Every generated run was read back through the MCAP reader and written as Parquet.
+    let runs = s["campaign"]["runs"].as_u64().unwrap();
+    assert!(runs >= 5);
+    assert_eq!(s["ingest"]["runs"].as_u64().unwrap(), runs);
+    let tables = std::fs::read_dir(out.join("tables")).unwrap().count() as u64;
+    assert_eq!(tables, runs);
+    // The spectrum of the free runs finds the first free mode of Appendix A (32.07 Hz).
+    let res = s["spectrum"]["resonances"].as_array().unwrap();
+    assert!(
+        res.iter()
+            .any(|r| (r["hz"].as_f64().unwrap() - 32.07).abs() < 0.03 * 32.07),
+        "{res:?}"
+    );
+    // The step runs show the paper's delay: force arrives 5-20 ms after the torque step
+    // while the joint has already turned.
+    let steps = s["steps"].as_array().unwrap();
+    assert!(!steps.is_empty());
+    for st in steps {
+        let d = st["force_delay_s"].as_f64().unwrap();
+        assert!((0.005..0.020).contains(&d), "{st}");
+        assert!(st["theta_at_force_rad"].as_f64().unwrap() > 1e-3, "{st}");
+    }
+    // Summary files are written whole, the truth file lies outside the campaign folder.
+    assert!(out.join("summary.json").is_file() && out.join("summary.md").is_file());
+    assert!(out.join("truth.json").is_file());
+    assert!(!out.join("campaign").join("truth.json").exists());
+}
