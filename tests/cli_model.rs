@@ -192,7 +192,8 @@ fn bad_rig_file_names_file_and_key() {
 #[test]
 fn unsupported_out_extension_is_a_clear_error_and_writes_nothing() {
     let d = tmpdir("ext");
-    let p = d.join("run.parquet");
+    // .parquet/.arrow/.mcap are written now (tests/cli_datasets.rs); .h5 is not a run form.
+    let p = d.join("run.h5");
     let out = flexarm(&[
         "simulate",
         "--law",
@@ -203,7 +204,7 @@ fn unsupported_out_extension_is_a_clear_error_and_writes_nothing() {
         p.to_str().unwrap(),
     ]);
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("run.parquet"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("run.h5"));
     assert!(!p.exists());
     assert!(
         std::fs::read_dir(&d).unwrap().next().is_none(),
