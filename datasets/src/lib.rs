@@ -561,7 +561,7 @@ pub fn write_truth(truth: &Truth, path: &Path) -> Result<(), DatasetsError> {
             }
         })
     })?;
-    Ok(())
+    output::make_readable(path)
 }
 
 #[cfg(test)]

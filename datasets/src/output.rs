@@ -231,7 +231,12 @@ pub fn mcap_run(run: &RunRecord<'_>, path: &Path) -> Result<McapRun, DatasetsErr
         });
     }
     let ts = run.sample_period_s;
-    let start = run.start_time_unix_ns.unwrap_or(0) as f64;
+    // Offsets in f64 (exact to well below 1 ns over days), the epoch base in integers: an f64
+    // of ~1.8e18 ns would round stamps to 256 ns.
+    let start = run.start_time_unix_ns.unwrap_or(0);
+    let offset_ns = |k: usize, rng: &mut Rng| -> i64 {
+        (k as f64 * ts * 1e9 + timing.jitter_ns(ts, rng)).round() as i64
+    };
     let mut rng = Rng::new(run.timing_seed);
     let topics = TopicMap::default();
     let divisor = |col: &str| match &timing.slow {
@@ -243,7 +248,7 @@ pub fn mcap_run(run: &RunRecord<'_>, path: &Path) -> Result<McapRun, DatasetsErr
         let keep: Vec<usize> = (0..n).step_by(div).collect();
         let stamps: Vec<u64> = keep
             .iter()
-            .map(|&k| (start + k as f64 * ts * 1e9 + timing.jitter_ns(ts, rng)).round() as u64)
+            .map(|&k| start.saturating_add_signed(offset_ns(k, rng)))
             .collect();
         let logs = (stamped && timing.latency_s > 0.0).then(|| {
             stamps
@@ -353,6 +358,25 @@ pub fn write_run_file(
             write_mcap(&mcap_run(run, path)?, path, &opts)?
         }
     }
+    make_readable(path)
+}
+
+/// ingest's atomic writer persists a `tempfile`, which is created with mode 0600: a run file
+/// would be readable by its owner only. Give it the usual 0644 (workaround, reported).
+pub(crate) fn make_readable(path: &Path) -> Result<(), DatasetsError> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o644)).map_err(
+            |source| DatasetsError::Io {
+                path: path.to_path_buf(),
+                action: "set permissions",
+                source,
+            },
+        )?;
+    }
+    #[cfg(not(unix))]
+    let _ = path;
     Ok(())
 }
 

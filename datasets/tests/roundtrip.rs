@@ -107,6 +107,8 @@ fn check_run(path: &Path, format: Format, m: &MemoryRun) {
         }
     }
     if format.is_mcap() {
+        // Stamps keep nanoseconds (an f64 of epoch ns would round them to 256 ns).
+        assert!(t.iter().any(|x| (x * 1e9).round() as i64 % 256 != 0));
         let truth = m.signal("strain").unwrap();
         let read = run.column("strain").unwrap();
         let (mut before, mut after) = (0, 0);
@@ -205,6 +207,12 @@ fn campaign_folder_is_deterministic_per_seed_and_holds_only_runs() {
         );
         for (n, r) in names.iter().zip(&ca.truth.runs) {
             assert_eq!(Path::new(&r.file), a.join(n));
+            #[cfg(unix)]
+            {
+                use std::os::unix::fs::PermissionsExt;
+                let mode = std::fs::metadata(a.join(n)).unwrap().permissions().mode();
+                assert_eq!(mode & 0o777, 0o644, "{n}");
+            }
             let x = std::fs::read(a.join(n)).unwrap();
             assert!(
                 x == std::fs::read(b.join(n)).unwrap(),
