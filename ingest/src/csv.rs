@@ -100,14 +100,21 @@ fn split_cells(line: &str, delim: u8, out: &mut Vec<String>) {
 /// Parse a number cell; `Err(())` when it is not one.
 #[inline]
 fn parse_cell(cell: &str) -> std::result::Result<f64, ()> {
+    // fast path: a plain number parses whole; anything else (spaces, quotes) goes the long way
+    if let Ok(v) = fast_float2::parse::<f64, _>(cell) {
+        return Ok(v);
+    }
     let c = unquote(cell);
     if c.is_empty() {
         return Err(());
     }
-    c.parse::<f64>().map_err(|_| ())
+    fast_float2::parse::<f64, _>(c).map_err(|_| ())
 }
 
 /// Tokenize a delimited text file into numbers by column.
+///
+/// The data rows of a large file are parsed on up to 4 threads, each on a stretch of whole
+/// lines; the columns are joined in order afterwards.
 pub fn parse_text(bytes: &[u8], path: &Path, opts: &TextOptions) -> Result<RawTable> {
     if bytes.is_empty() {
         return Err(IngestError::Empty {
@@ -134,17 +141,17 @@ pub fn parse_text(bytes: &[u8], path: &Path, opts: &TextOptions) -> Result<RawTa
     };
     let mut header_line = 0;
     let mut comment_count = 0;
-    let mut data: Vec<Vec<f64>> = Vec::new();
-    let mut row_lines = Vec::new();
     let mut cells: Vec<String> = Vec::new();
-    let est_rows = bytes.len() / 32 + 1;
-    let mut ncols = 0;
-    if let Some(c) = &columns {
-        ncols = c.len();
-        data = (0..ncols).map(|_| Vec::with_capacity(est_rows)).collect();
-    }
-    for (i, line) in text.split('\n').enumerate() {
-        let lineno = i + 1;
+    // phase 1: metadata comments and the header, line by line
+    let mut offset = 0usize; // byte offset of the current line
+    let mut lineno = 0usize;
+    let mut data_start = text.len();
+    let mut data_line = 0;
+    for line in text.split_inclusive('\n') {
+        lineno += 1;
+        let here = offset;
+        offset += line.len();
+        let line = line.strip_suffix('\n').unwrap_or(line);
         let line = line.strip_suffix('\r').unwrap_or(line);
         let trimmed = line.trim();
         if trimmed.is_empty() {
@@ -153,96 +160,58 @@ pub fn parse_text(bytes: &[u8], path: &Path, opts: &TextOptions) -> Result<RawTa
         if !prefix.is_empty() && trimmed.starts_with(prefix) {
             comment_count += 1;
             let body = trimmed[prefix.len()..].trim();
-            if columns.is_none() {
-                if opts.header == HeaderSpec::CommentLine(comment_count) {
-                    split_cells(body, delim, &mut cells);
-                    columns = Some(cells.iter().map(|c| unquote(c).to_string()).collect());
-                    header_line = lineno;
-                    ncols = cells.len();
-                    data = (0..ncols).map(|_| Vec::with_capacity(est_rows)).collect();
-                } else if let Some((k, v)) = body.split_once(':') {
-                    let k = k.trim();
-                    if !k.is_empty() && !k.contains(char::is_whitespace) {
-                        meta.push((lineno, k.to_string(), v.trim().to_string()));
-                    }
+            if opts.header == HeaderSpec::CommentLine(comment_count) {
+                split_cells(body, delim, &mut cells);
+                columns = Some(cells.iter().map(|c| unquote(c).to_string()).collect());
+                header_line = lineno;
+                data_start = offset;
+                data_line = lineno + 1;
+                break;
+            } else if let Some((k, v)) = body.split_once(':') {
+                let k = k.trim();
+                if !k.is_empty() && !k.contains(char::is_whitespace) {
+                    meta.push((lineno, k.to_string(), v.trim().to_string()));
                 }
             }
             continue;
         }
-        let Some(cols) = &columns else {
-            if opts.header != HeaderSpec::FirstRow {
+        match &opts.header {
+            HeaderSpec::Names(_) => {
+                data_start = here;
+                data_line = lineno;
+            }
+            HeaderSpec::CommentLine(_) => {
                 return Err(IngestError::BadConfig {
                     path: path.to_path_buf(),
                     place: Place::Line(lineno),
                     reason: format!("data before the header comment line ({:?})", opts.header),
                 });
             }
-            split_cells(line, delim, &mut cells);
-            let names: Vec<String> = cells.iter().map(|c| unquote(c).to_string()).collect();
-            // a header whose cells are all numbers is a data row: the header is missing
-            if names.iter().all(|c| parse_cell(c).is_ok()) {
-                return Err(IngestError::MissingSignal {
-                    path: path.to_path_buf(),
-                    signal: "t".into(),
-                    detail: format!("line {lineno} is numbers, but a header row naming the columns must come first"),
-                });
-            }
-            if let Some(j) = names.iter().position(|c| c.is_empty()) {
-                return Err(IngestError::BadConfig {
-                    path: path.to_path_buf(),
-                    place: Place::Line(lineno),
-                    reason: format!("header cell {} is empty", j + 1),
-                });
-            }
-            ncols = names.len();
-            columns = Some(names);
-            header_line = lineno;
-            data = (0..ncols).map(|_| Vec::with_capacity(est_rows)).collect();
-            continue;
-        };
-        // data row: fast path without allocation when unquoted
-        let mut found = 0;
-        if !line.as_bytes().contains(&b'"') {
-            for (j, cell) in line.split(delim as char).enumerate() {
-                if j < ncols {
-                    let v = parse_cell(cell).map_err(|_| IngestError::NonNumeric {
+            HeaderSpec::FirstRow => {
+                split_cells(line, delim, &mut cells);
+                let names: Vec<String> = cells.iter().map(|c| unquote(c).to_string()).collect();
+                // a header whose cells are all numbers is a data row: the header is missing
+                if names.iter().all(|c| parse_cell(c).is_ok()) {
+                    return Err(IngestError::MissingSignal {
                         path: path.to_path_buf(),
-                        place: Place::Cell {
-                            line: lineno,
-                            column: cols[j].clone(),
-                        },
-                        value: clip(cell.trim()),
-                    })?;
-                    data[j].push(v);
+                        signal: "t".into(),
+                        detail: format!("line {lineno} is numbers, but a header row naming the columns must come first"),
+                    });
                 }
-                found = j + 1;
-            }
-        } else {
-            split_cells(line, delim, &mut cells);
-            found = cells.len();
-            if found == ncols {
-                for (j, cell) in cells.iter().enumerate() {
-                    let v = parse_cell(cell).map_err(|_| IngestError::NonNumeric {
+                if let Some(j) = names.iter().position(|c| c.is_empty()) {
+                    return Err(IngestError::BadConfig {
                         path: path.to_path_buf(),
-                        place: Place::Cell {
-                            line: lineno,
-                            column: cols[j].clone(),
-                        },
-                        value: clip(cell),
-                    })?;
-                    data[j].push(v);
+                        place: Place::Line(lineno),
+                        reason: format!("header cell {} is empty", j + 1),
+                    });
                 }
+                columns = Some(names);
+                header_line = lineno;
+                data_start = offset;
+                data_line = lineno + 1;
             }
         }
-        if found != ncols {
-            return Err(IngestError::RaggedRow {
-                path: path.to_path_buf(),
-                place: Place::Line(lineno),
-                expected: ncols,
-                found,
-            });
-        }
-        row_lines.push(lineno);
+        break;
     }
     let Some(columns) = columns else {
         return Err(IngestError::Empty {
@@ -250,6 +219,43 @@ pub fn parse_text(bytes: &[u8], path: &Path, opts: &TextOptions) -> Result<RawTa
             what: "no header row and no data".into(),
         });
     };
+    // phase 2: the data rows, split into stretches of whole lines
+    let body = &text[data_start.min(text.len())..];
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get().min(4));
+    let pieces = split_lines(body, if body.len() > (1 << 20) { threads } else { 1 });
+    let results: Vec<Result<Rows>> = if pieces.len() == 1 {
+        vec![parse_rows(pieces[0], &columns, delim, prefix, path)]
+    } else {
+        std::thread::scope(|s| {
+            let handles: Vec<_> = pieces
+                .iter()
+                .map(|p| {
+                    let columns = &columns;
+                    s.spawn(move || parse_rows(p, columns, delim, prefix, path))
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("row parser does not panic"))
+                .collect()
+        })
+    };
+    let ncols = columns.len();
+    let mut data: Vec<Vec<f64>> = (0..ncols).map(|_| Vec::new()).collect();
+    let mut row_lines = Vec::new();
+    let mut first_line = data_line;
+    for r in results {
+        let r = r.map_err(|e| shift_line(e, first_line - 1))?;
+        for (d, c) in data.iter_mut().zip(r.data) {
+            if d.is_empty() {
+                *d = c;
+            } else {
+                d.extend_from_slice(&c);
+            }
+        }
+        row_lines.extend(r.row_lines.iter().map(|l| l + first_line - 1));
+        first_line += r.lines;
+    }
     if row_lines.is_empty() {
         return Err(IngestError::Empty {
             path: path.to_path_buf(),
@@ -276,6 +282,129 @@ pub fn parse_text(bytes: &[u8], path: &Path, opts: &TextOptions) -> Result<RawTa
         row_lines,
         header_line,
     })
+}
+
+/// Up to `n` stretches of whole lines.
+fn split_lines(text: &str, n: usize) -> Vec<&str> {
+    let mut out = Vec::with_capacity(n);
+    let mut rest = text;
+    for k in (1..n).rev() {
+        let want = rest.len() / (k + 1);
+        match rest.as_bytes()[want..].iter().position(|b| *b == b'\n') {
+            Some(p) => {
+                let (a, b) = rest.split_at(want + p + 1);
+                out.push(a);
+                rest = b;
+            }
+            None => break,
+        }
+    }
+    out.push(rest);
+    out
+}
+
+/// Data rows of one stretch: columns, 1-based line of each row within the stretch, and the
+/// number of lines in the stretch.
+struct Rows {
+    data: Vec<Vec<f64>>,
+    row_lines: Vec<usize>,
+    lines: usize,
+}
+
+fn parse_rows(text: &str, cols: &[String], delim: u8, prefix: &str, path: &Path) -> Result<Rows> {
+    let ncols = cols.len();
+    let est = text.len() / (8 * ncols.max(1)) + 1;
+    let mut data: Vec<Vec<f64>> = (0..ncols).map(|_| Vec::with_capacity(est)).collect();
+    let mut row_lines = Vec::with_capacity(est);
+    let mut cells: Vec<String> = Vec::new();
+    let mut lines = 0;
+    let non_numeric = |lineno: usize, j: usize, cell: &str| IngestError::NonNumeric {
+        path: path.to_path_buf(),
+        place: Place::Cell {
+            line: lineno,
+            column: cols[j].clone(),
+        },
+        value: clip(cell.trim()),
+    };
+    for line in text.split('\n') {
+        lines += 1;
+        let lineno = lines;
+        let line = line.strip_suffix('\r').unwrap_or(line);
+        let trimmed = line.trim();
+        if trimmed.is_empty() || (!prefix.is_empty() && trimmed.starts_with(prefix)) {
+            continue;
+        }
+        let mut found = 0;
+        if !line.as_bytes().contains(&b'"') {
+            for (j, cell) in line.split(delim as char).enumerate() {
+                if j < ncols {
+                    let v = parse_cell(cell).map_err(|_| non_numeric(lineno, j, cell))?;
+                    data[j].push(v);
+                }
+                found = j + 1;
+            }
+        } else {
+            split_cells(line, delim, &mut cells);
+            found = cells.len();
+            if found == ncols {
+                for (j, cell) in cells.iter().enumerate() {
+                    let v = parse_cell(cell).map_err(|_| non_numeric(lineno, j, cell))?;
+                    data[j].push(v);
+                }
+            }
+        }
+        if found != ncols {
+            return Err(IngestError::RaggedRow {
+                path: path.to_path_buf(),
+                place: Place::Line(lineno),
+                expected: ncols,
+                found,
+            });
+        }
+        row_lines.push(lineno);
+    }
+    // `split` yields one more piece than there are newlines
+    let lines = if text.ends_with('\n') {
+        lines - 1
+    } else {
+        lines
+    };
+    Ok(Rows {
+        data,
+        row_lines,
+        lines,
+    })
+}
+
+/// Move the line number of a row error by `by` lines.
+fn shift_line(e: IngestError, by: usize) -> IngestError {
+    let shift = |p: Place| match p {
+        Place::Line(l) => Place::Line(l + by),
+        Place::Cell { line, column } => Place::Cell {
+            line: line + by,
+            column,
+        },
+        p => p,
+    };
+    match e {
+        IngestError::NonNumeric { path, place, value } => IngestError::NonNumeric {
+            path,
+            place: shift(place),
+            value,
+        },
+        IngestError::RaggedRow {
+            path,
+            place,
+            expected,
+            found,
+        } => IngestError::RaggedRow {
+            path,
+            place: shift(place),
+            expected,
+            found,
+        },
+        e => e,
+    }
 }
 
 /// Read a flexarm CSV run file.

@@ -148,3 +148,29 @@ fn mcap_every_encoding_compression_chunking_and_summary() {
         }
     }
 }
+
+/// Files over 1 MiB are parsed in pieces on several threads: the table and the line numbers in
+/// errors must be those of a one-piece parse.
+#[test]
+fn large_csv_parsed_in_pieces_keeps_order_and_line_numbers() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = random_run(41, 30_000);
+    let p = dir.path().join("big.csv");
+    write_csv(&run, &p, &CsvWriteOptions::default()).unwrap();
+    assert!(std::fs::metadata(&p).unwrap().len() > 2 << 20);
+    assert_eq!(read_csv(&p, &SignalChain::paper()).unwrap(), run);
+    let text = std::fs::read_to_string(&p).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    for target in [lines.len() / 3, lines.len() / 2 + 7, lines.len() - 1] {
+        let mut l = lines.clone();
+        let bad = l[target].replacen(',', ",x", 1);
+        l[target] = &bad;
+        let q = dir.path().join("bad.csv");
+        std::fs::write(&q, l.join("\n")).unwrap();
+        let e = read_csv(&q, &SignalChain::paper()).unwrap_err();
+        assert!(
+            e.to_string().contains(&format!("line {},", target + 1)),
+            "{target}: {e}"
+        );
+    }
+}
