@@ -75,6 +75,54 @@ pub enum IdentifyError {
         /// argmin's message.
         message: String,
     },
+    /// A run or campaign could not be read (ingest's message names the file and place).
+    #[error("reading `{path}`: {message}")]
+    Input {
+        /// The file or folder.
+        path: String,
+        /// What went wrong there.
+        message: String,
+    },
+    /// A run lacks what the fit needs, or its metadata is unusable.
+    #[error("run `{run}`: {reason}")]
+    Run {
+        /// Run id or file.
+        run: String,
+        /// Why it cannot be used.
+        reason: String,
+    },
+    /// The model could not be built or simulated (simulate's message).
+    #[error("model: {message}")]
+    Model {
+        /// The simulator's message.
+        message: String,
+    },
+    /// A parameter name or value is not usable.
+    #[error("parameter `{name}`: {reason}")]
+    Param {
+        /// Parameter name.
+        name: String,
+        /// Why.
+        reason: String,
+    },
+    /// A parameter file is malformed.
+    #[error("parameter file `{path}`: key `{key}`: {reason}")]
+    ParamFile {
+        /// The file.
+        path: String,
+        /// The offending key (JSON path).
+        key: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+impl From<flexarm_simulate::SimError> for IdentifyError {
+    fn from(e: flexarm_simulate::SimError) -> Self {
+        IdentifyError::Model {
+            message: e.to_string(),
+        }
+    }
 }
 
 /// Result alias for this crate.

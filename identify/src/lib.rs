@@ -66,12 +66,15 @@
 // Index loops mirror the textbook formulas of the small matrix algorithms here.
 #![allow(clippy::needless_range_loop)]
 
+pub mod campaign;
 pub mod dist;
 pub mod error;
 pub mod filter;
+pub mod fit;
 pub mod initial;
 pub mod linalg;
 pub mod lm;
+pub mod problem;
 pub mod rigid;
 pub mod rng;
 pub mod spectral;

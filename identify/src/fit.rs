@@ -1,0 +1,437 @@
+//! Fitting a campaign: initial estimates from the data (spectral peaks of the `free_random`
+//! runs, breakaway torque of the `torque_ramp` runs), Nelder–Mead from there, then
+//! Levenberg–Marquardt on the output-error problem ([`crate::problem`]); covariance and 95 %
+//! intervals at the optimum (log-parameter intervals transformed back), fit %, NRMSE,
+//! AIC/BIC/FPE, residual whiteness and input–residual cross-correlation per run and signal.
+
+use crate::campaign::FitData;
+use crate::error::{IdentifyError, Result};
+use crate::lm::{self, FitStatus, LmSettings, NelderMeadSettings};
+use crate::problem::{Method, OeProblem};
+use crate::spectral::{find_resonances_frf, frf_h1, PeakConfig, WelchConfig};
+use crate::{dist, initial, stats};
+use flexarm_simulate::{ArmModel, ParamSet};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// Settings of [`fit_campaign`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitSettings {
+    /// Names of the parameters to move; `None`: [`default_free`].
+    pub free: Option<Vec<String>>,
+    /// How closed-loop runs are driven.
+    pub method: Method,
+    /// Nelder–Mead iterations (0: skip the derivative-free start).
+    pub nelder_mead_iters: u64,
+    /// Levenberg–Marquardt iterations.
+    pub lm_iters: u64,
+    /// Use the data-driven initial estimates (spectral, breakaway); otherwise start from
+    /// the values of the model given.
+    pub initial_estimates: bool,
+}
+
+impl Default for FitSettings {
+    fn default() -> Self {
+        FitSettings {
+            free: None,
+            method: Method::ClosedLoop,
+            nelder_mead_iters: 40,
+            lm_iters: 40,
+            initial_estimates: true,
+        }
+    }
+}
+
+/// The parameters moved by default: everything the effects and the locked model bring that
+/// the standard experiments excite (modal frequencies and damping, friction, sensor
+/// stiffness, delay, filter cut-off). Inertia, sensor mass, contact gap/restitution/sensor
+/// damping and the torque limit stay fixed unless named.
+pub fn default_free(p: &ParamSet) -> Vec<String> {
+    p.params
+        .iter()
+        .filter(|q| {
+            let n = q.name.as_str();
+            (n.starts_with("mode") && (n.ends_with("_hz") || n.ends_with("_zeta")))
+                || n.starts_with("friction_")
+                || n == "sensor_stiffness_n_per_m"
+                || n == "actuation_delay_s"
+                || n == "sensor_filter_hz"
+                || n == "joint_inertia_kg_m2"
+                || n == "torque_offset_nm"
+        })
+        .map(|q| q.name.clone())
+        .collect()
+}
+
+/// One fitted parameter.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Estimate {
+    /// Name.
+    pub name: String,
+    /// Value (SI).
+    pub value: f64,
+    /// Unit.
+    pub unit: String,
+    /// Initial value (after the data-driven estimates).
+    pub initial: f64,
+    /// 95 % interval (`None`: not identifiable).
+    pub interval_95: Option<(f64, f64)>,
+    /// Whether the data determine it.
+    pub identifiable: bool,
+}
+
+/// Quality of the fit of one signal of one run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BlockFit {
+    /// Run id.
+    pub run_id: String,
+    /// Signal.
+    pub signal: String,
+    /// Noise level used as weight.
+    pub sigma: f64,
+    /// MATLAB `compare` fit %.
+    pub fit_percent: f64,
+    /// NRMSE.
+    pub nrmse: f64,
+    /// Residual whiteness (Ljung–Box, 99 %) passed.
+    pub white: bool,
+    /// Input (`tau_cmd`)–residual independence (lags ≥ 0, 99 %) passed.
+    pub independent_of_input: bool,
+}
+
+/// Result of [`fit_campaign`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitResult {
+    /// `converged`, `max_iterations`, `stalled`, ... (from LM).
+    pub status: FitStatus,
+    /// Mean fit % over the run signals.
+    pub fit_percent: f64,
+    /// Mean NRMSE over the run signals.
+    pub nrmse: f64,
+    /// AIC/BIC/FPE of the weighted residuals with the free-parameter count.
+    pub criteria: stats::InformationCriteria,
+    /// The fitted parameter set (all parameters, free and fixed).
+    pub params: ParamSet,
+    /// Free parameters with intervals.
+    pub estimates: Vec<Estimate>,
+    /// Free parameters the data do not determine.
+    pub non_identifiable: Vec<String>,
+    /// Per run and signal.
+    pub blocks: Vec<BlockFit>,
+    /// Method used.
+    pub method: Method,
+    /// Cost `½‖r‖²` at the start, after Nelder–Mead, at the end.
+    pub cost: [f64; 3],
+    /// LM iterations.
+    pub lm_iterations: u64,
+    /// Campaign simulations run.
+    pub simulations: u64,
+    /// Seconds spent simulating / in total.
+    pub simulate_s: f64,
+    /// Wall time of the whole fit in s.
+    pub elapsed_s: f64,
+    /// Notes on the initial estimates.
+    pub notes: Vec<String>,
+}
+
+/// Data-driven starting values, written into `p` (only for names in `free`).
+pub fn initial_estimates(
+    model: &ArmModel,
+    data: &FitData,
+    p: &mut ParamSet,
+    free: &[String],
+) -> Vec<String> {
+    let mut notes = Vec::new();
+    let is_free = |n: &str| free.iter().any(|f| f == n);
+    // Modal frequencies: free-motion resonances of tau_cmd → theta_dot (Fig. 6), mapped onto
+    // the modal ω_i by the ratio to the nominal model's free-motion frequencies.
+    if model.n_modes() > 0 {
+        let nominal = {
+            let (mm, kk) = model.free_matrices();
+            ArmModel::natural_hz(&mm, &kk).unwrap_or_default()
+        };
+        let nominal: Vec<f64> = nominal.into_iter().filter(|h| *h > 1e-6).collect();
+        let mut found: Vec<Vec<(f64, Option<f64>)>> = vec![Vec::new(); nominal.len()];
+        for r in data.runs.iter().filter(|r| r.experiment == "free_random") {
+            let Some(thd) = &r.theta_dot else { continue };
+            let fs = 1.0 / r.sample_period_s;
+            let Ok(cfg) = WelchConfig::for_record(r.len(), 8) else {
+                continue;
+            };
+            let Ok(frf) = frf_h1(&r.tau_cmd, thd, fs, &cfg) else {
+                continue;
+            };
+            let peaks = find_resonances_frf(
+                &frf,
+                &PeakConfig {
+                    min_coherence: 0.5,
+                    ..PeakConfig::default()
+                },
+            );
+            for (i, f0) in nominal.iter().enumerate() {
+                if let Some(pk) = peaks
+                    .iter()
+                    .filter(|pk| (pk.hz / f0 - 1.0).abs() < 0.35)
+                    .min_by(|a, b| (a.hz - f0).abs().total_cmp(&(b.hz - f0).abs()))
+                {
+                    found[i].push((pk.hz / f0, pk.zeta));
+                }
+            }
+        }
+        for (i, f) in found.iter().enumerate() {
+            if f.is_empty() {
+                continue;
+            }
+            let ratio = f.iter().map(|v| v.0).sum::<f64>() / f.len() as f64;
+            let name = format!("mode{}_hz", i + 1);
+            if is_free(&name) {
+                if let Some(v) = p.get(&name) {
+                    if p.set(&name, v * ratio).is_ok() {
+                        notes.push(format!(
+                            "{name}: free-motion resonance at {:.2} Hz (×{ratio:.4} of nominal)",
+                            nominal[i] * ratio
+                        ));
+                    }
+                }
+            }
+            let zs: Vec<f64> = f.iter().filter_map(|v| v.1).collect();
+            let zname = format!("mode{}_zeta", i + 1);
+            if is_free(&zname) && !zs.is_empty() {
+                let z = zs.iter().sum::<f64>() / zs.len() as f64;
+                if z > 1e-4 && z < 0.2 && p.set(&zname, z).is_ok() {
+                    notes.push(format!("{zname}: half-power bandwidth gives {z:.4}"));
+                }
+            }
+        }
+    }
+    // Static friction: breakaway torque of the torque ramps; Coulomb at 80 % of it.
+    if is_free("friction_static_nm") || is_free("friction_coulomb_nm") {
+        let thr = model
+            .chain
+            .as_ref()
+            .map(|c| 5.0 * c.angle_per_count_rad())
+            .unwrap_or(1e-4)
+            .max(1e-5);
+        let mut bs = Vec::new();
+        for r in data.runs.iter().filter(|r| r.experiment == "torque_ramp") {
+            let Some(th) = &r.theta else { continue };
+            if let Ok(Some(b)) = initial::breakaway_torque(th, &r.tau_cmd, thr) {
+                bs.push(b.torque_nm.abs());
+            }
+        }
+        if !bs.is_empty() {
+            let s = bs.iter().sum::<f64>() / bs.len() as f64;
+            let lim = p
+                .params
+                .iter()
+                .find(|q| q.name == "friction_static_nm")
+                .map(|q| q.upper)
+                .unwrap_or(5.0);
+            if s > 1e-4 && s < lim {
+                let _ = p.set("friction_coulomb_nm", 0.8 * s);
+                let _ = p.set("friction_static_nm", s);
+                notes.push(format!(
+                    "friction_static_nm: breakaway at {s:.4} N·m (torque ramp)"
+                ));
+            }
+        }
+    }
+    // Keep static above Coulomb for the transform.
+    if let (Some(s), Some(c)) = (p.get("friction_static_nm"), p.get("friction_coulomb_nm")) {
+        if s <= c * 1.001 {
+            let _ = p.set("friction_static_nm", c * 1.05);
+        }
+    }
+    // A zero viscous level cannot start a log parameter.
+    if let Some(v) = p.get("friction_viscous_nms") {
+        if v <= 1e-6 {
+            let _ = p.set("friction_viscous_nms", 1e-3);
+        }
+    }
+    notes
+}
+
+/// Fits `model` (its effects are those fitted; its values the fallback start) to `data`.
+pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Result<FitResult> {
+    let t0 = std::time::Instant::now();
+    let mut p = model.params();
+    let free = settings.free.clone().unwrap_or_else(|| default_free(&p));
+    for f in &free {
+        if p.get(f).is_none() {
+            return Err(IdentifyError::Param {
+                name: f.clone(),
+                reason: format!(
+                    "not a parameter of this model (known: {})",
+                    p.params
+                        .iter()
+                        .map(|q| q.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            });
+        }
+    }
+    for q in p.params.iter_mut() {
+        q.free = free.contains(&q.name);
+    }
+    let notes = if settings.initial_estimates {
+        initial_estimates(model, data, &mut p, &free)
+    } else {
+        Vec::new()
+    };
+    let problem = OeProblem::new(model, &p, &free, &data.runs, settings.method)?;
+    let x0 = problem.to_x(&p)?;
+    let initial_p = problem.params_at(&x0)?;
+    let cost0 = half_sq(&lm::LeastSquaresProblem::residuals(&problem, &x0));
+    let lm_settings = LmSettings {
+        max_iters: settings.lm_iters,
+        ..LmSettings::default()
+    };
+    let (cost_nm, rep) = if settings.nelder_mead_iters > 0 {
+        let mut nm = NelderMeadSettings::relative(&x0, 0.0);
+        nm.simplex_step = problem
+            .transforms()
+            .iter()
+            .zip(&x0)
+            .map(|(t, x)| match t {
+                crate::problem::Transform::Linear => 0.1 * x.abs().max(1e-4),
+                _ => 0.05,
+            })
+            .collect();
+        nm.max_iters = settings.nelder_mead_iters;
+        let r = lm::nelder_mead_then_lm(&problem, x0.clone(), &nm, &lm_settings)?;
+        (r.start.cost, r.refined)
+    } else {
+        (
+            cost0,
+            lm::levenberg_marquardt(&problem, x0.clone(), &lm_settings)?,
+        )
+    };
+    let x = rep.params.clone();
+    let fitted = problem.params_at(&x)?;
+    let unc = stats::parameter_uncertainty(
+        &x,
+        &rep.jacobian,
+        &rep.residuals,
+        &stats::CovarianceConfig::default(),
+    )?;
+    let tq = dist::student_t_quantile(0.975, unc.dof.max(1) as f64);
+    let names = problem.free_names();
+    let rows = problem.delta_rows(&x);
+    let mut estimates = Vec::new();
+    let mut non_ident = Vec::new();
+    for (j, name) in names.iter().enumerate() {
+        let v = fitted.get(name).unwrap_or(f64::NAN);
+        let (is_log, g) = &rows[j];
+        let used: Vec<usize> = (0..g.len()).filter(|&i| g[i] != 0.0).collect();
+        let ident = used.iter().all(|&i| unc.identifiable[i]);
+        let interval = if ident {
+            let mut var = 0.0;
+            for &a in &used {
+                for &b in &used {
+                    var += g[a] * unc.covariance[a][b] * g[b];
+                }
+            }
+            let sd = var.max(0.0).sqrt();
+            Some(if *is_log {
+                (v * (-tq * sd).exp(), v * (tq * sd).exp())
+            } else {
+                (v - tq * sd, v + tq * sd)
+            })
+        } else {
+            non_ident.push(name.clone());
+            None
+        };
+        let unit = fitted
+            .params
+            .iter()
+            .find(|q| &q.name == name)
+            .map(|q| q.unit.clone())
+            .unwrap_or_default();
+        estimates.push(Estimate {
+            name: name.clone(),
+            value: v,
+            unit,
+            initial: initial_p.get(name).unwrap_or(f64::NAN),
+            interval_95: interval,
+            identifiable: ident,
+        });
+    }
+    // Quality per block.
+    let sims = problem.simulate_blocks(&fitted);
+    let mut blocks = Vec::new();
+    for (b, s) in problem.blocks().iter().zip(&sims) {
+        let run = &data.runs[b.run];
+        let y = problem.measured(b);
+        let Some(s) = s else {
+            blocks.push(BlockFit {
+                run_id: run.run_id.clone(),
+                signal: b.signal.as_str().into(),
+                sigma: b.sigma,
+                fit_percent: f64::NEG_INFINITY,
+                nrmse: f64::INFINITY,
+                white: false,
+                independent_of_input: false,
+            });
+            continue;
+        };
+        let e: Vec<f64> = s.iter().zip(y).map(|(s, y)| (y - s) / b.sigma).collect();
+        let lag = 25.min(e.len() / 4).max(1);
+        let white = stats::autocorrelation_test(&e, lag)
+            .map(|t| t.passes)
+            .unwrap_or(false);
+        let indep = stats::cross_correlation_test(&run.tau_cmd, &e, lag)
+            .map(|t| t.positive.passes)
+            .unwrap_or(false);
+        blocks.push(BlockFit {
+            run_id: run.run_id.clone(),
+            signal: b.signal.as_str().into(),
+            sigma: b.sigma,
+            fit_percent: stats::fit_percent(y, s).unwrap_or(f64::NEG_INFINITY),
+            nrmse: stats::nrmse(y, s).unwrap_or(f64::INFINITY),
+            white,
+            independent_of_input: indep,
+        });
+    }
+    let nb = blocks.len().max(1) as f64;
+    let fit_percent = blocks.iter().map(|b| b.fit_percent).sum::<f64>() / nb;
+    let nrmse = blocks.iter().map(|b| b.nrmse).sum::<f64>() / nb;
+    let criteria = stats::information_criteria(&rep.residuals, x.len())?;
+    let (simulations, simulate_s) = problem.sim_stats();
+    Ok(FitResult {
+        status: rep.status,
+        fit_percent,
+        nrmse,
+        criteria,
+        params: fitted,
+        estimates,
+        non_identifiable: non_ident,
+        blocks,
+        method: settings.method,
+        cost: [cost0, cost_nm, rep.cost],
+        lm_iterations: rep.iterations,
+        simulations,
+        simulate_s,
+        elapsed_s: t0.elapsed().as_secs_f64(),
+        notes,
+    })
+}
+
+fn half_sq(r: &[f64]) -> f64 {
+    0.5 * r.iter().map(|v| v * v).sum::<f64>()
+}
+
+impl FitResult {
+    /// `params` as a name → value map (cli.md `params`).
+    pub fn params_map(&self) -> BTreeMap<String, f64> {
+        self.params.to_map()
+    }
+
+    /// `intervals_95` of cli.md: free, identifiable parameters only.
+    pub fn intervals_map(&self) -> BTreeMap<String, [f64; 2]> {
+        self.estimates
+            .iter()
+            .filter_map(|e| e.interval_95.map(|(a, b)| (e.name.clone(), [a, b])))
+            .collect()
+    }
+}

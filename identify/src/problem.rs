@@ -1,0 +1,465 @@
+//! The output-error problem: the hybrid model of the simulate crate with its effects,
+//! *simulated* (not one-step predicted) over every run of a campaign at once, minus the
+//! measured signals, each weighted by its noise level.
+//!
+//! Parameters are the named [`ParamSet`] of the model (cli.md names). The optimiser moves
+//! transformed coordinates that keep the model physical by construction (no clipping):
+//! `ln v` for positive quantities (frequencies, damping ratios, stiffnesses, friction levels,
+//! cut-offs), `friction_static_nm = friction_coulomb_nm · (1 + e^s)` so static ≥ Coulomb, and
+//! the value itself for signed or bounded-at-zero ones (delay, gap, restitution).
+//!
+//! Two ways to drive the model for closed-loop runs:
+//! - [`Method::Direct`]: the plant alone, driven by the logged `tau_cmd`. Biased when the
+//!   command was computed from noisy measurements (the noise enters the input).
+//! - [`Method::ClosedLoop`]: the run's controller (from its metadata, through
+//!   [`replay_law`]) replayed with the simulated plant, from the reference (`f_d`), so
+//!   measurement noise never enters the simulation.
+//!
+//! Runs without a known controller (open loop, or the position loop of `free_random` whose
+//! excitation is not logged) are driven by `tau_cmd` in both methods.
+
+use crate::campaign::FitRun;
+use crate::error::{IdentifyError, Result};
+use crate::linalg::Matrix;
+use crate::lm::LeastSquaresProblem;
+use flexarm_simulate::experiments::replay_law;
+use flexarm_simulate::hybrid::{HybridOptions, HybridSim};
+use flexarm_simulate::law::{Law, TorqueProfile};
+use flexarm_simulate::{ArmModel, Measurement, ParamSet, Trace};
+use serde::{Deserialize, Serialize};
+use std::cell::Cell;
+
+/// How closed-loop runs are simulated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Plant driven by the logged torque command.
+    Direct,
+    /// Controller of the run's metadata replayed with the plant, from the reference.
+    ClosedLoop,
+}
+
+impl Method {
+    /// cli.md spelling (`direct`, `closed-loop`).
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Method::Direct => "direct",
+            Method::ClosedLoop => "closed-loop",
+        }
+    }
+}
+
+/// Optimiser coordinate of one parameter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Transform {
+    /// The value itself.
+    Linear,
+    /// `ln v` (positive by construction).
+    Log,
+    /// `static = coulomb · (1 + e^s)` (static ≥ Coulomb by construction).
+    StaticOverCoulomb,
+}
+
+/// Which measured signal a residual block compares.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Signal {
+    /// Joint angle.
+    Theta,
+    /// Contact force.
+    Force,
+}
+
+impl Signal {
+    /// Column name.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Signal::Theta => "theta",
+            Signal::Force => "force",
+        }
+    }
+}
+
+/// One block of residuals: a signal of a run, with its noise level.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Block {
+    /// Index of the run in the campaign.
+    pub run: usize,
+    /// The signal.
+    pub signal: Signal,
+    /// Noise standard deviation used as weight, in the signal's unit.
+    pub sigma: f64,
+    /// Samples skipped at the start (transient of the initial state).
+    pub skip: usize,
+}
+
+/// Noise standard deviation of a sampled signal from its third differences:
+/// for white noise `var(Δ³y) = 20 σ²`, while a smooth signal's own third difference is
+/// `O(ω³T³)` (0.3 % of its amplitude at 25 Hz and 1 kHz). Robust (median absolute
+/// deviation), floored at `floor` (e.g. a quantisation step / √12).
+pub fn noise_sigma(y: &[f64], floor: f64) -> f64 {
+    if y.len() < 8 {
+        return floor.max(f64::MIN_POSITIVE);
+    }
+    let mut d3: Vec<f64> = y
+        .windows(4)
+        .map(|w| (w[3] - 3.0 * w[2] + 3.0 * w[1] - w[0]).abs())
+        .collect();
+    let mid = d3.len() / 2;
+    d3.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
+    let s = 1.4826 * d3[mid] / 20f64.sqrt();
+    s.max(floor).max(f64::MIN_POSITIVE)
+}
+
+/// The output-error least-squares problem over a campaign.
+#[derive(Debug)]
+pub struct OeProblem<'a> {
+    model: ArmModel,
+    base: ParamSet,
+    free: Vec<(usize, Transform)>,
+    runs: &'a [FitRun],
+    blocks: Vec<Block>,
+    method: Method,
+    opts: HybridOptions,
+    sims: Cell<u64>,
+    sim_s: Cell<f64>,
+}
+
+/// Residual value used for a run whose simulation failed (keeps the residual length fixed
+/// and ranks the point last).
+const FAILED: f64 = 1e4;
+
+impl<'a> OeProblem<'a> {
+    /// A problem on `runs` for `model` (its effects are the ones fitted), moving the
+    /// parameters named in `free` (all others stay at the values of `params`).
+    pub fn new(
+        model: &ArmModel,
+        params: &ParamSet,
+        free: &[String],
+        runs: &'a [FitRun],
+        method: Method,
+    ) -> Result<OeProblem<'a>> {
+        let mut model = model.clone();
+        // The simulation is the noise-free, unquantised model output.
+        model.measurement = Measurement::default();
+        let mut idx = Vec::new();
+        for name in free {
+            let i = params
+                .params
+                .iter()
+                .position(|p| &p.name == name)
+                .ok_or_else(|| IdentifyError::Param {
+                    name: name.clone(),
+                    reason: format!(
+                        "not a parameter of this model (known: {})",
+                        params
+                            .params
+                            .iter()
+                            .map(|p| p.name.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                })?;
+            let p = &params.params[i];
+            let t = if p.name == "friction_static_nm" {
+                Transform::StaticOverCoulomb
+            } else if p.log_scale || p.name.starts_with("friction_") {
+                Transform::Log
+            } else {
+                Transform::Linear
+            };
+            idx.push((i, t));
+        }
+        if idx.is_empty() {
+            return Err(IdentifyError::Param {
+                name: "--free".into(),
+                reason: "no free parameters".into(),
+            });
+        }
+        // Coulomb before static, so static can be built on it.
+        idx.sort_by_key(|(_, t)| matches!(t, Transform::StaticOverCoulomb));
+        let (angle_q, force_q) = match &model.chain {
+            Some(c) => (c.angle_per_count_rad(), c.force_per_count_n()),
+            None => (0.0, 0.0),
+        };
+        let mut blocks = Vec::new();
+        for (k, r) in runs.iter().enumerate() {
+            let skip = 0;
+            if let Some(th) = &r.theta {
+                blocks.push(Block {
+                    run: k,
+                    signal: Signal::Theta,
+                    sigma: noise_sigma(th, (angle_q / 12f64.sqrt()).max(1e-9)),
+                    skip,
+                });
+            }
+            if let (Some(f), true) = (&r.force, r.contact && model.sensor.is_some()) {
+                blocks.push(Block {
+                    run: k,
+                    signal: Signal::Force,
+                    sigma: noise_sigma(f, (force_q / 12f64.sqrt()).max(1e-6)),
+                    skip,
+                });
+            }
+        }
+        Ok(OeProblem {
+            model,
+            base: params.clone(),
+            free: idx,
+            runs,
+            blocks,
+            method,
+            opts: HybridOptions::default(),
+            sims: Cell::new(0),
+            sim_s: Cell::new(0.0),
+        })
+    }
+
+    /// Names of the free parameters, in optimiser order.
+    pub fn free_names(&self) -> Vec<String> {
+        self.free
+            .iter()
+            .map(|(i, _)| self.base.params[*i].name.clone())
+            .collect()
+    }
+
+    /// Transforms of the free parameters, in optimiser order.
+    pub fn transforms(&self) -> Vec<Transform> {
+        self.free.iter().map(|(_, t)| *t).collect()
+    }
+
+    /// The residual blocks (run, signal, noise level).
+    pub fn blocks(&self) -> &[Block] {
+        &self.blocks
+    }
+
+    /// The runs.
+    pub fn runs(&self) -> &[FitRun] {
+        self.runs
+    }
+
+    /// The method.
+    pub fn method(&self) -> Method {
+        self.method
+    }
+
+    /// Simulations run so far and the time spent in them (s).
+    pub fn sim_stats(&self) -> (u64, f64) {
+        (self.sims.get(), self.sim_s.get())
+    }
+
+    /// Optimiser coordinates of a parameter set.
+    pub fn to_x(&self, p: &ParamSet) -> Result<Vec<f64>> {
+        let val = |name: &str| {
+            p.get(name).ok_or_else(|| IdentifyError::Param {
+                name: name.to_string(),
+                reason: "missing".into(),
+            })
+        };
+        self.free
+            .iter()
+            .map(|(i, t)| {
+                let name = &self.base.params[*i].name;
+                let v = val(name)?;
+                Ok(match t {
+                    Transform::Linear => v,
+                    Transform::Log => v.max(1e-300).ln(),
+                    Transform::StaticOverCoulomb => {
+                        let c = val("friction_coulomb_nm")?;
+                        let ratio = (v / c - 1.0).max(1e-6);
+                        ratio.ln()
+                    }
+                })
+            })
+            .collect()
+    }
+
+    /// The parameter set at optimiser coordinates `x` (bounds of the set checked).
+    pub fn params_at(&self, x: &[f64]) -> Result<ParamSet> {
+        let mut p = self.base.clone();
+        for ((i, t), &xi) in self.free.iter().zip(x) {
+            let name = p.params[*i].name.clone();
+            let v = match t {
+                Transform::Linear => xi,
+                Transform::Log => xi.exp(),
+                Transform::StaticOverCoulomb => {
+                    let c = p.get("friction_coulomb_nm").unwrap_or(0.0);
+                    c * (1.0 + xi.exp())
+                }
+            };
+            p.set(&name, v).map_err(|e| IdentifyError::Param {
+                name: name.clone(),
+                reason: e.to_string(),
+            })?;
+        }
+        Ok(p)
+    }
+
+    /// Gradient of `g(x)` for each parameter, where `g = ln v` for log-like transforms and
+    /// `g = v` for linear ones: the delta-method rows that map the covariance of `x` to the
+    /// parameters. Returns `(is_log, gradient)` per free parameter.
+    pub fn delta_rows(&self, x: &[f64]) -> Vec<(bool, Vec<f64>)> {
+        let k = x.len();
+        let ci = self
+            .free
+            .iter()
+            .position(|(i, _)| self.base.params[*i].name == "friction_coulomb_nm");
+        self.free
+            .iter()
+            .enumerate()
+            .map(|(j, (_, t))| {
+                let mut g = vec![0.0; k];
+                match t {
+                    Transform::Linear => {
+                        g[j] = 1.0;
+                        (false, g)
+                    }
+                    Transform::Log => {
+                        g[j] = 1.0;
+                        (true, g)
+                    }
+                    Transform::StaticOverCoulomb => {
+                        // ln static = ln coulomb + ln(1 + e^s)
+                        let e = x[j].exp();
+                        g[j] = e / (1.0 + e);
+                        if let Some(c) = ci {
+                            g[c] = 1.0;
+                        }
+                        (true, g)
+                    }
+                }
+            })
+            .collect()
+    }
+
+    /// The law that drives run `k` under this problem's method.
+    pub fn law_for(&self, model: &ArmModel, k: usize) -> (Law, bool) {
+        let r = &self.runs[k];
+        let contact = r.contact && model.sensor.is_some();
+        match self.method {
+            Method::Direct => (
+                Law::OpenLoop {
+                    profile: TorqueProfile::Samples {
+                        torque_nm: r.tau_cmd.clone(),
+                    },
+                },
+                contact,
+            ),
+            Method::ClosedLoop => {
+                let (law, c) = replay_law(&r.metadata, model.length_m, &r.tau_cmd);
+                (law, c && model.sensor.is_some())
+            }
+        }
+    }
+
+    /// Simulates run `k` on the model with parameters `p`.
+    pub fn simulate(&self, p: &ParamSet, k: usize) -> Result<Trace> {
+        let m = self.model.with_params(p)?;
+        self.simulate_model(&m, k)
+    }
+
+    fn simulate_model(&self, m: &ArmModel, k: usize) -> Result<Trace> {
+        let t0 = std::time::Instant::now();
+        let (law, contact) = self.law_for(m, k);
+        let mut sim = HybridSim::new(m, contact, self.opts.clone())?;
+        let tr = sim.run(&law, self.runs[k].len(), None);
+        self.sims.set(self.sims.get() + 1);
+        self.sim_s
+            .set(self.sim_s.get() + t0.elapsed().as_secs_f64());
+        Ok(tr?)
+    }
+
+    /// Simulated signal of each block at parameters `p` (`None` where the simulation failed).
+    pub fn simulate_blocks(&self, p: &ParamSet) -> Vec<Option<Vec<f64>>> {
+        let m = match self.model.with_params(p) {
+            Ok(m) => m,
+            Err(_) => return vec![None; self.blocks.len()],
+        };
+        let mut traces: Vec<Option<Trace>> = vec![None; self.runs.len()];
+        self.blocks
+            .iter()
+            .map(|b| {
+                if traces[b.run].is_none() {
+                    traces[b.run] = self.simulate_model(&m, b.run).ok();
+                }
+                let tr = traces[b.run].as_ref()?;
+                let s = match b.signal {
+                    Signal::Theta => tr.theta.clone(),
+                    Signal::Force => tr.force.clone(),
+                };
+                (s.len() == self.runs[b.run].len()).then_some(s)
+            })
+            .collect()
+    }
+
+    /// Measured signal of a block.
+    pub fn measured(&self, b: &Block) -> &[f64] {
+        let r = &self.runs[b.run];
+        match b.signal {
+            Signal::Theta => r.theta.as_deref().unwrap_or(&[]),
+            Signal::Force => r.force.as_deref().unwrap_or(&[]),
+        }
+    }
+
+    /// Number of residuals.
+    pub fn n_residuals(&self) -> usize {
+        self.blocks
+            .iter()
+            .map(|b| self.runs[b.run].len() - b.skip)
+            .sum()
+    }
+
+    /// Weighted residuals `(simulated − measured)/σ` of every block at `p`.
+    pub fn residuals_at(&self, p: &ParamSet) -> Vec<f64> {
+        let sims = self.simulate_blocks(p);
+        let mut out = Vec::with_capacity(self.n_residuals());
+        for (b, s) in self.blocks.iter().zip(sims) {
+            let y = self.measured(b);
+            match s {
+                Some(s) => out.extend(s.iter().zip(y).skip(b.skip).map(|(s, y)| {
+                    let r = (s - y) / b.sigma;
+                    if r.is_finite() {
+                        r
+                    } else {
+                        FAILED
+                    }
+                })),
+                None => out.extend(std::iter::repeat_n(FAILED, y.len() - b.skip)),
+            }
+        }
+        out
+    }
+}
+
+impl LeastSquaresProblem for OeProblem<'_> {
+    fn residuals(&self, x: &[f64]) -> Vec<f64> {
+        match self.params_at(x) {
+            Ok(p) => self.residuals_at(&p),
+            Err(_) => vec![FAILED; self.n_residuals()],
+        }
+    }
+
+    /// Forward differences with a step of 1e-5 in the optimiser coordinates (1e-5 relative
+    /// for log parameters, `1e-5 · max(|x|, 1e-3)` for linear ones): large against the
+    /// simulator's event-location error (one 1 ns tick), small against the curvature of the
+    /// residuals. One simulation of the campaign per free parameter.
+    fn jacobian(&self, x: &[f64], r: &[f64]) -> Matrix {
+        let m = r.len();
+        let mut jac = vec![vec![0.0; x.len()]; m];
+        let mut xp = x.to_vec();
+        for j in 0..x.len() {
+            let h = match self.free[j].1 {
+                Transform::Linear => 1e-5 * x[j].abs().max(1e-3),
+                _ => 1e-5,
+            };
+            xp[j] = x[j] + h;
+            let rp = self.residuals(&xp);
+            xp[j] = x[j];
+            for i in 0..m {
+                jac[i][j] = (rp[i] - r[i]) / h;
+            }
+        }
+        jac
+    }
+}
