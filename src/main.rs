@@ -27,6 +27,8 @@ enum Command {
     Inspect(commands::inspect::Args),
     /// Synthetic campaigns with known hidden effects.
     Datasets(commands::datasets::Args),
+    /// Fits the model to a campaign (output error, all runs at once).
+    Identify(commands::identify::Args),
 }
 
 fn main() {
@@ -38,6 +40,7 @@ fn main() {
         Command::Ingest(args) => commands::ingest::run(args),
         Command::Inspect(args) => commands::inspect::run(args),
         Command::Datasets(a) => commands::datasets::run(a),
+        Command::Identify(a) => commands::identify::run(a),
     };
     if let Err(err) = result {
         eprintln!("flexarm: error: {err:#}");

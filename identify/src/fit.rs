@@ -171,7 +171,7 @@ pub fn initial_estimates(
             for (i, f0) in nominal.iter().enumerate() {
                 if let Some(pk) = peaks
                     .iter()
-                    .filter(|pk| (pk.hz / f0 - 1.0).abs() < 0.35)
+                    .filter(|pk| (pk.hz / f0 - 1.0).abs() < 0.15)
                     .min_by(|a, b| (a.hz - f0).abs().total_cmp(&(b.hz - f0).abs()))
                 {
                     found[i].push((pk.hz / f0, pk.zeta));

@@ -36,6 +36,15 @@
 //! - [`initial`]: starting values from the data: logarithmic decrement of a free decay,
 //!   breakaway torque of a torque ramp.
 //! - [`filter`]: Savitzky–Golay and zero-phase Butterworth filters, finite differences.
+//! - [`campaign`]: a campaign (folder or files, any form ingest reads) as fit data: per run
+//!   the signals by role, the experiment and the controller metadata.
+//! - [`problem`]: the output-error problem over all runs at once on the hybrid model of the
+//!   simulate crate — log / static-over-Coulomb parameterisation, noise-level weights,
+//!   direct or closed-loop (controller replayed from the metadata) simulation.
+//! - [`fit`]: data-driven initial estimates, Nelder–Mead then Levenberg–Marquardt, intervals
+//!   (log intervals transformed back), fit %, NRMSE, AIC/BIC/FPE, residual tests.
+//! - [`paramfile`]: the fitted-parameter file read by `simulate --params` and
+//!   `stability --params`.
 //! - [`dist`], [`linalg`], [`rng`]: the small numerical pieces these need (distribution
 //!   quantiles, dense SVD/Cholesky, a seeded generator).
 //!
@@ -55,6 +64,9 @@
 //!   start far from the optimum can end on a plateau (reported as converged with a
 //!   rank-deficient Jacobian — check [`stats::parameter_uncertainty`]). Bounds are not
 //!   supported; keep parameters physical by the parameterization (logs).
+//! - The output-error fit ([`fit`]) does not yet reach the recovery tolerances of issue 5 on
+//!   campaigns with stick-slip friction (see `tests/recovery.rs`, ignored); free-motion runs
+//!   are replayed open loop from `tau_cmd` (their position-loop excitation is not logged).
 //! - Covariances are the asymptotic `σ² (JᵀJ)⁻¹` of a correctly specified model with white
 //!   residuals; with coloured residuals or model bias the intervals are too narrow (check
 //!   the residual tests). Weighted problems must pass already weighted residuals.
@@ -74,6 +86,7 @@ pub mod fit;
 pub mod initial;
 pub mod linalg;
 pub mod lm;
+pub mod paramfile;
 pub mod problem;
 pub mod rigid;
 pub mod rng;

@@ -69,6 +69,9 @@ pub enum Signal {
     Theta,
     /// Contact force.
     Force,
+    /// Joint velocity (used for free-motion runs, where the open-loop replay of the rigid
+    /// mode lets the angle drift).
+    ThetaDot,
 }
 
 impl Signal {
@@ -77,6 +80,7 @@ impl Signal {
         match self {
             Signal::Theta => "theta",
             Signal::Force => "force",
+            Signal::ThetaDot => "theta_dot",
         }
     }
 }
@@ -186,7 +190,20 @@ impl<'a> OeProblem<'a> {
         let mut blocks = Vec::new();
         for (k, r) in runs.iter().enumerate() {
             let skip = 0;
-            if let Some(th) = &r.theta {
+            let free_motion = !r.contact;
+            if let (Some(thd), true) = (&r.theta_dot, free_motion) {
+                let q = model
+                    .chain
+                    .as_ref()
+                    .map(|c| c.velocity_per_count_rad_s())
+                    .unwrap_or(0.0);
+                blocks.push(Block {
+                    run: k,
+                    signal: Signal::ThetaDot,
+                    sigma: noise_sigma(thd, (q / 12f64.sqrt()).max(1e-6)),
+                    skip,
+                });
+            } else if let Some(th) = &r.theta {
                 blocks.push(Block {
                     run: k,
                     signal: Signal::Theta,
@@ -387,6 +404,7 @@ impl<'a> OeProblem<'a> {
                 let s = match b.signal {
                     Signal::Theta => tr.theta.clone(),
                     Signal::Force => tr.force.clone(),
+                    Signal::ThetaDot => tr.theta_dot.clone(),
                 };
                 (s.len() == self.runs[b.run].len()).then_some(s)
             })
@@ -399,6 +417,7 @@ impl<'a> OeProblem<'a> {
         match b.signal {
             Signal::Theta => r.theta.as_deref().unwrap_or(&[]),
             Signal::Force => r.force.as_deref().unwrap_or(&[]),
+            Signal::ThetaDot => r.theta_dot.as_deref().unwrap_or(&[]),
         }
     }
 

@@ -1,6 +1,7 @@
 //! One module per subcommand; each exposes `Args` (clap) and `run(args) -> anyhow::Result<()>`.
 
 pub mod datasets;
+pub mod identify;
 pub mod ingest;
 pub mod inspect;
 pub mod model;

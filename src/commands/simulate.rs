@@ -40,6 +40,9 @@ pub struct Args {
     /// The "as measured" rig: the effects the paper reports, A/D quantisation and sensor noise.
     #[arg(long)]
     pub as_measured: bool,
+    /// A fitted parameter file (`identify --params-out`): simulate the fitted model.
+    #[arg(long, conflicts_with_all = ["effects", "as_measured", "modes", "n_modes"])]
+    pub params: Option<std::path::PathBuf>,
     /// Control law or open-loop profile.
     #[arg(long, value_enum, default_value = "explicit")]
     pub law: LawKind,
@@ -114,7 +117,16 @@ pub fn run(args: Args) -> Result<()> {
             bail!("{name} = {v}: must be finite and > 0");
         }
     }
-    let (rig, mut model) = load_model(&args.rig, args.modes, args.n_modes)?;
+    let (rig, mut model) = match &args.params {
+        Some(p) => {
+            let f = flexarm_identify::paramfile::ParamFile::read(p)?;
+            let m = f.model(p)?;
+            let rig = flexarm_simulate::Rig::load(&f.rig)
+                .with_context(|| format!("{}: loading rig `{}`", p.display(), f.rig))?;
+            (rig, m)
+        }
+        None => load_model(&args.rig, args.modes, args.n_modes)?,
+    };
     if args.as_measured {
         model = model
             .as_measured(&rig)

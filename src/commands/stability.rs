@@ -39,6 +39,10 @@ pub struct Args {
     /// Replay the "as measured" rig (the effects the paper reports).
     #[arg(long)]
     pub as_measured: bool,
+    /// A fitted parameter file (`identify --params-out`): analyse the fitted model and
+    /// report `critical_kf.fitted` from its closed-loop replay.
+    #[arg(long, conflicts_with_all = ["effects", "as_measured"])]
+    pub params: Option<std::path::PathBuf>,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -83,7 +87,26 @@ pub fn run(args: Args) -> Result<()> {
             bail!("{name} = {v}: must be finite");
         }
     }
-    let (rig, model) = load_model(&args.rig, args.modes, args.n_modes)?;
+    let (rig, model) = match &args.params {
+        Some(p) => {
+            let f = flexarm_identify::paramfile::ParamFile::read(p)?;
+            let m = f.model(p)?;
+            let rig = flexarm_simulate::Rig::load(&f.rig)
+                .with_context(|| format!("{}: loading rig `{}`", p.display(), f.rig))?;
+            (rig, m)
+        }
+        None => load_model(&args.rig, args.modes, args.n_modes)?,
+    };
+    let fitted = match &args.params {
+        Some(_) => Some(stability::replay_critical_kf(
+            &model,
+            args.kv,
+            args.fd,
+            args.kf_max.min(1.0),
+            1e-3,
+        )?),
+        None => None,
+    };
     if model.sensor.is_none() {
         bail!(
             "rig `{}` has no force sensor: no force loop to analyse",
@@ -161,6 +184,9 @@ pub fn run(args: Args) -> Result<()> {
         if let Some(r) = replay {
             v["critical_kf"]["replay"] = json!(r);
         }
+        if let Some(r) = fitted {
+            v["critical_kf"]["fitted"] = json!(r);
+        }
         return print_json(&v);
     }
     match kf {
@@ -180,6 +206,15 @@ pub fn run(args: Args) -> Result<()> {
                 "hybrid replay stable for all K_f in [0, {}]",
                 args.kf_max.min(1.0)
             ),
+        }
+    }
+    if let Some(r) = fitted {
+        match r {
+            Some(k) => println!(
+                "critical K_f (fitted model replay, f_d = {}): {k:.4}",
+                args.fd
+            ),
+            None => println!("fitted model replay stable for all K_f searched"),
         }
     }
     if let Some(s) = sweep {

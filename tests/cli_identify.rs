@@ -1,0 +1,115 @@
+//! `flexarm identify` end to end on a generated campaign: cli.md keys, the parameter file,
+//! and `stability --params` / `simulate --params` reading it.
+
+use std::process::Command;
+
+fn flexarm() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_flexarm"))
+}
+
+#[test]
+fn identify_writes_cli_keys_and_a_usable_param_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let camp = dir.path().join("camp");
+    let truth = dir.path().join("truth.json");
+    let out = flexarm()
+        .args(["datasets", "generate", "--rig", "paper", "--seed", "3"])
+        .args(["--runs", "free_random:1,step:1"])
+        .arg("--out")
+        .arg(&camp)
+        .arg("--truth-out")
+        .arg(&truth)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let fit = dir.path().join("fit.json");
+    let out = flexarm()
+        .arg("identify")
+        .arg(&camp)
+        .args(["--rig", "paper", "--free", "mode1_hz,mode2_hz", "--json"])
+        .args([
+            "--nelder-mead-iters",
+            "0",
+            "--lm-iters",
+            "6",
+            "--params-out",
+        ])
+        .arg(&fit)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for k in ["status", "fit_percent", "params", "intervals_95"] {
+        assert!(v.get(k).is_some(), "missing {k}: {v}");
+    }
+    // The truth (read only here): no hidden effects, so the rig's table frequencies.
+    let t: serde_json::Value = serde_json::from_slice(&std::fs::read(&truth).unwrap()).unwrap();
+    for k in ["mode1_hz", "mode2_hz"] {
+        let est = v["params"][k].as_f64().unwrap();
+        let tru = t["params"][k].as_f64().unwrap();
+        assert!((est / tru - 1.0).abs() < 0.01, "{k}: {est} vs {tru}");
+        let iv = v["intervals_95"][k].as_array().expect("interval");
+        assert!(iv[0].as_f64().unwrap() < est && est < iv[1].as_f64().unwrap());
+    }
+    let pf: serde_json::Value = serde_json::from_slice(&std::fs::read(&fit).unwrap()).unwrap();
+    assert_eq!(pf["rig"], "paper");
+    assert_eq!(pf["inputs"].as_array().unwrap().len(), 2);
+    let out = flexarm()
+        .args([
+            "stability",
+            "--kv",
+            "0.05",
+            "--fd",
+            "1.0",
+            "--json",
+            "--params",
+        ])
+        .arg(&fit)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(s["critical_kf"].get("fitted").is_some(), "{s}");
+    assert!(s["critical_kf"]["locked_linear"].as_f64().unwrap() > 0.0);
+    let out = flexarm()
+        .args([
+            "simulate",
+            "--law",
+            "step",
+            "--torque-nm",
+            "0.5",
+            "--duration-s",
+            "0.5",
+        ])
+        .arg("--json")
+        .arg("--params")
+        .arg(&fit)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // A broken file is refused, naming the file.
+    std::fs::write(&fit, "{").unwrap();
+    let out = flexarm()
+        .args(["stability", "--json", "--params"])
+        .arg(&fit)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("fit.json"));
+}
