@@ -6,7 +6,7 @@
 //! then per parameter the share of errors within tolerance, the interval coverage and the
 //! median relative interval width; and simulations per second.
 
-#[path = "../tests/common/mod.rs"]
+#[path = "../tests/oe_common/mod.rs"]
 mod common;
 
 use flexarm_identify::fit::{fit_campaign, FitSettings};

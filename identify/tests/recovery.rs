@@ -6,7 +6,8 @@
 //! the `identify-oe` branch; `cargo run --release -p flexarm-identify --example sweep` shows
 //! the numbers). Run with `cargo test --release -p flexarm-identify --test recovery -- --ignored`.
 
-mod common;
+mod oe_common;
+use oe_common as common;
 
 use flexarm_identify::fit::{fit_campaign, FitSettings};
 

@@ -1,117 +1,209 @@
-//! Synthetic campaigns with truth drawn per seed, shared by the recovery tests and the
-//! `sweep` example. The fitter never sees the truth: only the run tables built here.
+//! Shared synthetic systems for the integration tests (independent of the code under test).
 #![allow(dead_code)]
 
-use flexarm_identify::campaign::FitData;
-use flexarm_ingest::{Metadata, RunTable};
-use flexarm_simulate::experiments::{run_experiment, Experiment, ExperimentKind};
-use flexarm_simulate::hybrid::HybridOptions;
-use flexarm_simulate::rng::Rng;
-use flexarm_simulate::{ArmModel, Effects, Measurement, ModeSource, ParamSet, Rig};
-use std::path::PathBuf;
-
-/// Effects of the recovery slice.
-pub const EFFECTS: &str = "joint_friction,modal_damping";
-
-/// The nominal model the fitter starts from (rig values, default effect magnitudes).
-pub fn nominal(effects: &str) -> ArmModel {
-    let rig = Rig::paper();
-    let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
-    let e = Effects::parse(
-        effects,
-        base.n_modes(),
-        base.rig_filter_hz,
-        base.rig_torque_limit_nm,
-    )
-    .unwrap();
-    base.with_effects(&rig, e).unwrap()
+/// Zero-order-hold discretisation of `G(s) = g ω² / (s² + 2ζω s + ω²)` (state: position,
+/// velocity), from the closed-form matrix exponential of the underdamped 2×2 system.
+#[derive(Debug, Clone)]
+pub struct Sdof {
+    pub phi: [[f64; 2]; 2],
+    pub gamma: [f64; 2],
+    pub gain: f64,
+    pub wn: f64,
+    pub zeta: f64,
+    pub dt: f64,
 }
 
-/// A truth drawn from `seed`: modal frequencies ±8 %, damping 0.005–0.03, static friction
-/// 0.05–0.15 N·m with Coulomb at 60–95 % of it, viscous 0.001–0.005, sensor stiffness
-/// ×0.8–1.25; noise and quantisation on.
-pub fn draw_truth(seed: u64, effects: &str) -> (ArmModel, ParamSet) {
-    let m = nominal(effects);
-    let mut rng = Rng::new(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ 0x1d);
-    let mut p = m.params();
-    for i in 1..=m.n_modes() {
-        let n = format!("mode{i}_hz");
-        let v = p.get(&n).unwrap() * rng.range(0.92, 1.08);
-        p.set(&n, v).unwrap();
-        let z = format!("mode{i}_zeta");
-        if p.get(&z).is_some() {
-            p.set(&z, rng.range(0.005, 0.03)).unwrap();
-        }
-    }
-    if p.get("friction_static_nm").is_some() {
-        let s = rng.range(0.05, 0.15);
-        p.set("friction_static_nm", s).unwrap();
-        p.set("friction_coulomb_nm", s * rng.range(0.6, 0.95))
-            .unwrap();
-        p.set("friction_viscous_nms", rng.range(0.001, 0.005))
-            .unwrap();
-    }
-    let ks = p.get("sensor_stiffness_n_per_m").unwrap() * rng.range(0.8, 1.25);
-    p.set("sensor_stiffness_n_per_m", ks).unwrap();
-    let mut truth = m.with_params(&p).unwrap();
-    truth.measurement = Measurement {
-        quantize: true,
-        force_noise_n: rng.range(0.002, 0.01),
-        theta_noise_rad: 0.0,
-        theta_dot_noise_rad_s: rng.range(0.0, 0.02),
-        strain_noise: 0.0,
-    };
-    (truth, p)
-}
-
-/// A campaign of `runs` on the truth model: free_random 4 s, torque_ramp 6 s, step 1 s,
-/// closed_loop 2 s (×2); about 15 s of data. Runs go through ingest's `RunTable`.
-pub fn campaign(truth: &ArmModel, seed: u64) -> FitData {
-    let mut rng = Rng::new(seed ^ 0xca3f);
-    let static_nm = truth
-        .effects
-        .joint_friction
-        .as_ref()
-        .map(|f| f.static_nm)
-        .unwrap_or(0.1);
-    let mut specs = Vec::new();
-    let mut e = Experiment::new(ExperimentKind::FreeRandom);
-    e.duration_s = 4.0;
-    e.noise_std_nm = rng.range(0.15, 0.3);
-    specs.push(e);
-    let mut e = Experiment::new(ExperimentKind::TorqueRamp);
-    e.duration_s = 6.0;
-    e.torque_nm = static_nm * rng.range(1.6, 2.2);
-    specs.push(e);
-    let mut e = Experiment::new(ExperimentKind::Step);
-    e.torque_nm = rng.range(0.5, 1.2);
-    specs.push(e);
-    for _ in 0..2 {
-        let mut e = Experiment::new(ExperimentKind::ClosedLoop);
-        e.duration_s = 2.0;
-        e.kf = rng.range(0.01, 0.05);
-        e.kv = rng.range(0.03, 0.08);
-        e.fd = rng.range(0.3, 2.0);
-        specs.push(e);
-    }
-    let mut tables = Vec::new();
-    for (i, mut e) in specs.into_iter().enumerate() {
-        e.seed = rng.next_u64();
-        let id = format!("{}-{:02}", e.kind.as_str(), i + 1);
-        let r = run_experiment(truth, &e, &id, HybridOptions::default()).unwrap();
-        let meta: Metadata = r.metadata.iter().cloned().collect();
-        let tr = &r.trace;
-        let mut cols = vec![
-            ("tau_cmd".to_string(), tr.tau_cmd.clone()),
-            ("theta".to_string(), tr.theta.clone()),
-            ("theta_dot".to_string(), tr.theta_dot.clone()),
+impl Sdof {
+    pub fn new(fn_hz: f64, zeta: f64, gain: f64, dt: f64) -> Self {
+        assert!(zeta < 1.0);
+        let wn = std::f64::consts::TAU * fn_hz;
+        let sigma = zeta * wn;
+        let wd = wn * (1.0 - zeta * zeta).sqrt();
+        let e = (-sigma * dt).exp();
+        let (c, s) = ((wd * dt).cos(), (wd * dt).sin() / wd);
+        // A = [[0, 1], [-wn², -2σ]]; e^{AT} = e^{-σT} [cos I + sin/ωd (A + σ I)].
+        let phi = [
+            [e * (c + s * sigma), e * s],
+            [e * s * (-wn * wn), e * (c + s * (-2.0 * sigma + sigma))],
         ];
-        if !tr.force.is_empty() {
-            cols.push(("force".to_string(), tr.force.clone()));
+        // Γ = A⁻¹ (Φ − I) B with B = [0, ω²]; A⁻¹ = [[-2σ/ω², -1/ω²], [1, 0]].
+        let m = [[phi[0][0] - 1.0, phi[0][1]], [phi[1][0], phi[1][1] - 1.0]];
+        let mb = [m[0][1] * wn * wn, m[1][1] * wn * wn];
+        let gamma = [
+            (-2.0 * sigma / (wn * wn)) * mb[0] + (-1.0 / (wn * wn)) * mb[1],
+            mb[0],
+        ];
+        Self {
+            phi,
+            gamma,
+            gain,
+            wn,
+            zeta,
+            dt,
         }
-        let path = PathBuf::from(format!("memory:{id}"));
-        let t = RunTable::new(tr.t.clone(), cols, meta, &path).unwrap();
-        tables.push((path, t));
     }
-    FitData::from_tables(&tables).unwrap()
+
+    /// Open-loop response to `u`, output the position (one-sample input-to-output delay).
+    pub fn simulate(&self, u: &[f64]) -> Vec<f64> {
+        let mut x = [0.0, 0.0];
+        u.iter()
+            .map(|&uk| {
+                let y = self.gain * x[0];
+                x = self.step(x, uk);
+                y
+            })
+            .collect()
+    }
+
+    pub fn step(&self, x: [f64; 2], u: f64) -> [f64; 2] {
+        [
+            self.phi[0][0] * x[0] + self.phi[0][1] * x[1] + self.gamma[0] * u,
+            self.phi[1][0] * x[0] + self.phi[1][1] * x[1] + self.gamma[1] * u,
+        ]
+    }
+
+    /// Exact frequency response of the discrete system at `f_hz`:
+    /// `g c (zI − Φ)⁻¹ Γ` with `c = [1, 0]`.
+    pub fn response(&self, f_hz: f64) -> (f64, f64) {
+        let w = std::f64::consts::TAU * f_hz * self.dt;
+        let z = (w.cos(), w.sin());
+        // (zI − Φ)⁻¹ Γ, first component = ((z − φ11) γ0 + φ01 γ1) / det.
+        let a = (z.0 - self.phi[0][0], z.1);
+        let d = (z.0 - self.phi[1][1], z.1);
+        let det = cmul(a, d);
+        let det = (det.0 - self.phi[0][1] * self.phi[1][0], det.1);
+        let num = (
+            d.0 * self.gamma[0] + self.phi[0][1] * self.gamma[1],
+            d.1 * self.gamma[0],
+        );
+        let q = cdiv(num, det);
+        (self.gain * q.0, self.gain * q.1)
+    }
+}
+
+pub fn cmul(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    (a.0 * b.0 - a.1 * b.1, a.0 * b.1 + a.1 * b.0)
+}
+
+pub fn cdiv(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    let n = b.0 * b.0 + b.1 * b.1;
+    ((a.0 * b.0 + a.1 * b.1) / n, (a.1 * b.0 - a.0 * b.1) / n)
+}
+
+pub fn variance(x: &[f64]) -> f64 {
+    let m = x.iter().sum::<f64>() / x.len() as f64;
+    x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / x.len() as f64
+}
+
+pub fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Truth of a rigid joint: `J θ̈ = τ − τ₀ − b θ̇ − F_c sign(θ̇)` with sticking at rest while
+/// `|τ − τ₀| ≤ F_s` (static friction `F_s ≥ F_c`).
+#[derive(Debug, Clone, Copy)]
+pub struct RigidTruth {
+    pub inertia: f64,
+    pub viscous: f64,
+    pub coulomb: f64,
+    pub offset: f64,
+    pub stiction: f64,
+}
+
+/// Advances the joint over one sample with `substeps` semi-implicit Euler steps under a
+/// constant torque.
+pub fn rigid_sample(
+    truth: &RigidTruth,
+    th: &mut f64,
+    v: &mut f64,
+    tau: f64,
+    dt: f64,
+    substeps: usize,
+) {
+    let h = dt / substeps as f64;
+    let drive = tau - truth.offset;
+    for _ in 0..substeps {
+        if *v == 0.0 && drive.abs() <= truth.stiction {
+            continue; // stuck
+        }
+        let sgn = if *v != 0.0 {
+            v.signum()
+        } else {
+            drive.signum()
+        };
+        let a = (drive - truth.viscous * *v - truth.coulomb * sgn) / truth.inertia;
+        let v_new = *v + a * h;
+        // Friction cannot reverse the motion within a step: stop at zero.
+        *v = if *v != 0.0 && v_new.signum() != v.signum() {
+            0.0
+        } else {
+            v_new
+        };
+        *th += *v * h;
+    }
+}
+
+/// Open-loop response to a sampled torque (zero-order hold).
+pub fn simulate_rigid_open(truth: RigidTruth, tau: &[f64], dt: f64, substeps: usize) -> Vec<f64> {
+    let (mut th, mut v) = (0.0, 0.0);
+    tau.iter()
+        .map(|&t| {
+            let out = th;
+            rigid_sample(&truth, &mut th, &mut v, t, dt, substeps);
+            out
+        })
+        .collect()
+}
+
+/// A sampled closed-loop log: PD position loop at `1/dt` Hz with zero-order hold, the plant
+/// integrated with `substeps` semi-implicit Euler steps per sample, the encoder quantized to
+/// `quantum_rad` and the loop fed that quantized angle.
+pub struct RigidLog {
+    pub theta: Vec<f64>,
+    pub tau: Vec<f64>,
+    pub reference: Vec<f64>,
+}
+
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_rigid_pd(
+    truth: RigidTruth,
+    reference: &dyn Fn(f64) -> f64,
+    kp: f64,
+    kd: f64,
+    dt: f64,
+    n: usize,
+    substeps: usize,
+    quantum_rad: f64,
+) -> RigidLog {
+    let (mut th, mut v) = (0.0f64, 0.0f64);
+    let mut prev_meas = 0.0;
+    let mut log = RigidLog {
+        theta: Vec::with_capacity(n),
+        tau: Vec::with_capacity(n),
+        reference: Vec::with_capacity(n),
+    };
+    for k in 0..n {
+        let t = k as f64 * dt;
+        let meas = if quantum_rad > 0.0 {
+            (th / quantum_rad).round() * quantum_rad
+        } else {
+            th
+        };
+        let r = reference(t);
+        let r_dot = (reference(t + 1e-6) - reference(t - 1e-6)) / 2e-6;
+        let meas_dot = if k == 0 { 0.0 } else { (meas - prev_meas) / dt };
+        prev_meas = meas;
+        let tau = kp * (r - meas) + kd * (r_dot - meas_dot);
+        log.theta.push(meas);
+        log.tau.push(tau);
+        log.reference.push(r);
+        rigid_sample(&truth, &mut th, &mut v, tau, dt, substeps);
+    }
+    log
 }
