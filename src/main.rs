@@ -31,6 +31,8 @@ enum Command {
     Datasets(commands::datasets::Args),
     /// Frequency response (H1, or instrumental variable in closed loop) and resonances between two columns of runs.
     Spectrum(commands::spectrum::Args),
+    /// Fits the model to a campaign (output error, all runs at once).
+    Identify(commands::identify::Args),
 }
 
 fn main() {
@@ -44,6 +46,7 @@ fn main() {
         Command::Inspect(args) => commands::inspect::run(args),
         Command::Datasets(a) => commands::datasets::run(a),
         Command::Spectrum(args) => commands::spectrum::run(args),
+        Command::Identify(a) => commands::identify::run(a),
     };
     if let Err(err) = result {
         eprintln!("flexarm: error: {err:#}");
