@@ -412,11 +412,15 @@ pub fn frf_h1(u: &[f64], y: &[f64], fs_hz: f64, cfg: &WelchConfig) -> Result<Frf
     check_signal("u", u, cfg)?;
     check_signal("y", y, cfg)?;
     let w = Welch::new(fs_hz, cfg)?;
-    let (su, sy) = (w.spectra(u), w.spectra(y));
-    let suy = w.cross(&su, &sy);
-    let suu = w.auto(&su);
-    let syy = w.auto(&sy);
-    Ok(Frf {
+    Ok(h1_of(&w, &w.spectra(u), &w.spectra(y)))
+}
+
+/// H1 from the segment spectra of `u` and `y` (shared by [`frf_h1`] and [`spectrum_pooled`]).
+fn h1_of(w: &Welch, su: &SegmentSpectra, sy: &SegmentSpectra) -> Frf {
+    let suy = w.cross(su, sy);
+    let suu = w.auto(su);
+    let syy = w.auto(sy);
+    Frf {
         freq_hz: w.freqs(),
         response: suy
             .iter()
@@ -427,7 +431,7 @@ pub fn frf_h1(u: &[f64], y: &[f64], fs_hz: f64, cfg: &WelchConfig) -> Result<Frf
         input_coherence: None,
         estimator: FrfEstimator::H1,
         segments: su.bins.len(),
-    })
+    }
 }
 
 /// Instrumental-variable frequency response for closed-loop data: `S_ry / S_ru`, where `r`
@@ -440,13 +444,17 @@ pub fn frf_iv(r: &[f64], u: &[f64], y: &[f64], fs_hz: f64, cfg: &WelchConfig) ->
     check_signal("u", u, cfg)?;
     check_signal("y", y, cfg)?;
     let w = Welch::new(fs_hz, cfg)?;
-    let (sr, su, sy) = (w.spectra(r), w.spectra(u), w.spectra(y));
-    let sry = w.cross(&sr, &sy);
-    let sru = w.cross(&sr, &su);
-    let srr = w.auto(&sr);
-    let suu = w.auto(&su);
-    let syy = w.auto(&sy);
-    Ok(Frf {
+    Ok(iv_of(&w, &w.spectra(r), &w.spectra(u), &w.spectra(y)))
+}
+
+/// `S_ry / S_ru` from the segment spectra (shared by [`frf_iv`] and [`spectrum_pooled`]).
+fn iv_of(w: &Welch, sr: &SegmentSpectra, su: &SegmentSpectra, sy: &SegmentSpectra) -> Frf {
+    let sry = w.cross(sr, sy);
+    let sru = w.cross(sr, su);
+    let srr = w.auto(sr);
+    let suu = w.auto(su);
+    let syy = w.auto(sy);
+    Frf {
         freq_hz: w.freqs(),
         response: sry
             .iter()
@@ -457,7 +465,19 @@ pub fn frf_iv(r: &[f64], u: &[f64], y: &[f64], fs_hz: f64, cfg: &WelchConfig) ->
         input_coherence: Some(coherence_of(&sru, &srr, &suu)),
         estimator: FrfEstimator::InstrumentalVariable,
         segments: sr.bins.len(),
-    })
+    }
+}
+
+/// The report of [`spectrum`] / [`spectrum_pooled`] for an estimated response.
+fn report_of(frf: &Frf, fs_hz: f64, welch: &WelchConfig, peaks: &PeakConfig) -> SpectrumReport {
+    SpectrumReport {
+        resonances: find_resonances_frf(frf, peaks),
+        fs_hz,
+        estimator: frf.estimator,
+        segment_len: welch.segment_len(),
+        segments: frf.segments,
+        resolution_hz: fs_hz / welch.segment_len() as f64,
+    }
 }
 
 /// What `flexarm spectrum` reports: the resonances of the frequency response from one column
@@ -494,14 +514,7 @@ pub fn spectrum(
         Some(r) => frf_iv(r, input, output, fs_hz, welch)?,
         None => frf_h1(input, output, fs_hz, welch)?,
     };
-    let report = SpectrumReport {
-        resonances: find_resonances_frf(&frf, peaks),
-        fs_hz,
-        estimator: frf.estimator,
-        segment_len: welch.segment_len(),
-        segments: frf.segments,
-        resolution_hz: fs_hz / welch.segment_len() as f64,
-    };
+    let report = report_of(&frf, fs_hz, welch, peaks);
     Ok((frf, report))
 }
 
@@ -919,46 +932,11 @@ pub fn spectrum_pooled(
         pool(&mut su, rec.input);
         pool(&mut sy, rec.output);
     }
-    let suu = w.auto(&su);
-    let syy = w.auto(&sy);
     let frf = if with_reference {
-        let sry = w.cross(&sr, &sy);
-        let sru = w.cross(&sr, &su);
-        let srr = w.auto(&sr);
-        Frf {
-            freq_hz: w.freqs(),
-            response: sry
-                .iter()
-                .zip(&sru)
-                .map(|(a, b)| safe_div(*a, *b))
-                .collect(),
-            coherence: coherence_of(&sry, &srr, &syy),
-            input_coherence: Some(coherence_of(&sru, &srr, &suu)),
-            estimator: FrfEstimator::InstrumentalVariable,
-            segments: su.bins.len(),
-        }
+        iv_of(&w, &sr, &su, &sy)
     } else {
-        let suy = w.cross(&su, &sy);
-        Frf {
-            freq_hz: w.freqs(),
-            response: suy
-                .iter()
-                .zip(&suu)
-                .map(|(c, a)| safe_div(*c, Complex64::new(*a, 0.0)))
-                .collect(),
-            coherence: coherence_of(&suy, &suu, &syy),
-            input_coherence: None,
-            estimator: FrfEstimator::H1,
-            segments: su.bins.len(),
-        }
+        h1_of(&w, &su, &sy)
     };
-    let report = SpectrumReport {
-        resonances: find_resonances_frf(&frf, peaks),
-        fs_hz,
-        estimator: frf.estimator,
-        segment_len: welch.segment_len(),
-        segments: frf.segments,
-        resolution_hz: fs_hz / welch.segment_len() as f64,
-    };
+    let report = report_of(&frf, fs_hz, welch, peaks);
     Ok((frf, report))
 }
