@@ -22,6 +22,39 @@ pub enum Modes {
     Solve,
 }
 
+/// `--rig`, `--modes`, `--n-modes`: which rig and which modal data (model, simulate, stability).
+#[derive(Debug, Clone, clap::Args)]
+pub struct RigArgs {
+    /// Built-in rig (`paper`, `rigid`) or a TOML rig file.
+    #[arg(long, default_value = "paper")]
+    pub rig: String,
+    /// Modal data: the rig's table or solved from Eq. 2 (default: table when the rig has one).
+    #[arg(long, value_enum)]
+    pub modes: Option<Modes>,
+    /// Number of modes (default: the table's, or 2 when solving).
+    #[arg(long)]
+    pub n_modes: Option<usize>,
+}
+
+impl RigArgs {
+    /// Loads the rig and builds its model.
+    pub fn load(&self) -> Result<(Rig, ArmModel)> {
+        load_model(&self.rig, self.modes, self.n_modes)
+    }
+
+    /// The model of a fitted parameter file (`--params`) when given, else of the rig.
+    pub fn load_or_fitted(&self, params: Option<&std::path::Path>) -> Result<(Rig, ArmModel)> {
+        let Some(p) = params else {
+            return self.load();
+        };
+        let f = flexarm_identify::paramfile::ParamFile::read(p)?;
+        let m = f.model(p)?;
+        let rig = Rig::load(&f.rig)
+            .with_context(|| format!("{}: loading rig `{}`", p.display(), f.rig))?;
+        Ok((rig, m))
+    }
+}
+
 /// Loads a rig by name or file and builds its model.
 pub fn load_model(
     rig: &str,

@@ -1,6 +1,6 @@
 //! `flexarm model`: the assumed-mode model of a rig (cli.md).
 
-use super::{load_model, print_json, Modes};
+use super::{print_json, RigArgs};
 use anyhow::{Context, Result};
 use flexarm_simulate::linalg::to_rows;
 use flexarm_simulate::{ArmModel, Configuration};
@@ -9,15 +9,9 @@ use serde_json::json;
 /// Arguments of `flexarm model`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Built-in rig (`paper`, `rigid`) or a TOML rig file.
-    #[arg(long, default_value = "paper")]
-    pub rig: String,
-    /// Modal data: the rig's table or solved from Eq. 2 (default: table when the rig has one).
-    #[arg(long, value_enum)]
-    pub modes: Option<Modes>,
-    /// Number of modes (default: the table's, or 2 when solving).
-    #[arg(long)]
-    pub n_modes: Option<usize>,
+    /// Rig and modal data.
+    #[command(flatten)]
+    pub rig: RigArgs,
     /// Sample period of the discrete model in s (default: the rig's).
     #[arg(long)]
     pub sample_period_s: Option<f64>,
@@ -28,7 +22,7 @@ pub struct Args {
 
 /// Runs the command.
 pub fn run(args: Args) -> Result<()> {
-    let (rig, model) = load_model(&args.rig, args.modes, args.n_modes)?;
+    let (rig, model) = args.rig.load()?;
     let ts = args.sample_period_s.unwrap_or(rig.sample_period_s);
     let md = &model.modal;
     let (fm, fk) = model.free_matrices();

@@ -1,6 +1,6 @@
 //! `flexarm simulate`: one run of the model under Eq. 9 or an open-loop profile (cli.md).
 
-use super::{load_model, print_json, Modes};
+use super::{print_json, RigArgs};
 use anyhow::{bail, Context, Result};
 use flexarm_datasets::{write_run_file, Format, LoggerTiming, RunRecord};
 use flexarm_simulate::{classify, sim, Effects, ExplicitForce, Law, TorqueProfile};
@@ -25,15 +25,9 @@ pub enum LawKind {
 /// Arguments of `flexarm simulate`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Built-in rig (`paper`, `rigid`) or a TOML rig file.
-    #[arg(long, default_value = "paper")]
-    pub rig: String,
-    /// Modal data: the rig's table or solved from Eq. 2.
-    #[arg(long, value_enum)]
-    pub modes: Option<Modes>,
-    /// Number of modes.
-    #[arg(long)]
-    pub n_modes: Option<usize>,
+    /// Rig and modal data.
+    #[command(flatten)]
+    pub rig: RigArgs,
     /// Effects to switch on, `E1[:k=v],..` (cli.md names): the hybrid model instead of Eq. 8.
     #[arg(long)]
     pub effects: Option<String>,
@@ -118,16 +112,7 @@ pub fn run(args: Args) -> Result<()> {
             bail!("{name} = {v}: must be finite and > 0");
         }
     }
-    let (rig, mut model) = match &args.params {
-        Some(p) => {
-            let f = flexarm_identify::paramfile::ParamFile::read(p)?;
-            let m = f.model(p)?;
-            let rig = flexarm_simulate::Rig::load(&f.rig)
-                .with_context(|| format!("{}: loading rig `{}`", p.display(), f.rig))?;
-            (rig, m)
-        }
-        None => load_model(&args.rig, args.modes, args.n_modes)?,
-    };
+    let (rig, mut model) = args.rig.load_or_fitted(args.params.as_deref())?;
     if args.as_measured {
         model = model
             .as_measured(&rig)

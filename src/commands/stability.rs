@@ -1,6 +1,6 @@
 //! `flexarm stability`: critical K_f of Eq. 9 on the discrete locked model (cli.md).
 
-use super::{load_model, print_json, Modes};
+use super::{print_json, RigArgs};
 use anyhow::{bail, Context, Result};
 use flexarm_simulate::{stability, Configuration, Effects};
 use serde_json::json;
@@ -8,15 +8,9 @@ use serde_json::json;
 /// Arguments of `flexarm stability`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Built-in rig (`paper`) or a TOML rig file.
-    #[arg(long, default_value = "paper")]
-    pub rig: String,
-    /// Modal data: the rig's table or solved from Eq. 2.
-    #[arg(long, value_enum)]
-    pub modes: Option<Modes>,
-    /// Number of modes.
-    #[arg(long)]
-    pub n_modes: Option<usize>,
+    /// Rig and modal data.
+    #[command(flatten)]
+    pub rig: RigArgs,
     /// Derivative gain K_v of Eq. 9 in N·m·s/rad.
     #[arg(long, default_value_t = 0.05)]
     pub kv: f64,
@@ -87,16 +81,7 @@ pub fn run(args: Args) -> Result<()> {
             bail!("{name} = {v}: must be finite");
         }
     }
-    let (rig, model) = match &args.params {
-        Some(p) => {
-            let f = flexarm_identify::paramfile::ParamFile::read(p)?;
-            let m = f.model(p)?;
-            let rig = flexarm_simulate::Rig::load(&f.rig)
-                .with_context(|| format!("{}: loading rig `{}`", p.display(), f.rig))?;
-            (rig, m)
-        }
-        None => load_model(&args.rig, args.modes, args.n_modes)?,
-    };
+    let (rig, model) = args.rig.load_or_fitted(args.params.as_deref())?;
     let fitted = match &args.params {
         Some(_) => Some(stability::replay_critical_kf(
             &model,
