@@ -212,6 +212,9 @@ pub struct Panel {
     pub hlines: Vec<(f64, String)>,
     /// Relative height (panels share the plot height in these proportions).
     pub weight: f64,
+    /// Shaded x intervals `(from, to, colour, label)` drawn under the series (e.g. the
+    /// feedback side of a cross-correlation); the label sits at the top left of the band.
+    pub bands: Vec<(f64, f64, String, Option<String>)>,
 }
 
 impl Panel {
@@ -222,6 +225,7 @@ impl Panel {
             series,
             hlines: Vec::new(),
             weight: 1.0,
+            bands: Vec::new(),
         }
     }
 }
@@ -318,6 +322,29 @@ impl Figure {
             s,
             "<clipPath id=\"{clip}\"><rect x=\"{x0:.1}\" y=\"{y0:.1}\" width=\"{pw:.1}\" height=\"{ph:.1}\"/></clipPath>"
         );
+        // shaded bands, under the grid
+        for (a, b, color, label) in &panel.bands {
+            let (lo, hi) = self.x.range;
+            let (a, b) = (a.max(lo), b.min(hi));
+            if a.partial_cmp(&b) != Some(std::cmp::Ordering::Less) {
+                continue;
+            }
+            let (xa, xb) = (px(a), px(b));
+            let _ = writeln!(
+                s,
+                "<rect x=\"{xa:.1}\" y=\"{y0:.1}\" width=\"{:.1}\" height=\"{ph:.1}\" fill=\"{color}\" fill-opacity=\"0.35\"/>",
+                xb - xa
+            );
+            if let Some(l) = label {
+                let _ = writeln!(
+                    s,
+                    "<text x=\"{:.1}\" y=\"{:.1}\" font-size=\"10\" fill=\"#555\">{}</text>",
+                    xa + 4.0,
+                    y0 + 12.0,
+                    escape(l)
+                );
+            }
+        }
         // grid and ticks
         let (xmaj, xmin) = self.x.tick_positions();
         let (ymaj, ymin) = panel.y.tick_positions();

@@ -1,6 +1,12 @@
 //! `flexarm identify CAMPAIGN --rig paper [--effects ..] [--free ..] [--method ..] --json
-//! [--params-out FIT.json]` (cli.md): output-error fit of the model with exactly the named
-//! effects to every run of a campaign.
+//! [--params-out FIT.json] [--report DIR]` (cli.md): output-error fit of the model with exactly
+//! the named effects to every run of a campaign.
+//!
+//! `--report DIR` writes, whole or not at all, SVG figures (measured against fitted signals per
+//! run with the residual under each, residual autocorrelation and input–residual
+//! cross-correlation with 99 % bounds, the free-motion spectrum with the fitted modes marked)
+//! and an index (`index.md`, `index.html`) with the parameter table, the quality criteria and
+//! the residual tests. The figures are views of the fit result (see [`crate::figures`]).
 
 use super::{load_model, print_json, Modes};
 use anyhow::{bail, Context, Result};
@@ -11,6 +17,8 @@ use flexarm_identify::problem::Method;
 use flexarm_simulate::Effects;
 use serde_json::json;
 use std::path::PathBuf;
+
+use crate::figures::ReportDir;
 
 /// `--method`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -55,6 +63,9 @@ pub struct Args {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Write a report folder (SVG figures, index.md, index.html) here, whole or not at all.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
 }
 
 /// Runs the command.
@@ -77,6 +88,10 @@ pub fn run(args: Args) -> Result<()> {
         }
         None => model,
     };
+    if let Some(dir) = &args.report {
+        // Fail before the fit, not after it.
+        ReportDir::check_target(dir).context("--report")?;
+    }
     let data = FitData::load(&args.campaign)?;
     let settings = FitSettings {
         free: args.free.clone(),
@@ -99,6 +114,20 @@ pub fn run(args: Args) -> Result<()> {
         pf.write(out)
             .with_context(|| format!("writing {}", out.display()))?;
     }
+    let report_files = match &args.report {
+        Some(dir) => {
+            let rep = report::build(&args, &model, &data, &settings, &fit)
+                .context("building the --report figures")?;
+            rep.write(dir).context("--report")?;
+            Some(
+                rep.names()
+                    .iter()
+                    .map(|s| s.to_string())
+                    .collect::<Vec<_>>(),
+            )
+        }
+        None => None,
+    };
     if args.json {
         return print_json(&json!({
             "status": status,
@@ -118,6 +147,10 @@ pub fn run(args: Args) -> Result<()> {
             "notes": fit.notes,
             "simulations": fit.simulations,
             "elapsed_s": fit.elapsed_s,
+            "report": args.report.as_ref().map(|d| json!({
+                "dir": d.display().to_string(),
+                "files": report_files,
+            })),
         }));
     }
     println!(
@@ -128,6 +161,9 @@ pub fn run(args: Args) -> Result<()> {
         fit.simulations,
         fit.elapsed_s
     );
+    if let Some(d) = &args.report {
+        println!("  report: {}", d.join("index.html").display());
+    }
     for e in &fit.estimates {
         match e.interval_95 {
             Some((a, b)) => println!(
@@ -141,4 +177,587 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The `--report` folder: figures and index built from the fit result.
+mod report {
+    use super::Args;
+    use crate::figures::{
+        self, correlation_figure, file_stem, html_page, signals_figure, spectrum_figure,
+        CorrelationPanel, ModeMark, ReportDir, SignalPair, SpectrumCurve, Table,
+    };
+    use crate::svg::{escape, fmt_num};
+    use anyhow::{Context, Result};
+    use flexarm_identify::campaign::FitData;
+    use flexarm_identify::fit::{FitResult, FitSettings};
+    use flexarm_identify::problem::{OeProblem, Signal};
+    use flexarm_identify::spectral::{frf_h1, WelchConfig};
+    use flexarm_identify::stats::{autocorrelation_test, cross_correlation_test};
+    use flexarm_simulate::ArmModel;
+    use std::fmt::Write as _;
+
+    /// A signal name, its measured samples (if logged) and the model's.
+    type Candidate<'a> = (&'static str, Option<&'a Vec<f64>>, &'a Vec<f64>);
+
+    /// Residual tests of one block, as the report shows them.
+    struct BlockTests {
+        run_id: String,
+        signal: &'static str,
+        sigma: f64,
+        fit_percent: f64,
+        nrmse: f64,
+        lags: usize,
+        white_p: Option<f64>,
+        white: bool,
+        input_p: Option<f64>,
+        independent: bool,
+        feedback_p: Option<f64>,
+    }
+
+    fn unit_of(signal: &str) -> &'static str {
+        match signal {
+            "theta" => "rad",
+            "theta_dot" => "rad/s",
+            "force" => "N",
+            _ => "",
+        }
+    }
+
+    /// Seven significant digits, positional where that stays short.
+    fn num(v: f64) -> String {
+        let a = v.abs();
+        if !v.is_finite() || v == 0.0 {
+            return format!("{v}");
+        }
+        if (1e-3..1e6).contains(&a) {
+            let decimals = (6 - a.log10().floor() as i32).clamp(0, 9) as usize;
+            format!("{v:.decimals$}")
+        } else {
+            format!("{v:.6e}")
+        }
+    }
+
+    fn p_text(p: Option<f64>) -> String {
+        p.map_or("-".into(), |p| format!("{p:.3}"))
+    }
+
+    /// The free-motion natural frequencies (Hz) of a model, flexible modes only.
+    pub(super) fn free_mode_hz(model: &ArmModel) -> Vec<f64> {
+        let (m, k) = model.free_matrices();
+        ArmModel::natural_hz(&m, &k)
+            .unwrap_or_default()
+            .into_iter()
+            .filter(|h| *h > 1e-6)
+            .collect()
+    }
+
+    /// Builds every figure and the index (nothing is written here).
+    pub(super) fn build(
+        args: &Args,
+        model: &ArmModel,
+        data: &FitData,
+        settings: &FitSettings,
+        fit: &FitResult,
+    ) -> Result<ReportDir> {
+        let mut rep = ReportDir::new();
+        let free: Vec<String> = fit.estimates.iter().map(|e| e.name.clone()).collect();
+        let problem = OeProblem::new(model, &fit.params, &free, &data.runs, settings.method)
+            .context("setting up the fitted model for the figures")?;
+        let fitted_model = model
+            .with_params(&fit.params)
+            .context("building the fitted model")?;
+        let modes_hz = free_mode_hz(&fitted_model);
+        let mut figures_list: Vec<(String, String)> = Vec::new();
+        let mut tests: Vec<BlockTests> = Vec::new();
+        let mut spectrum_notes: Vec<String> = Vec::new();
+        let mut used_stems: Vec<String> = Vec::new();
+        for (k, run) in data.runs.iter().enumerate() {
+            let mut stem = file_stem(&run.run_id);
+            while used_stems.contains(&stem) {
+                stem.push('_');
+            }
+            used_stems.push(stem.clone());
+            let trace = problem.simulate(&fit.params, k);
+            let blocks: Vec<_> = problem.blocks().iter().filter(|b| b.run == k).collect();
+            let block_fit = |sig: &str| {
+                fit.blocks
+                    .iter()
+                    .find(|b| b.run_id == run.run_id && b.signal == sig)
+            };
+            let driven = if run.closed_loop() {
+                match settings.method {
+                    flexarm_identify::problem::Method::ClosedLoop => {
+                        "controller replayed from the reference"
+                    }
+                    flexarm_identify::problem::Method::Direct => "driven by the logged tau_cmd",
+                }
+            } else {
+                "driven by the logged tau_cmd"
+            };
+            let subtitle = format!(
+                "{} ({}), {} samples at {} Hz, model {driven}",
+                run.experiment,
+                run.meta("controller").unwrap_or("controller unknown"),
+                run.len(),
+                fmt_num(1.0 / run.sample_period_s)
+            );
+            let tr = match trace {
+                Ok(t) => t,
+                Err(e) => {
+                    spectrum_notes.push(format!(
+                        "{}: the fitted model could not be simulated ({e}); no figures",
+                        run.run_id
+                    ));
+                    continue;
+                }
+            };
+            // Measured against model, every logged signal the model produces.
+            let mut pairs = Vec::new();
+            let candidates: [Candidate<'_>; 3] = [
+                ("theta", run.theta.as_ref(), &tr.theta),
+                ("theta_dot", run.theta_dot.as_ref(), &tr.theta_dot),
+                ("force", run.force.as_ref(), &tr.force),
+            ];
+            for (name, measured, sim) in candidates {
+                let Some(y) = measured else { continue };
+                if sim.len() != y.len() {
+                    continue;
+                }
+                let in_fit = blocks.iter().any(|b| b.signal.as_str() == name);
+                let note = match (in_fit, block_fit(name)) {
+                    (true, Some(b)) => format!("fitted, fit {:.1} %", b.fit_percent),
+                    (true, None) => "fitted".into(),
+                    (false, _) => "not in the fit".into(),
+                };
+                pairs.push(SignalPair {
+                    name: name.into(),
+                    unit: unit_of(name).into(),
+                    measured: y,
+                    model: sim,
+                    note: Some(note),
+                });
+            }
+            if !pairs.is_empty() {
+                let name = format!("signals-{stem}.svg");
+                let fig = signals_figure(
+                    &format!("{}: measured and fitted", run.run_id),
+                    Some(subtitle.clone()),
+                    run.sample_period_s,
+                    &pairs,
+                );
+                rep.add(name.clone(), fig.to_svg());
+                figures_list.push((
+                    name,
+                    format!(
+                        "{}: measured against fitted signals, residual under each",
+                        run.run_id
+                    ),
+                ));
+            }
+            // Residual tests of the fitted blocks.
+            let mut panels = Vec::new();
+            for b in &blocks {
+                let y = problem.measured(b);
+                let s = match b.signal {
+                    Signal::Theta => &tr.theta,
+                    Signal::Force => &tr.force,
+                    Signal::ThetaDot => &tr.theta_dot,
+                };
+                if s.len() != y.len() {
+                    continue;
+                }
+                let e: Vec<f64> = y.iter().zip(s).map(|(y, s)| (y - s) / b.sigma).collect();
+                let lag = 25.min(e.len() / 4).max(1);
+                let auto = autocorrelation_test(&e, lag).ok();
+                let cross = cross_correlation_test(&run.tau_cmd, &e, lag).ok();
+                let bf = block_fit(b.signal.as_str());
+                tests.push(BlockTests {
+                    run_id: run.run_id.clone(),
+                    signal: b.signal.as_str(),
+                    sigma: b.sigma,
+                    fit_percent: bf.map_or(f64::NAN, |b| b.fit_percent),
+                    nrmse: bf.map_or(f64::NAN, |b| b.nrmse),
+                    lags: lag,
+                    white_p: auto.as_ref().map(|t| t.p_value),
+                    white: bf.is_some_and(|b| b.white),
+                    input_p: cross.as_ref().map(|t| t.positive.p_value),
+                    independent: bf.is_some_and(|b| b.independent_of_input),
+                    feedback_p: cross.as_ref().map(|t| t.negative.p_value),
+                });
+                let sig = b.signal.as_str();
+                if let Some(t) = &auto {
+                    panels.push(CorrelationPanel::autocorrelation(
+                        format!("autocorr ε {sig}"),
+                        t,
+                    ));
+                }
+                if let Some(t) = &cross {
+                    panels.push(CorrelationPanel::cross_correlation(
+                        format!("tau_cmd × ε {sig}"),
+                        t,
+                    ));
+                }
+            }
+            if !panels.is_empty() {
+                let name = format!("residuals-{stem}.svg");
+                let fig = correlation_figure(
+                    &format!("{}: residual tests", run.run_id),
+                    Some(format!(
+                        "weighted residuals ε = (measured − model)/σ, 99 % bounds dashed; {}, {}",
+                        run.experiment,
+                        settings.method.as_str()
+                    )),
+                    &panels,
+                );
+                rep.add(name.clone(), fig.to_svg());
+                figures_list.push((
+                    name,
+                    format!(
+                        "{}: residual autocorrelation and input–residual cross-correlation",
+                        run.run_id
+                    ),
+                ));
+            }
+            // Spectrum of the free-motion runs: tau_cmd → theta_dot, measured and model.
+            if run.experiment == "free_random" {
+                let (Some(thd), false) = (&run.theta_dot, tr.theta_dot.len() != run.len()) else {
+                    spectrum_notes.push(format!("{}: no theta_dot, no spectrum", run.run_id));
+                    continue;
+                };
+                let fs = 1.0 / run.sample_period_s;
+                let cfg = match WelchConfig::for_record(run.len(), 8) {
+                    Ok(c) => c,
+                    Err(e) => {
+                        spectrum_notes.push(format!("{}: no spectrum ({e})", run.run_id));
+                        continue;
+                    }
+                };
+                let measured = frf_h1(&run.tau_cmd, thd, fs, &cfg);
+                let sim = frf_h1(&run.tau_cmd, &tr.theta_dot, fs, &cfg);
+                let (Ok(measured), Ok(sim)) = (measured, sim) else {
+                    spectrum_notes.push(format!("{}: spectrum failed", run.run_id));
+                    continue;
+                };
+                let mut curves = vec![SpectrumCurve::from_frf(
+                    "measured (H1)",
+                    &measured,
+                    figures::MEASURED,
+                )];
+                let mut mc = SpectrumCurve::from_frf("fitted model", &sim, figures::MODEL);
+                mc.coherence = None;
+                mc.dashed = true;
+                curves.push(mc);
+                let marks: Vec<ModeMark> = modes_hz
+                    .iter()
+                    .enumerate()
+                    .map(|(i, hz)| {
+                        let modal = fit.params.get(&format!("mode{}_hz", i + 1));
+                        ModeMark {
+                            hz: *hz,
+                            label: match modal {
+                                Some(m) => format!(
+                                    "mode {}: {hz:.2} Hz free (mode{}_hz = {m:.2})",
+                                    i + 1,
+                                    i + 1
+                                ),
+                                None => format!("mode {}: {hz:.2} Hz", i + 1),
+                            },
+                        }
+                    })
+                    .collect();
+                let res = fs / cfg.segment_len() as f64;
+                let top = modes_hz.iter().copied().fold(0.0, f64::max);
+                let hi = if top > 0.0 {
+                    (3.0 * top).min(0.45 * fs)
+                } else {
+                    0.45 * fs
+                };
+                let name = format!("spectrum-{stem}.svg");
+                let fig = spectrum_figure(
+                    &format!("{}: tau_cmd → theta_dot, fitted modes marked", run.run_id),
+                    Some(format!(
+                        "Welch, {}-sample Hann segments × {}, resolution {} Hz; H1 (the weak \
+                         position loop leaves no logged reference: biased only where noise dominates)",
+                        cfg.segment_len(),
+                        measured.segments,
+                        fmt_num(res)
+                    )),
+                    "|theta_dot / tau_cmd| [dB re 1 rad/s per N·m]",
+                    &curves,
+                    (2.0 * res, hi),
+                    &marks,
+                );
+                rep.add(name.clone(), fig.to_svg());
+                figures_list.push((
+                    name,
+                    format!(
+                        "{}: free-motion frequency response, measured and fitted, modes marked",
+                        run.run_id
+                    ),
+                ));
+            }
+        }
+        if !data.runs.iter().any(|r| r.experiment == "free_random") {
+            spectrum_notes.push("no free_random run: no spectrum figure".into());
+        }
+        let (md, html) = index(
+            args,
+            model,
+            data,
+            settings,
+            fit,
+            &modes_hz,
+            &tests,
+            &figures_list,
+            &spectrum_notes,
+        );
+        rep.add("index.md", md);
+        rep.add("index.html", html);
+        Ok(rep)
+    }
+
+    /// `index.md` and `index.html`: the same content.
+    #[allow(clippy::too_many_arguments)]
+    fn index(
+        args: &Args,
+        model: &ArmModel,
+        data: &FitData,
+        settings: &FitSettings,
+        fit: &FitResult,
+        modes_hz: &[f64],
+        tests: &[BlockTests],
+        figures_list: &[(String, String)],
+        notes: &[String],
+    ) -> (String, String) {
+        let status = serde_json::to_value(fit.status)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_else(|| format!("{:?}", fit.status));
+        let effects = model.effects.names().join(", ");
+        let mut summary = Table::new(["quantity", "value"]);
+        summary
+            .row(["rig".to_string(), args.rig.clone()])
+            .row([
+                "effects".to_string(),
+                if effects.is_empty() {
+                    "none (locked-contact baseline)".into()
+                } else {
+                    effects
+                },
+            ])
+            .row(["method".to_string(), settings.method.as_str().to_string()])
+            .row(["runs".to_string(), data.runs.len().to_string()])
+            .row(["status".to_string(), status])
+            .row([
+                "fit % (mean over run signals)".to_string(),
+                format!("{:.2}", fit.fit_percent),
+            ])
+            .row(["NRMSE (mean)".to_string(), format!("{:.4}", fit.nrmse)])
+            .row(["AIC".to_string(), format!("{:.1}", fit.criteria.aic)])
+            .row(["BIC".to_string(), format!("{:.1}", fit.criteria.bic)])
+            .row(["FPE".to_string(), format!("{:.5}", fit.criteria.fpe)])
+            .row([
+                "residuals n / free parameters k".to_string(),
+                format!("{} / {}", fit.criteria.n, fit.criteria.k),
+            ])
+            .row([
+                "cost ½‖r‖²: start, after Nelder–Mead, end".to_string(),
+                format!(
+                    "{:.4e}, {:.4e}, {:.4e}",
+                    fit.cost[0], fit.cost[1], fit.cost[2]
+                ),
+            ])
+            .row(["LM iterations".to_string(), fit.lm_iterations.to_string()])
+            .row([
+                "simulations (time simulating / total)".to_string(),
+                format!(
+                    "{} ({:.2} s / {:.2} s)",
+                    fit.simulations, fit.simulate_s, fit.elapsed_s
+                ),
+            ]);
+        if !modes_hz.is_empty() {
+            summary.row([
+                "free-motion natural frequencies of the fitted model".to_string(),
+                modes_hz
+                    .iter()
+                    .map(|h| format!("{h:.2} Hz"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            ]);
+        }
+        let mut params = Table::new([
+            "parameter",
+            "value",
+            "unit",
+            "initial",
+            "95 % low",
+            "95 % high",
+            "identifiable",
+        ]);
+        for e in &fit.estimates {
+            let (lo, hi) = e
+                .interval_95
+                .map_or(("-".into(), "-".into()), |(a, b)| (num(a), num(b)));
+            params.row([
+                e.name.clone(),
+                num(e.value),
+                e.unit.clone(),
+                num(e.initial),
+                lo,
+                hi,
+                if e.identifiable {
+                    "yes".into()
+                } else {
+                    "no".to_string()
+                },
+            ]);
+        }
+        let mut fixed = Table::new(["fixed parameter", "value", "unit"]);
+        for p in fit
+            .params
+            .params
+            .iter()
+            .filter(|p| !fit.estimates.iter().any(|e| e.name == p.name))
+        {
+            fixed.row([p.name.clone(), num(p.value), p.unit.clone()]);
+        }
+        let mut resid = Table::new([
+            "run",
+            "signal",
+            "σ",
+            "fit %",
+            "NRMSE",
+            "lags",
+            "whiteness p (Ljung–Box)",
+            "white at 99 %",
+            "input→residual p (lags ≥ 0)",
+            "independent at 99 %",
+            "feedback side p (lags < 0)",
+        ]);
+        for t in tests {
+            resid.row([
+                t.run_id.clone(),
+                t.signal.to_string(),
+                format!("{:.3e} {}", t.sigma, unit_of(t.signal)),
+                format!("{:.2}", t.fit_percent),
+                format!("{:.4}", t.nrmse),
+                t.lags.to_string(),
+                p_text(t.white_p),
+                if t.white {
+                    "yes".into()
+                } else {
+                    "no".to_string()
+                },
+                p_text(t.input_p),
+                if t.independent {
+                    "yes".into()
+                } else {
+                    "no".to_string()
+                },
+                p_text(t.feedback_p),
+            ]);
+        }
+        let title = "flexarm identify report";
+        let inputs: Vec<String> = data
+            .runs
+            .iter()
+            .map(|r| format!("{} ({})", r.path.display(), r.experiment))
+            .collect();
+        let mut md = String::new();
+        let _ = writeln!(md, "# {title}\n");
+        let _ = writeln!(
+            md,
+            "Campaign: {}\n",
+            args.campaign
+                .iter()
+                .map(|p| format!("`{}`", p.display()))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        let _ = writeln!(md, "## Fit\n\n{}", summary.to_markdown());
+        let _ = writeln!(
+            md,
+            "## Free parameters (95 % intervals from the Jacobian at the optimum)\n\n{}",
+            params.to_markdown()
+        );
+        if !fit.non_identifiable.is_empty() {
+            let _ = writeln!(
+                md,
+                "Not identifiable from these data: {}.\n",
+                fit.non_identifiable.join(", ")
+            );
+        }
+        let _ = writeln!(md, "## Residual tests\n\nWeighted residuals ε = (measured − model)/σ per run and signal. \
+             Cross-correlation at negative lags shows the feedback of a closed loop (the input reacts to \
+             earlier residuals), not model error.\n\n{}", resid.to_markdown());
+        let _ = writeln!(md, "## Figures\n");
+        for (f, what) in figures_list {
+            let _ = writeln!(md, "- [{f}]({f}): {what}");
+        }
+        md.push('\n');
+        if !fit.notes.is_empty() || !notes.is_empty() || !data.notes.is_empty() {
+            let _ = writeln!(md, "## Notes\n");
+            for n in fit.notes.iter().chain(notes).chain(&data.notes) {
+                let _ = writeln!(md, "- {n}");
+            }
+            md.push('\n');
+        }
+        let _ = writeln!(md, "## Fixed parameters\n\n{}", fixed.to_markdown());
+        let _ = writeln!(md, "## Inputs\n");
+        for i in &inputs {
+            let _ = writeln!(md, "- `{i}`");
+        }
+        let _ = writeln!(md, "\nflexarm {}", env!("CARGO_PKG_VERSION"));
+
+        let mut body = String::new();
+        let _ = writeln!(body, "<h1>{}</h1>", escape(title));
+        let _ = writeln!(
+            body,
+            "<p>Campaign: {}</p>",
+            escape(
+                &args
+                    .campaign
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        );
+        let _ = writeln!(body, "<h2>Fit</h2>\n{}", summary.to_html());
+        let _ = writeln!(
+            body,
+            "<h2>Free parameters (95 % intervals)</h2>\n{}",
+            params.to_html()
+        );
+        if !fit.non_identifiable.is_empty() {
+            let _ = writeln!(
+                body,
+                "<p>Not identifiable from these data: {}.</p>",
+                escape(&fit.non_identifiable.join(", "))
+            );
+        }
+        let _ = writeln!(body, "<h2>Residual tests</h2>\n<p>Negative lags of the cross-correlation show feedback, not model error.</p>\n{}", resid.to_html());
+        let _ = writeln!(body, "<h2>Figures</h2>");
+        for (f, what) in figures_list {
+            let (f, what) = (escape(f), escape(what));
+            let _ = writeln!(
+                body,
+                "<h3>{what}</h3>\n<a href=\"{f}\"><img src=\"{f}\" alt=\"{what}\"></a>"
+            );
+        }
+        if !fit.notes.is_empty() || !notes.is_empty() || !data.notes.is_empty() {
+            let _ = writeln!(body, "<h2>Notes</h2>\n<ul>");
+            for n in fit.notes.iter().chain(notes).chain(&data.notes) {
+                let _ = writeln!(body, "<li>{}</li>", escape(n));
+            }
+            body.push_str("</ul>\n");
+        }
+        let _ = writeln!(body, "<h2>Fixed parameters</h2>\n{}", fixed.to_html());
+        let _ = writeln!(body, "<h2>Inputs</h2>\n<ul>");
+        for i in &inputs {
+            let _ = writeln!(body, "<li><code>{}</code></li>", escape(i));
+        }
+        let _ = writeln!(body, "</ul>\n<p>flexarm {}</p>", env!("CARGO_PKG_VERSION"));
+        (md, html_page(title, &body))
+    }
 }
