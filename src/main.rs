@@ -1,6 +1,7 @@
 //! The `flexarm` binary: parses arguments, calls `commands::<name>::run`, picks the exit code.
 
 mod commands;
+mod heatmap;
 mod svg;
 
 use clap::{Parser, Subcommand};

@@ -40,6 +40,7 @@
 // Index loops mirror the matrix formulas of the paper (M_ij, Φ_ij) and are kept on purpose.
 #![allow(clippy::needless_range_loop)]
 
+pub mod classify;
 pub mod effects;
 pub mod error;
 pub mod experiments;
@@ -56,6 +57,7 @@ pub mod sim;
 pub mod stability;
 pub mod trace;
 
+pub use classify::{classify_run, Classification, ClassifySettings};
 pub use error::{Result, SimError};
 pub use law::{ExplicitForce, Law, TorqueProfile};
 pub use model::{

@@ -89,50 +89,21 @@ impl RunClass {
     }
 }
 
-/// Classifies a run by its force over the last window (`window_s`, 1 s in cli.md, or the last
-/// half of a shorter run) against the previous window of the same length. `reference_n` is
-/// `|f_d|` for closed loop or the final force level for open loop (at least 1e-3 N).
+/// The class of a run by [`crate::classify::classify_run`] with cli.md's settings over a
+/// window of `window_s` (1 s in cli.md, at most half the run). `reference_n` is `|f_d|` for
+/// closed loop or the final force level for open loop (at least 1e-3 N). A run without a
+/// force is `stable` when its angle stays finite.
 pub fn classify(trace: &Trace, reference_n: f64, window_s: f64) -> RunClass {
-    let f = &trace.force;
-    if f.is_empty() {
+    if trace.force.is_empty() {
         return if trace.theta.iter().all(|v| v.is_finite()) {
             RunClass::Stable
         } else {
             RunClass::Divergent
         };
     }
-    if f.iter().any(|v| !v.is_finite()) {
-        return RunClass::Divergent;
-    }
-    let n = f.len();
-    let w = ((window_s / trace.sample_period_s).round() as usize).clamp(1, n.div_ceil(2));
-    let last = &f[n - w..];
-    let prev = &f[n.saturating_sub(2 * w)..n - w];
-    let p2p = |s: &[f64]| {
-        if s.is_empty() {
-            0.0
-        } else {
-            s.iter().cloned().fold(f64::MIN, f64::max) - s.iter().cloned().fold(f64::MAX, f64::min)
-        }
+    let s = crate::classify::ClassifySettings {
+        window_s,
+        ..Default::default()
     };
-    let reference = reference_n.abs().max(1e-3);
-    let (pl, pp) = (p2p(last), p2p(prev));
-    if pl > 0.1 * reference && pl > 1.2 * pp && pp > 0.0 {
-        return RunClass::Divergent;
-    }
-    if pl > 1e6 * reference {
-        return RunClass::Divergent;
-    }
-    let lost = match &trace.in_contact {
-        Some(c) => c[n - w..].iter().any(|&c| !c),
-        None => last.iter().any(|&v| v < 0.0),
-    };
-    if lost {
-        return RunClass::ContactLoss;
-    }
-    if pl >= 0.1 * reference {
-        RunClass::LimitCycle
-    } else {
-        RunClass::Stable
-    }
+    crate::classify::classify_run(trace, reference_n, None, &s).class
 }

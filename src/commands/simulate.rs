@@ -3,7 +3,9 @@
 use super::{print_json, RigArgs};
 use anyhow::{bail, Context, Result};
 use flexarm_datasets::{write_run_file, Format, LoggerTiming, RunRecord};
-use flexarm_simulate::{classify, sim, Effects, ExplicitForce, Law, TorqueProfile};
+use flexarm_simulate::{
+    classify_run, sim, ClassifySettings, Effects, ExplicitForce, Law, TorqueProfile,
+};
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -213,7 +215,24 @@ pub fn run(args: Args) -> Result<()> {
             tail.iter().sum::<f64>() / tail.len().max(1) as f64
         }
     };
-    let class = classify(&tr, reference, 1.0);
+    let n_expected = (args.duration_s / ts).round() as usize + 1;
+    let class_detail = if tr.force.is_empty() {
+        None
+    } else {
+        Some(classify_run(
+            &tr,
+            reference,
+            Some(n_expected),
+            &ClassifySettings::default(),
+        ))
+    };
+    let class = match &class_detail {
+        Some(c) => c.class,
+        None if tr.theta.iter().all(|v| v.is_finite()) && tr.len() == n_expected => {
+            flexarm_simulate::RunClass::Stable
+        }
+        None => flexarm_simulate::RunClass::Divergent,
+    };
     if let Some(out) = &args.out {
         let mut meta: Vec<(String, String)> = vec![
             (
@@ -288,6 +307,7 @@ pub fn run(args: Args) -> Result<()> {
             "final_force_n": final_force,
             "max_abs_force_n": max_abs,
             "class": class.as_str(),
+            "class_detail": class_detail,
             "rig": rig.name,
             "experiment": experiment,
             "contact": contact,
