@@ -179,9 +179,16 @@ impl ReplaySpec {
 
 /// A model prepared for replays: every effect kept, measurement noise off (quantisation kept,
 /// it is deterministic). Replays are deterministic and independent of each other.
+///
+/// cli.md's test starts *in light contact*: for [`Replayer::run`] a contact gap of the model
+/// is closed (gap 0). Nothing restores θ (the joint has no stiffness and friction acts on θ̇),
+/// so this is the same as starting the model with its gap at `θ₀ = gap / l`, tip on the
+/// sensor. [`Replayer::run_law`] (replaying logged runs) keeps the gap: logged runs start
+/// from the rig's rest position.
 #[derive(Debug, Clone)]
 pub struct Replayer {
     model: ArmModel,
+    light_contact: ArmModel,
 }
 
 impl Replayer {
@@ -192,7 +199,14 @@ impl Replayer {
         m.measurement.theta_noise_rad = 0.0;
         m.measurement.theta_dot_noise_rad_s = 0.0;
         m.measurement.strain_noise = 0.0;
-        Replayer { model: m }
+        let mut light_contact = m.clone();
+        if let Some(c) = light_contact.effects.contact_separation.as_mut() {
+            c.gap_m = 0.0;
+        }
+        Replayer {
+            model: m,
+            light_contact,
+        }
     }
 
     /// The noise-free model replayed.
@@ -202,7 +216,7 @@ impl Replayer {
 
     /// One replay at `kf`: the trace and its classification.
     pub fn run(&self, kf: f64, spec: &ReplaySpec) -> Result<(Trace, Classification)> {
-        let m = &self.model;
+        let m = &self.light_contact;
         if m.sensor.is_none() {
             return Err(SimError::MissingRigData {
                 rig: m.rig.clone(),
@@ -236,6 +250,62 @@ impl Replayer {
     /// One replay at `kf`: its classification.
     pub fn classify(&self, kf: f64, spec: &ReplaySpec) -> Result<Classification> {
         self.run(kf, spec).map(|(_, c)| c)
+    }
+}
+
+/// A logged closed-loop run against the model: the class observed in the measured force
+/// ([`ClassifySettings::measured`]: noise estimated and allowed for, contact from the force)
+/// and the class of the model's noise-free replay of the same law (gains, f_d, preload from
+/// the run's metadata, [`crate::experiments::replay_law`]) over the same number of samples
+/// (contact from the simulator's flags). `None` when the metadata do not describe an Eq. 9
+/// run (controller `explicit_force` with `kf`, `kv`, `f_d`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObservedPredicted {
+    /// The law replayed.
+    pub law: Law,
+    /// Class of the measured force.
+    pub observed: Classification,
+    /// Class of the model's replay.
+    pub predicted: Classification,
+}
+
+impl ObservedPredicted {
+    /// Same label.
+    pub fn agree(&self) -> bool {
+        self.observed.class == self.predicted.class
+    }
+}
+
+impl Replayer {
+    /// See [`ObservedPredicted`]. `force` and `tau_cmd` are the logged signals at the model's
+    /// sample period.
+    pub fn observed_vs_predicted(
+        &self,
+        metadata: &[(String, String)],
+        tau_cmd: &[f64],
+        force: &[f64],
+    ) -> Result<Option<ObservedPredicted>> {
+        let (law, _) = crate::experiments::replay_law(metadata, self.model.length_m, tau_cmd);
+        let Some(fd) = law.explicit().map(|e| e.fd) else {
+            return Ok(None);
+        };
+        let dt = self.model.sample_period_s;
+        let observed = crate::classify::classify_force(
+            force,
+            None,
+            dt,
+            fd,
+            None,
+            &ClassifySettings::measured(),
+        );
+        let n = force.len();
+        let tr = self.run_law(&law, n)?;
+        let predicted = classify_run(&tr, fd, Some(n), &ClassifySettings::default());
+        Ok(Some(ObservedPredicted {
+            law,
+            observed,
+            predicted,
+        }))
     }
 }
 
@@ -589,6 +659,47 @@ mod tests {
             &grid,
         );
         assert_eq!(e.unwrap_err(), "boom");
+    }
+
+    #[test]
+    fn maps_are_deterministic_and_equal_to_independent_replays() {
+        use crate::{ModeSource, Rig};
+        let rig = Rig::paper();
+        let m = ArmModel::from_rig(&rig, ModeSource::Table, None)
+            .unwrap()
+            .as_measured(&rig)
+            .unwrap();
+        let spec = MapSpec {
+            x: (MapAxis::Kf, vec![0.02, 0.3, 0.7]),
+            y: (MapAxis::Kv, vec![0.03, 0.08]),
+            kf: 0.04,
+            base: ReplaySpec::new(0.05, 0.8),
+        };
+        let count = std::sync::atomic::AtomicUsize::new(0);
+        let a = stability_map(&m, &spec, &|| {
+            count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        })
+        .unwrap();
+        assert_eq!(count.into_inner(), 6);
+        let b = stability_map(&m, &spec, &|| {}).unwrap();
+        assert_eq!(a, b);
+        // Row-major (K_v outer), each cell the replay of its own gains, noise off.
+        let r = Replayer::new(&m);
+        for (i, c) in a.iter().enumerate() {
+            assert_eq!(c.kf, spec.x.1[i % 3]);
+            assert_eq!(c.kv, spec.y.1[i / 3]);
+            assert_eq!(c.fd, 0.8);
+            let s = ReplaySpec {
+                kv: c.kv,
+                ..spec.base
+            };
+            assert_eq!(c.classification, r.classify(c.kf, &s).unwrap());
+        }
+        // The noisy model gives the same map: the replay switches noise off.
+        assert!(m.measurement.force_noise_n > 0.0);
+        let mut quiet = m.clone();
+        quiet.measurement.force_noise_n = 0.0;
+        assert_eq!(stability_map(&quiet, &spec, &|| {}).unwrap(), a);
     }
 
     #[test]

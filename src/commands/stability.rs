@@ -6,8 +6,7 @@
 use super::{print_json, RigArgs};
 use crate::heatmap::{HeatMap, RasterPanel};
 use anyhow::{bail, Context, Result};
-use flexarm_simulate::classify::{classify_force, classify_run, Classification, ClassifySettings};
-use flexarm_simulate::experiments::replay_law;
+use flexarm_simulate::classify::Classification;
 use flexarm_simulate::stability::{
     self, CriticalSearch, KfGrid, MapAxis, MapCell, MapSpec, Preload, ReplaySpec, Replayer,
 };
@@ -446,14 +445,6 @@ fn compare_campaign(dir: &Path, model: &ArmModel) -> Result<(Vec<CompareRow>, Ve
             ));
             continue;
         };
-        let (law, _) = replay_law(&run.metadata, model.length_m, &run.tau_cmd);
-        let Some(e) = law.explicit().copied() else {
-            notes.push(format!(
-                "{}: controller explicit_force but no usable kf/kv/f_d metadata, skipped",
-                run.path.display()
-            ));
-            continue;
-        };
         if (run.sample_period_s / model.sample_period_s - 1.0).abs() > 1e-6 {
             notes.push(format!(
                 "{}: sample period {} s differs from the model's {} s, skipped",
@@ -463,23 +454,22 @@ fn compare_campaign(dir: &Path, model: &ArmModel) -> Result<(Vec<CompareRow>, Ve
             ));
             continue;
         }
-        let observed = classify_force(
-            force,
-            None,
-            run.sample_period_s,
-            e.fd,
-            None,
-            &ClassifySettings::measured(),
-        );
-        let n = force.len();
-        let tr = r
-            .run_law(&law, n)
-            .with_context(|| format!("replaying run `{}`", run.run_id))?;
-        let predicted = classify_run(&tr, e.fd, Some(n), &ClassifySettings::default());
-        let preload_nm = match &law {
+        let Some(op) = r
+            .observed_vs_predicted(&run.metadata, &run.tau_cmd, force)
+            .with_context(|| format!("replaying run `{}`", run.run_id))?
+        else {
+            notes.push(format!(
+                "{}: controller explicit_force but no usable kf/kv/f_d metadata, skipped",
+                run.path.display()
+            ));
+            continue;
+        };
+        let e = *op.law.explicit().expect("explicit law");
+        let preload_nm = match &op.law {
             Law::HoldThenClose { preload_nm, .. } => Some(*preload_nm),
             _ => None,
         };
+        let (observed, predicted) = (op.observed, op.predicted);
         rows.push(CompareRow {
             run_id: run.run_id.clone(),
             file: run.path.display().to_string(),
