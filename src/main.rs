@@ -2,6 +2,7 @@
 
 mod commands;
 mod figures;
+mod heatmap;
 mod svg;
 
 use clap::{Parser, Subcommand};
