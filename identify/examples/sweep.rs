@@ -1,29 +1,68 @@
-//! Recovery sweep over seeds with truth drawn per seed (the fitter never sees the truth).
+//! Recovery sweep over seeds on campaigns made by the datasets crate (what
+//! `flexarm datasets generate` writes, read back from CSV), truth drawn per seed by the
+//! generator; the fitter never sees the truth.
 //!
-//! `cargo run --release -p flexarm-identify --example sweep -- --seeds 20 [--method direct]`
+//! `cargo run -p flexarm-identify --example sweep -- --seeds 20 [--first 1] [--method direct]
+//! [--effects E1,E2] [--starts 25]`
 //!
-//! Prints per seed the relative errors and whether the truth is inside the 95 % interval,
-//! then per parameter the share of errors within tolerance, the interval coverage and the
-//! median relative interval width; and simulations per second.
+//! Prints per seed the relative errors (the delay: in samples) and whether the truth is
+//! inside the 95 % interval; then per parameter the median and maximum error, the share
+//! within the issue-5 tolerance, the coverage of the 95 % interval and its median relative
+//! width. With `--starts N`: for the first seed, N fits from starts perturbed by a factor
+//! in [0.5, 1.5] per free parameter (no data-driven estimates), the share that diverged or
+//! stopped elsewhere (cost above the best by more than 1 %) and the spread of the estimates.
 
 #[path = "../tests/oe_common/mod.rs"]
 mod common;
 
 use flexarm_identify::fit::{fit_campaign, FitSettings};
 use flexarm_identify::problem::Method;
+use flexarm_simulate::rng::Rng;
+use flexarm_simulate::Rig;
 
+/// Issue-5 tolerance: relative, or (delay) absolute in samples.
 fn tolerance(name: &str) -> f64 {
-    if name.ends_with("_hz") {
+    if name == "actuation_delay_s" {
+        0.5
+    } else if name == "sensor_filter_hz" {
+        0.15
+    } else if name.ends_with("_hz") {
         0.01
     } else if name.ends_with("_zeta") {
         0.2
-    } else if name == "friction_static_nm" || name == "friction_coulomb_nm" {
+    } else if name.starts_with("friction_static") || name.starts_with("friction_coulomb") {
         0.1
     } else if name == "sensor_stiffness_n_per_m" {
         0.03
     } else {
         f64::INFINITY
     }
+}
+
+/// Error of an estimate: relative, the delay in samples.
+fn error(name: &str, v: f64, t: f64, ts: f64) -> f64 {
+    if name == "actuation_delay_s" {
+        (v - t) / ts
+    } else {
+        v / t - 1.0
+    }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+#[derive(Default)]
+struct Stats {
+    n: usize,
+    ok: usize,
+    covered: usize,
+    errors: Vec<f64>,
+    widths: Vec<f64>,
 }
 
 fn main() {
@@ -36,26 +75,32 @@ fn main() {
     };
     let seeds: u64 = get("--seeds").and_then(|s| s.parse().ok()).unwrap_or(20);
     let first: u64 = get("--first").and_then(|s| s.parse().ok()).unwrap_or(1);
+    let starts: usize = get("--starts").and_then(|s| s.parse().ok()).unwrap_or(0);
     let method = match get("--method").as_deref() {
         Some("direct") => Method::Direct,
         _ => Method::ClosedLoop,
     };
     let effects = get("--effects").unwrap_or_else(|| common::EFFECTS.to_string());
-    let mut per: std::collections::BTreeMap<String, (usize, usize, usize, Vec<f64>)> =
-        Default::default();
-    let (mut sims, mut sim_s, mut total_s) = (0u64, 0.0, 0.0);
+    let rig = Rig::paper();
+    let nominal = common::nominal(&rig, &effects);
+    let ts = nominal.sample_period_s;
+    let settings = FitSettings {
+        method,
+        ..FitSettings::default()
+    };
+    if starts > 0 {
+        robustness(&rig, &effects, first, starts, &settings);
+        return;
+    }
+    let mut per: std::collections::BTreeMap<String, Stats> = Default::default();
+    let (mut sims, mut sim_s, mut total_s, mut fails) = (0u64, 0.0, 0.0, 0usize);
     for seed in first..first + seeds {
-        let (truth, tp) = common::draw_truth(seed, &effects);
-        let data = common::campaign(&truth, seed);
-        let nominal = common::nominal(&effects);
-        let settings = FitSettings {
-            method,
-            ..FitSettings::default()
-        };
+        let (data, truth) = common::campaign(&common::rig_of_seed(seed), &effects, seed);
         let fit = match fit_campaign(&nominal, &data, &settings) {
             Ok(f) => f,
             Err(e) => {
                 println!("seed {seed}: error {e}");
+                fails += 1;
                 continue;
             }
         };
@@ -63,17 +108,26 @@ fn main() {
         sim_s += fit.simulate_s;
         total_s += fit.elapsed_s;
         print!(
-            "seed {seed}: {:?} fit {:.1}% {:.2}s |",
-            fit.status, fit.fit_percent, fit.elapsed_s
+            "seed {seed}: {:?} fit {:.1}% {:.1}s {} sims {} LM it |",
+            fit.status, fit.fit_percent, fit.elapsed_s, fit.simulations, fit.lm_iterations
         );
         for e in &fit.estimates {
-            let t = tp.get(&e.name).unwrap();
-            let rel = e.value / t - 1.0;
+            let t = truth.params[&e.name];
+            let err = error(&e.name, e.value, t, ts);
             let inside = e.interval_95.map(|(a, b)| a <= t && t <= b);
             print!(
-                " {}={:+.2}%{}",
+                " {}={:+.2}{}{}",
                 e.name,
-                100.0 * rel,
+                if e.name == "actuation_delay_s" {
+                    err
+                } else {
+                    100.0 * err
+                },
+                if e.name == "actuation_delay_s" {
+                    "smp"
+                } else {
+                    "%"
+                },
                 match inside {
                     Some(true) => "",
                     Some(false) => "(out)",
@@ -81,26 +135,54 @@ fn main() {
                 }
             );
             let s = per.entry(e.name.clone()).or_default();
-            s.0 += 1;
-            s.1 += (rel.abs() <= tolerance(&e.name)) as usize;
-            s.2 += inside.unwrap_or(false) as usize;
+            s.n += 1;
+            s.ok += (err.abs() <= tolerance(&e.name)) as usize;
+            s.covered += inside.unwrap_or(false) as usize;
+            s.errors.push(err.abs());
             if let Some((a, b)) = e.interval_95 {
-                s.3.push((b - a) / t);
+                s.widths.push(if e.name == "actuation_delay_s" {
+                    (b - a) / ts
+                } else {
+                    (b - a) / t
+                });
             }
         }
         println!();
+        if args.iter().any(|a| a == "--notes") {
+            for n in &fit.notes {
+                println!("    {n}");
+            }
+            let tp: Vec<String> = fit
+                .estimates
+                .iter()
+                .map(|e| format!("{}={:.5e}", e.name, truth.params[&e.name]))
+                .collect();
+            println!("    truth: {}", tp.join(" "));
+        }
     }
-    println!("\nparameter                  within_tol  coverage95  median_rel_width");
-    for (name, (n, ok, cov, mut w)) in per {
-        w.sort_by(f64::total_cmp);
-        let med = if w.is_empty() {
-            f64::NAN
-        } else {
-            w[w.len() / 2]
-        };
+    println!(
+        "\n{seeds} seeds ({fails} failed), method {}, effects {effects}",
+        method.as_str()
+    );
+    println!(
+        "{:<26} {:>10} {:>10} {:>10} {:>10} {:>11} {:>12}",
+        "parameter", "tolerance", "median", "max", "within", "coverage95", "median_width"
+    );
+    for (name, mut s) in per {
+        let delay = name == "actuation_delay_s";
+        let (unit, scale) = if delay { ("smp", 1.0) } else { ("%", 100.0) };
+        let tol = tolerance(&name);
+        let max = s.errors.iter().cloned().fold(0.0, f64::max);
         println!(
-            "{name:<26} {ok:>3}/{n:<3}     {cov:>3}/{n:<3}     {:.3}%",
-            100.0 * med
+            "{name:<26} {:>9.2}{unit} {:>9.3}{unit} {:>9.3}{unit} {:>5}/{:<4} {:>6}/{:<4} {:>10.3}{unit}",
+            scale * tol,
+            scale * median(&mut s.errors),
+            scale * max,
+            s.ok,
+            s.n,
+            s.covered,
+            s.n,
+            scale * median(&mut s.widths)
         );
     }
     println!(
@@ -108,4 +190,78 @@ fn main() {
         sims as f64 / sim_s.max(1e-9),
         100.0 * sim_s / total_s.max(1e-9)
     );
+}
+
+/// 25-start robustness on one campaign: every free parameter of the nominal model scaled by
+/// a factor drawn uniformly in [0.5, 1.5] (within its bounds), no data-driven estimates.
+fn robustness(rig: &Rig, effects: &str, seed: u64, starts: usize, settings: &FitSettings) {
+    let (data, truth) = common::campaign(&common::rig_of_seed(seed), effects, seed);
+    let nominal = common::nominal(rig, effects);
+    let free = flexarm_identify::fit::default_free(&nominal.params());
+    let mut rng = Rng::new(0x5747 ^ seed);
+    let mut results = Vec::new();
+    for i in 0..starts {
+        let mut p = nominal.params();
+        for name in &free {
+            let v = p.get(name).unwrap();
+            let f = rng.range(0.5, 1.5);
+            let _ = p.set(name, v * f);
+        }
+        // Keep static ≥ Coulomb in the start (the parameterisation needs it).
+        if let (Some(s), Some(c)) = (p.get("friction_static_nm"), p.get("friction_coulomb_nm")) {
+            if s <= c {
+                let _ = p.set("friction_static_nm", c * 1.1);
+            }
+        }
+        let start = nominal.with_params(&p).unwrap();
+        let st = FitSettings {
+            initial_estimates: false,
+            ..settings.clone()
+        };
+        match fit_campaign(&start, &data, &st) {
+            Ok(f) => {
+                println!(
+                    "start {i:>2}: {:?} cost {:.1} {:.1}s",
+                    f.status, f.cost[2], f.elapsed_s
+                );
+                results.push(Some(f));
+            }
+            Err(e) => {
+                println!("start {i:>2}: error {e}");
+                results.push(None);
+            }
+        }
+    }
+    let best = results
+        .iter()
+        .flatten()
+        .map(|f| f.cost[2])
+        .fold(f64::INFINITY, f64::min);
+    let same: Vec<_> = results
+        .iter()
+        .flatten()
+        .filter(|f| f.cost[2] <= best * 1.01)
+        .collect();
+    let failed = results.iter().filter(|r| r.is_none()).count();
+    let elsewhere = results.iter().flatten().count() - same.len();
+    println!(
+        "\nseed {seed}, {starts} starts: {} at the best optimum (cost {best:.1}), {elsewhere} stopped elsewhere, {failed} diverged/failed",
+        same.len()
+    );
+    println!(
+        "{:<26} {:>14} {:>14} {:>14}",
+        "parameter", "truth", "mean", "rel_spread"
+    );
+    for name in &free {
+        let v: Vec<f64> = same.iter().filter_map(|f| f.params.get(name)).collect();
+        let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
+        let sd =
+            (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len().max(2) - 1) as f64).sqrt();
+        println!(
+            "{name:<26} {:>14.6e} {:>14.6e} {:>13.4}%",
+            truth.params[name],
+            m,
+            100.0 * sd / m.abs()
+        );
+    }
 }

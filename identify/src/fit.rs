@@ -28,6 +28,16 @@ pub struct FitSettings {
     /// Use the data-driven initial estimates (spectral, breakaway); otherwise start from
     /// the values of the model given.
     pub initial_estimates: bool,
+    /// Noise re-estimation passes: after a fit, each block's noise level is set to the RMS
+    /// of its residual (the maximum-likelihood weight of a Gaussian output error with one
+    /// unknown variance per signal and run) and LM refines again. 0: keep the
+    /// third-difference estimates of [`crate::problem::noise_sigma`].
+    #[serde(default = "default_reweight")]
+    pub reweight_passes: u64,
+}
+
+fn default_reweight() -> u64 {
+    2
 }
 
 impl Default for FitSettings {
@@ -38,6 +48,7 @@ impl Default for FitSettings {
             nelder_mead_iters: 40,
             lm_iters: 40,
             initial_estimates: true,
+            reweight_passes: default_reweight(),
         }
     }
 }
@@ -184,23 +195,23 @@ pub fn initial_estimates(
             }
             let ratio = f.iter().map(|v| v.0).sum::<f64>() / f.len() as f64;
             let name = format!("mode{}_hz", i + 1);
+            // Reported, not used as the start: under stick-slip the free-motion FRF is
+            // distorted by friction (peaks shifted by several percent, bandwidths several
+            // times the modal damping); the output-error grids of the staged start search
+            // ±10 % around the rig's value instead.
             if is_free(&name) {
-                if let Some(v) = p.get(&name) {
-                    if p.set(&name, v * ratio).is_ok() {
-                        notes.push(format!(
-                            "{name}: free-motion resonance at {:.2} Hz (×{ratio:.4} of nominal)",
-                            nominal[i] * ratio
-                        ));
-                    }
-                }
+                notes.push(format!(
+                    "{name}: free-motion FRF peak at {:.2} Hz (×{ratio:.4} of nominal; not used)",
+                    nominal[i] * ratio
+                ));
             }
             let zs: Vec<f64> = f.iter().filter_map(|v| v.1).collect();
             let zname = format!("mode{}_zeta", i + 1);
             if is_free(&zname) && !zs.is_empty() {
                 let z = zs.iter().sum::<f64>() / zs.len() as f64;
-                if z > 1e-4 && z < 0.2 && p.set(&zname, z).is_ok() {
-                    notes.push(format!("{zname}: half-power bandwidth gives {z:.4}"));
-                }
+                notes.push(format!(
+                    "{zname}: FRF half-power bandwidth {z:.4} (not used)"
+                ));
             }
         }
     }
@@ -274,20 +285,30 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
     for q in p.params.iter_mut() {
         q.free = free.contains(&q.name);
     }
+    let start_p = p.clone();
     let notes = if settings.initial_estimates {
         initial_estimates(model, data, &mut p, &free)
     } else {
         Vec::new()
     };
-    let problem = OeProblem::new(model, &p, &free, &data.runs, settings.method)?;
-    let x0 = problem.to_x(&p)?;
-    let initial_p = problem.params_at(&x0)?;
-    let cost0 = half_sq(&lm::LeastSquaresProblem::residuals(&problem, &x0));
     let lm_settings = LmSettings {
         max_iters: settings.lm_iters,
+        // The cost sits at n/2 ± √(n/2): relative changes of 1e-6 and steps of 1e-6 of a
+        // parameter are far below anything the data resolve.
+        ftol: 1e-7,
+        xtol: 1e-7,
         ..LmSettings::default()
     };
-    let (cost_nm, rep) = if settings.nelder_mead_iters > 0 {
+    let mut notes = notes;
+    if settings.initial_estimates {
+        p = staged_start(model, data, p, &free, settings, &lm_settings, &mut notes)?;
+    }
+    let mut problem = OeProblem::new(model, &p, &free, &data.runs, settings.method)?;
+    let x_start = problem.to_x(&start_p)?;
+    let initial_p = problem.params_at(&x_start)?;
+    let cost0 = half_sq(&lm::LeastSquaresProblem::residuals(&problem, &x_start));
+    let x0 = problem.to_x(&p)?;
+    let (cost_nm, mut rep) = if settings.nelder_mead_iters > 0 && !settings.initial_estimates {
         let mut nm = NelderMeadSettings::relative(&x0, 0.0);
         nm.simplex_step = problem
             .transforms()
@@ -302,11 +323,20 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
         let r = lm::nelder_mead_then_lm(&problem, x0.clone(), &nm, &lm_settings)?;
         (r.start.cost, r.refined)
     } else {
+        let c = half_sq(&lm::LeastSquaresProblem::residuals(&problem, &x0));
         (
-            cost0,
+            c,
             lm::levenberg_marquardt(&problem, x0.clone(), &lm_settings)?,
         )
     };
+    let mut lm_iterations = rep.iterations;
+    for _ in 0..settings.reweight_passes {
+        let sig = reestimated_sigmas(&problem, &rep.residuals);
+        problem.set_sigmas(&sig)?;
+        let again = lm::levenberg_marquardt(&problem, rep.params.clone(), &lm_settings)?;
+        lm_iterations += again.iterations;
+        rep = again;
+    }
     let x = rep.params.clone();
     let fitted = problem.params_at(&x)?;
     let unc = stats::parameter_uncertainty(
@@ -409,12 +439,218 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
         blocks,
         method: settings.method,
         cost: [cost0, cost_nm, rep.cost],
-        lm_iterations: rep.iterations,
+        lm_iterations,
         simulations,
         simulate_s,
         elapsed_s: t0.elapsed().as_secs_f64(),
         notes,
     })
+}
+
+/// Names only the free-motion runs inform (no sensor in front of the tip).
+fn free_motion_param(name: &str) -> bool {
+    !(name.starts_with("sensor_") || name.starts_with("contact_"))
+}
+
+/// One stage: LM (with one noise re-estimation) on a subset of runs and parameters.
+fn stage_fit(
+    model: &ArmModel,
+    p: &ParamSet,
+    free: &[String],
+    runs: &[crate::campaign::FitRun],
+    method: Method,
+    lm_settings: &LmSettings,
+) -> Result<ParamSet> {
+    if free.is_empty() || runs.is_empty() {
+        return Ok(p.clone());
+    }
+    let mut prob = OeProblem::new(model, p, free, runs, method)?;
+    let x0 = prob.to_x(p)?;
+    let mut rep = lm::levenberg_marquardt(&prob, x0, lm_settings)?;
+    let sig = reestimated_sigmas(&prob, &rep.residuals);
+    prob.set_sigmas(&sig)?;
+    rep = lm::levenberg_marquardt(&prob, rep.params.clone(), lm_settings)?;
+    if rep.cost.is_finite() {
+        prob.params_at(&rep.params)
+    } else {
+        Ok(p.clone())
+    }
+}
+
+fn summary(p: &ParamSet, names: &[String]) -> String {
+    names
+        .iter()
+        .map(|n| format!("{n}={:.5e}", p.get(n).unwrap_or(f64::NAN)))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// Cost of `p` on `runs` (third-difference weights).
+fn cost_on(
+    model: &ArmModel,
+    p: &ParamSet,
+    free: &[String],
+    runs: &[crate::campaign::FitRun],
+    method: Method,
+) -> f64 {
+    match OeProblem::new(model, p, free, runs, method) {
+        Ok(prob) => half_sq(&prob.residuals_at(p)),
+        Err(_) => f64::INFINITY,
+    }
+}
+
+/// The experimentalist's order, from the data-driven estimates on: (1) the free-motion runs
+/// alone for the link and joint (modes, damping, friction, delay); (2) a derivative-free grid
+/// over the actuation delay and the sensor filter cut-off on the contact runs (their cost is
+/// multimodal in both: a delay off by a sample aliases a modal phase), then LM on the
+/// contact runs for the sensor parameters and the delay; the joint fit over all runs follows
+/// in [`fit_campaign`].
+fn staged_start(
+    model: &ArmModel,
+    data: &FitData,
+    mut p: ParamSet,
+    free: &[String],
+    settings: &FitSettings,
+    lm_settings: &LmSettings,
+    notes: &mut Vec<String>,
+) -> Result<ParamSet> {
+    let (free_runs, contact_runs): (Vec<_>, Vec<_>) = data
+        .runs
+        .iter()
+        .cloned()
+        .partition(|r| !r.contact || model.sensor.is_none());
+    if free_runs.is_empty() || contact_runs.is_empty() {
+        return Ok(p);
+    }
+    let method = settings.method;
+    let stage1: Vec<String> = free
+        .iter()
+        .filter(|n| free_motion_param(n))
+        .cloned()
+        .collect();
+    // Modal frequencies: coordinate grids of ±10 % in 0.5 % steps on the free-motion runs
+    // (the output-error cost of a lightly damped mode has basins about ζ wide: LM alone
+    // from a start a few percent off locks onto a neighbouring lobe).
+    let modes: Vec<String> = stage1
+        .iter()
+        .filter(|n| n.starts_with("mode") && n.ends_with("_hz"))
+        .cloned()
+        .collect();
+    if !modes.is_empty() {
+        let mut best = cost_on(model, &p, &stage1, &free_runs, method);
+        let ts = model.sample_period_s;
+        let delay_free = stage1.iter().any(|n| n == "actuation_delay_s");
+        for _pass in 0..2 {
+            if delay_free {
+                for i in 0..=16 {
+                    let mut q = p.clone();
+                    if q.set("actuation_delay_s", 0.25 * ts * i as f64).is_err() {
+                        continue;
+                    }
+                    let c = cost_on(model, &q, &stage1, &free_runs, method);
+                    if c < best {
+                        best = c;
+                        p = q;
+                    }
+                }
+            }
+            for name in &modes {
+                let v0 = p.get(name).unwrap_or(f64::NAN);
+                for k in -20..=20 {
+                    if k == 0 {
+                        continue;
+                    }
+                    let mut q = p.clone();
+                    if q.set(name, v0 * (1.0 + 0.005 * k as f64)).is_err() {
+                        continue;
+                    }
+                    let c = cost_on(model, &q, &stage1, &free_runs, method);
+                    if c < best {
+                        best = c;
+                        p = q;
+                    }
+                }
+            }
+        }
+    }
+    notes.push(format!("stage 1 start: {}", summary(&p, &stage1)));
+    p = stage_fit(model, &p, &stage1, &free_runs, method, lm_settings)?;
+    notes.push(format!(
+        "stage 1 ({} free-motion runs): {}",
+        free_runs.len(),
+        summary(&p, &stage1)
+    ));
+    // Contact runs, with the link, joint and delay from stage 1: grids over the sensor
+    // stiffness (it sets the locked frequency: the same narrow basins as a mode) and the
+    // filter cut-off, then LM on the sensor parameters.
+    let grid_free: Vec<String> = free
+        .iter()
+        .filter(|n| !free_motion_param(n))
+        .cloned()
+        .collect();
+    if grid_free.is_empty() {
+        return Ok(p);
+    }
+    let mut best = cost_on(model, &p, &grid_free, &contact_runs, method);
+    let scan = |p: &mut ParamSet, name: &str, values: &[f64], best: &mut f64| {
+        if !free.iter().any(|f| f == name) {
+            return;
+        }
+        for &v in values {
+            let mut q = p.clone();
+            if q.set(name, v).is_err() {
+                continue;
+            }
+            let c = cost_on(model, &q, &grid_free, &contact_runs, method);
+            if c < *best {
+                *best = c;
+                *p = q;
+            }
+        }
+    };
+    if let Some(k0) = p.get("sensor_stiffness_n_per_m") {
+        let ks: Vec<f64> = (0..=60).map(|i| k0 * (0.7 + 0.01 * i as f64)).collect();
+        scan(&mut p, "sensor_stiffness_n_per_m", &ks, &mut best);
+    }
+    scan(
+        &mut p,
+        "sensor_filter_hz",
+        &[
+            300.0, 400.0, 500.0, 600.0, 800.0, 1000.0, 1250.0, 1600.0, 2000.0, 2500.0, 3200.0,
+            4000.0,
+        ],
+        &mut best,
+    );
+    if let Some(k0) = p.get("sensor_stiffness_n_per_m") {
+        let ks: Vec<f64> = (-12..=12).map(|i| k0 * (1.0 + 0.0025 * i as f64)).collect();
+        scan(&mut p, "sensor_stiffness_n_per_m", &ks, &mut best);
+    }
+    notes.push(format!("stage 2 grid: {}", summary(&p, &grid_free)));
+    let stage2: Vec<String> = grid_free;
+    p = stage_fit(model, &p, &stage2, &contact_runs, method, lm_settings)?;
+    notes.push(format!(
+        "stage 2 ({} contact runs): {}",
+        contact_runs.len(),
+        summary(&p, &stage2)
+    ));
+    Ok(p)
+}
+
+/// Per block, the RMS of its residual in the signal's unit (weighted residuals times the
+/// block's current σ), floored at a twentieth of the quantisation level.
+fn reestimated_sigmas(problem: &OeProblem<'_>, r: &[f64]) -> Vec<f64> {
+    let mut at = 0;
+    problem
+        .blocks()
+        .iter()
+        .map(|b| {
+            let n = problem.runs()[b.run].len() - b.skip;
+            let seg = &r[at..(at + n).min(r.len())];
+            at += n;
+            let ms = seg.iter().map(|v| v * v).sum::<f64>() / seg.len().max(1) as f64;
+            (b.sigma * ms.sqrt()).max(0.05 * problem.sigma_floor(b))
+        })
+        .collect()
 }
 
 fn half_sq(r: &[f64]) -> f64 {

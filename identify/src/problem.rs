@@ -12,7 +12,7 @@
 //! - [`Method::Direct`]: the plant alone, driven by the logged `tau_cmd`. Biased when the
 //!   command was computed from noisy measurements (the noise enters the input).
 //! - [`Method::ClosedLoop`]: the run's controller (from its metadata, through
-//!   [`replay_law`]) replayed with the simulated plant, from the reference (`f_d`), so
+//!   [`replay_law_with`]) replayed with the simulated plant, from the reference (`f_d`), so
 //!   measurement noise never enters the simulation.
 //!
 //! Runs without a known controller (open loop, or the position loop of `free_random` whose
@@ -22,7 +22,7 @@ use crate::campaign::FitRun;
 use crate::error::{IdentifyError, Result};
 use crate::linalg::Matrix;
 use crate::lm::LeastSquaresProblem;
-use flexarm_simulate::experiments::replay_law;
+use flexarm_simulate::experiments::replay_law_with;
 use flexarm_simulate::hybrid::{HybridOptions, HybridSim};
 use flexarm_simulate::law::{Law, TorqueProfile};
 use flexarm_simulate::{ArmModel, Measurement, ParamSet, Trace};
@@ -187,37 +187,79 @@ impl<'a> OeProblem<'a> {
             Some(c) => (c.angle_per_count_rad(), c.force_per_count_n()),
             None => (0.0, 0.0),
         };
+        let vel_q = model
+            .chain
+            .as_ref()
+            .map(|c| c.velocity_per_count_rad_s())
+            .unwrap_or(0.0);
         let mut blocks = Vec::new();
         for (k, r) in runs.iter().enumerate() {
             let skip = 0;
-            let free_motion = !r.contact;
-            if let (Some(thd), true) = (&r.theta_dot, free_motion) {
-                let q = model
-                    .chain
-                    .as_ref()
-                    .map(|c| c.velocity_per_count_rad_s())
-                    .unwrap_or(0.0);
-                blocks.push(Block {
-                    run: k,
-                    signal: Signal::ThetaDot,
-                    sigma: noise_sigma(thd, (q / 12f64.sqrt()).max(1e-6)),
-                    skip,
-                });
-            } else if let Some(th) = &r.theta {
-                blocks.push(Block {
-                    run: k,
-                    signal: Signal::Theta,
-                    sigma: noise_sigma(th, (angle_q / 12f64.sqrt()).max(1e-9)),
-                    skip,
-                });
-            }
-            if let (Some(f), true) = (&r.force, r.contact && model.sensor.is_some()) {
-                blocks.push(Block {
-                    run: k,
-                    signal: Signal::Force,
-                    sigma: noise_sigma(f, (force_q / 12f64.sqrt()).max(1e-6)),
-                    skip,
-                });
+            let free_motion = !r.contact || model.sensor.is_none();
+            let has_force = r.force.is_some() && !free_motion;
+            // The angle is worth fitting when it is simulated faithfully (closed-loop replay
+            // of a position loop, or any run with the sensor) and it spans many encoder
+            // counts: an angle that moves by a few counts is quantisation, an error that is
+            // neither white nor zero-mean (up to half a count of bias for a joint at rest).
+            let theta_block = |th: &[f64]| {
+                let (lo, hi) = th
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                        (a.min(*v), b.max(*v))
+                    });
+                angle_q <= 0.0 || hi - lo > 200.0 * angle_q
+            };
+            let position_loop = method == Method::ClosedLoop
+                && matches!(
+                    replay_law_with(
+                        &r.metadata,
+                        model.length_m,
+                        &r.tau_cmd,
+                        r.theta.as_deref(),
+                        r.theta_dot.as_deref()
+                    )
+                    .0,
+                    Law::PositionLoop { .. }
+                );
+            let sig_theta = |th: &[f64]| noise_sigma(th, (angle_q / 12f64.sqrt()).max(1e-9));
+            if free_motion {
+                if let Some(thd) = &r.theta_dot {
+                    blocks.push(Block {
+                        run: k,
+                        signal: Signal::ThetaDot,
+                        sigma: noise_sigma(thd, (vel_q / 12f64.sqrt()).max(1e-6)),
+                        skip,
+                    });
+                }
+                if let Some(th) = &r.theta {
+                    if r.theta_dot.is_none() || (position_loop && theta_block(th)) {
+                        blocks.push(Block {
+                            run: k,
+                            signal: Signal::Theta,
+                            sigma: sig_theta(th),
+                            skip,
+                        });
+                    }
+                }
+            } else {
+                if let Some(th) = &r.theta {
+                    if !has_force || theta_block(th) {
+                        blocks.push(Block {
+                            run: k,
+                            signal: Signal::Theta,
+                            sigma: sig_theta(th),
+                            skip,
+                        });
+                    }
+                }
+                if let (Some(f), true) = (&r.force, has_force) {
+                    blocks.push(Block {
+                        run: k,
+                        signal: Signal::Force,
+                        sigma: noise_sigma(f, (force_q / 12f64.sqrt()).max(1e-6)),
+                        skip,
+                    });
+                }
             }
         }
         Ok(OeProblem {
@@ -249,6 +291,39 @@ impl<'a> OeProblem<'a> {
     /// The residual blocks (run, signal, noise level).
     pub fn blocks(&self) -> &[Block] {
         &self.blocks
+    }
+
+    /// Replaces the noise levels of the blocks (in block order; e.g. re-estimated from the
+    /// residuals of a first fit). Non-finite or non-positive values are refused.
+    pub fn set_sigmas(&mut self, sigmas: &[f64]) -> Result<()> {
+        if sigmas.len() != self.blocks.len() {
+            return Err(IdentifyError::Param {
+                name: "sigmas".into(),
+                reason: format!("{} values for {} blocks", sigmas.len(), self.blocks.len()),
+            });
+        }
+        if let Some(bad) = sigmas.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
+            return Err(IdentifyError::Param {
+                name: "sigmas".into(),
+                reason: format!("noise level {bad} is not positive and finite"),
+            });
+        }
+        for (b, s) in self.blocks.iter_mut().zip(sigmas) {
+            b.sigma = *s;
+        }
+        Ok(())
+    }
+
+    /// Floor of a block's noise level: the quantisation step of its signal over √12.
+    pub fn sigma_floor(&self, b: &Block) -> f64 {
+        let c = self.model.chain.as_ref();
+        let q = match b.signal {
+            Signal::Theta => c.map(|c| c.angle_per_count_rad()),
+            Signal::ThetaDot => c.map(|c| c.velocity_per_count_rad_s()),
+            Signal::Force => c.map(|c| c.force_per_count_n()),
+        }
+        .unwrap_or(0.0);
+        (q / 12f64.sqrt()).max(1e-12)
     }
 
     /// The runs.
@@ -350,8 +425,33 @@ impl<'a> OeProblem<'a> {
             .collect()
     }
 
-    /// The law that drives run `k` under this problem's method.
+    /// The law that drives run `k` under this problem's method. A logged command replayed
+    /// open loop goes through the rig's D/A quantiser (the hardware applied `Q(τ_cmd)`, not
+    /// `τ_cmd`: over a slow ramp the difference integrates into a velocity error of several
+    /// noise levels); the simulated *measurements* stay unquantised (smooth in the
+    /// parameters, for the Jacobian).
     pub fn law_for(&self, model: &ArmModel, k: usize) -> (Law, bool) {
+        let (mut law, contact) = self.law_unquantised(model, k);
+        let q = model
+            .chain
+            .as_ref()
+            .map(|c| c.torque_per_count_nm())
+            .filter(|q| *q > 0.0 && q.is_finite());
+        if let (
+            Law::OpenLoop {
+                profile: TorqueProfile::Samples { torque_nm },
+            },
+            Some(q),
+        ) = (&mut law, q)
+        {
+            for v in torque_nm.iter_mut() {
+                *v = (*v / q).round() * q;
+            }
+        }
+        (law, contact)
+    }
+
+    fn law_unquantised(&self, model: &ArmModel, k: usize) -> (Law, bool) {
         let r = &self.runs[k];
         let contact = r.contact && model.sensor.is_some();
         match self.method {
@@ -364,7 +464,13 @@ impl<'a> OeProblem<'a> {
                 contact,
             ),
             Method::ClosedLoop => {
-                let (law, c) = replay_law(&r.metadata, model.length_m, &r.tau_cmd);
+                let (law, c) = replay_law_with(
+                    &r.metadata,
+                    model.length_m,
+                    &r.tau_cmd,
+                    r.theta.as_deref(),
+                    r.theta_dot.as_deref(),
+                );
                 (law, c && model.sensor.is_some())
             }
         }

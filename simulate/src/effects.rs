@@ -147,11 +147,11 @@ impl Effects {
                 });
             }
             "joint_friction" => {
-                self.joint_friction.get_or_insert(JointFriction {
-                    static_nm: FRICTION_STATIC_NM,
-                    coulomb_nm: FRICTION_COULOMB_NM,
-                    viscous_nms: FRICTION_VISCOUS_NMS,
-                });
+                self.joint_friction.get_or_insert(JointFriction::symmetric(
+                    FRICTION_STATIC_NM,
+                    FRICTION_COULOMB_NM,
+                    FRICTION_VISCOUS_NMS,
+                ));
             }
             "modal_damping" => {
                 self.modal_damping
@@ -195,6 +195,13 @@ impl Effects {
             }
             ("joint_friction", "viscous" | "friction_viscous_nms") => {
                 self.joint_friction.as_mut().unwrap().viscous_nms = x
+            }
+            // Per-direction levels: `static`/`coulomb` are then the positive direction's.
+            ("joint_friction", "static_neg" | "friction_static_neg_nm") => {
+                self.joint_friction.as_mut().unwrap().static_neg_nm = Some(x)
+            }
+            ("joint_friction", "coulomb_neg" | "friction_coulomb_neg_nm") => {
+                self.joint_friction.as_mut().unwrap().coulomb_neg_nm = Some(x)
             }
             ("modal_damping", "zeta") => self
                 .modal_damping
@@ -263,10 +270,21 @@ impl Effects {
             if f.static_nm < 0.0 || f.coulomb_nm < 0.0 || f.viscous_nms < 0.0 {
                 return Err("friction magnitudes must be >= 0".into());
             }
+            if f.static_neg_nm.is_some_and(|v| v < 0.0) || f.coulomb_neg_nm.is_some_and(|v| v < 0.0)
+            {
+                return Err("friction magnitudes must be >= 0".into());
+            }
             if f.coulomb_nm > f.static_nm {
                 return Err(format!(
                     "Coulomb {} N·m above breakaway {} N·m",
                     f.coulomb_nm, f.static_nm
+                ));
+            }
+            if f.coulomb_neg() > f.static_neg() {
+                return Err(format!(
+                    "negative-direction Coulomb {} N·m above breakaway {} N·m",
+                    f.coulomb_neg(),
+                    f.static_neg()
                 ));
             }
         }

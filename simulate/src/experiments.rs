@@ -214,6 +214,25 @@ pub fn run_experiment(
         md.push(("kv".into(), format!("{}", e.kv)));
         md.push(("f_d".into(), format!("{}", e.fd)));
     }
+    if let Law::PositionLoop { kp, kd, .. } = &law {
+        // The position loop of the free tests (`controller` stays `open_loop`, the
+        // run-format.md value for "no force loop"): its gains, and how the excitation was
+        // made, so the run can be replayed in closed loop ([`replay_law_with`]). Extra keys,
+        // kept and passed through by every reader (run-format.md "unknown keys").
+        md.push(("position_kp".into(), format!("{kp}")));
+        md.push(("position_kd".into(), format!("{kd}")));
+        md.push(("excitation".into(), "band_limited_noise".into()));
+        md.push(("excitation_std_nm".into(), format!("{}", exp.noise_std_nm)));
+        md.push((
+            "excitation_bandwidth_hz".into(),
+            format!("{}", exp.noise_bandwidth_hz),
+        ));
+        md.push((
+            "excitation_duration_s".into(),
+            format!("{}", exp.duration_s + model.sample_period_s),
+        ));
+        md.push(("excitation_seed".into(), format!("{}", exp.seed)));
+    }
     if exp.kind == ExperimentKind::OpenThenClosed {
         md.push(("switch_time_s".into(), format!("{}", exp.switch_time_s)));
         md.push(("preload_nm".into(), format!("{}", exp.preload_nm)));
@@ -233,6 +252,24 @@ pub fn run_experiment(
 /// `switch_time_s`, `preload_nm`, `contact`. Unknown or missing values fall back to the
 /// open-loop replay of `tau_cmd`.
 pub fn replay_law(metadata: &[(String, String)], length_m: f64, tau_cmd: &[f64]) -> (Law, bool) {
+    replay_law_with(metadata, length_m, tau_cmd, None, None)
+}
+
+/// As [`replay_law`], and also the position loop of the free tests: with metadata
+/// `position_kp`, `position_kd` (N·m/rad, N·m·s/rad) the run is replayed as
+/// [`Law::PositionLoop`] around the simulated plant. Its excitation is regenerated from
+/// `excitation = band_limited_noise` with `excitation_std_nm`, `excitation_bandwidth_hz`,
+/// `excitation_duration_s`, `excitation_seed` and `sample_period_s` when those are logged,
+/// else reconstructed from the log itself as `r = τ_cmd + k_p θ + k_d θ̇` (the controller's
+/// own measured inputs; needs `theta` and, when `k_d ≠ 0`, `theta_dot`). Without either the
+/// run falls back to the open-loop replay of `tau_cmd`.
+pub fn replay_law_with(
+    metadata: &[(String, String)],
+    length_m: f64,
+    tau_cmd: &[f64],
+    theta: Option<&[f64]>,
+    theta_dot: Option<&[f64]>,
+) -> (Law, bool) {
     let get = |k: &str| {
         metadata
             .iter()
@@ -253,7 +290,50 @@ pub fn replay_law(metadata: &[(String, String)], length_m: f64, tau_cmd: &[f64])
         },
     };
     if get("controller") != Some("explicit_force") {
-        return (open, contact);
+        let (Some(kp), Some(kd)) = (num("position_kp"), num("position_kd")) else {
+            return (open, contact);
+        };
+        let regenerated = match (
+            get("excitation"),
+            num("excitation_std_nm"),
+            num("excitation_bandwidth_hz"),
+            num("excitation_duration_s"),
+            get("excitation_seed").and_then(|v| v.parse::<u64>().ok()),
+            num("sample_period_s").filter(|t| *t > 0.0),
+        ) {
+            (Some("band_limited_noise"), Some(sd), Some(bw), Some(dur), Some(seed), Some(ts))
+                if sd >= 0.0 && bw > 0.0 && dur > 0.0 =>
+            {
+                Some(TorqueProfile::band_limited_noise(sd, bw, dur, ts, seed))
+            }
+            _ => None,
+        };
+        let profile = match regenerated {
+            Some(p) => Some(p),
+            None => match (theta, theta_dot) {
+                (Some(th), thd) if th.len() == tau_cmd.len() => {
+                    let thd_ok = thd.filter(|v| v.len() == tau_cmd.len());
+                    if kd != 0.0 && thd_ok.is_none() {
+                        None
+                    } else {
+                        Some(TorqueProfile::Samples {
+                            torque_nm: (0..tau_cmd.len())
+                                .map(|k| {
+                                    tau_cmd[k]
+                                        + kp * th[k]
+                                        + thd_ok.map(|v| kd * v[k]).unwrap_or(0.0)
+                                })
+                                .collect(),
+                        })
+                    }
+                }
+                _ => None,
+            },
+        };
+        return match profile {
+            Some(profile) => (Law::PositionLoop { profile, kp, kd }, contact),
+            None => (open, contact),
+        };
     }
     let (Some(kf), Some(kv), Some(fd)) = (num("kf"), num("kv"), num("f_d")) else {
         return (open, contact);
@@ -293,6 +373,7 @@ mod tests {
             ExperimentKind::ClosedLoop,
             ExperimentKind::OpenThenClosed,
             ExperimentKind::Step,
+            ExperimentKind::FreeRandom,
         ] {
             let e = Experiment::new(kind);
             let r = run_experiment(&m, &e, "x", HybridOptions::default()).unwrap();
@@ -311,5 +392,57 @@ mod tests {
             assert_eq!(again.tau_cmd, r.trace.tau_cmd, "{kind:?}");
             assert_eq!(again.force, r.trace.force, "{kind:?}");
         }
+    }
+
+    #[test]
+    fn position_loop_replays_from_its_gains_and_the_log_alone() {
+        let rig = Rig::paper();
+        let m = ArmModel::from_rig(&rig, ModeSource::Table, None)
+            .unwrap()
+            .as_measured(&rig)
+            .unwrap();
+        let mut e = Experiment::new(ExperimentKind::FreeRandom);
+        e.duration_s = 2.0;
+        let r = run_experiment(&m, &e, "x", HybridOptions::default()).unwrap();
+        // Without the excitation keys: r = τ + kp θ + kd θ̇ from the logged signals.
+        let md: Vec<(String, String)> = r
+            .metadata
+            .iter()
+            .filter(|(k, _)| !k.starts_with("excitation"))
+            .cloned()
+            .collect();
+        let (law, contact) = replay_law_with(
+            &md,
+            m.length_m,
+            &r.trace.tau_cmd,
+            Some(&r.trace.theta),
+            Some(&r.trace.theta_dot),
+        );
+        assert!(!contact);
+        assert!(matches!(law, Law::PositionLoop { .. }), "{law:?}");
+        let mut sim = HybridSim::new(
+            &m,
+            false,
+            HybridOptions {
+                seed: e.seed ^ 0x5eed,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let again = sim.run(&law, r.trace.len(), None).unwrap();
+        let worst = again
+            .tau_cmd
+            .iter()
+            .zip(&r.trace.tau_cmd)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-9, "replayed torque differs by {worst}");
+        // Without gains: open-loop replay.
+        let md: Vec<(String, String)> = md
+            .into_iter()
+            .filter(|(k, _)| !k.starts_with("position_"))
+            .collect();
+        let (law, _) = replay_law_with(&md, m.length_m, &r.trace.tau_cmd, None, None);
+        assert!(matches!(law, Law::OpenLoop { .. }));
     }
 }

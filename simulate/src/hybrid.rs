@@ -410,8 +410,8 @@ impl HybridSim {
         let mut r_w = self.r_w.clone();
         if let Some(f) = self.friction() {
             match fric {
-                Fric::SlipPos => r_w[(0, 1)] -= f.coulomb_nm,
-                Fric::SlipNeg => r_w[(0, 1)] += f.coulomb_nm,
+                Fric::SlipPos => r_w[(0, 1)] -= f.coulomb_pos(),
+                Fric::SlipNeg => r_w[(0, 1)] += f.coulomb_neg(),
                 _ => {}
             }
         }
@@ -490,17 +490,19 @@ impl HybridSim {
             match fric {
                 Fric::Stick => {
                     let (lx, lw) = lam_row(na - 1);
+                    // λ is the holding torque: above the negative-direction breakaway the
+                    // joint slips negative, below minus the positive one it slips positive.
                     let neg: Vec<f64> = lx.iter().map(|v| -v).collect();
                     events.push(mk(
                         EventKind::StickUpper,
                         neg,
-                        [-lw[0], f.static_nm - lw[1]],
+                        [-lw[0], f.static_neg() - lw[1]],
                         1e-12,
                     ));
                     events.push(mk(
                         EventKind::StickLower,
                         lx,
-                        [lw[0], f.static_nm + lw[1]],
+                        [lw[0], f.static_pos() + lw[1]],
                         1e-12,
                     ));
                 }

@@ -54,6 +54,47 @@ pub struct JointFriction {
     pub coulomb_nm: f64,
     /// Viscous coefficient in N·m·s/rad.
     pub viscous_nms: f64,
+    /// Breakaway level in the negative direction when it differs (N·m, ≥ its Coulomb
+    /// level); `None`: `static_nm` both ways (then `static_nm` and `coulomb_nm` are the
+    /// positive-direction levels only when these are set).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub static_neg_nm: Option<f64>,
+    /// Coulomb level in the negative direction when it differs (N·m); `None`: `coulomb_nm`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coulomb_neg_nm: Option<f64>,
+}
+
+impl JointFriction {
+    /// Symmetric friction.
+    pub fn symmetric(static_nm: f64, coulomb_nm: f64, viscous_nms: f64) -> JointFriction {
+        JointFriction {
+            static_nm,
+            coulomb_nm,
+            viscous_nms,
+            static_neg_nm: None,
+            coulomb_neg_nm: None,
+        }
+    }
+    /// Whether the levels differ per direction (the negative ones are set).
+    pub fn asymmetric(&self) -> bool {
+        self.static_neg_nm.is_some() || self.coulomb_neg_nm.is_some()
+    }
+    /// Breakaway level resisting motion in the positive direction, N·m.
+    pub fn static_pos(&self) -> f64 {
+        self.static_nm
+    }
+    /// Breakaway level resisting motion in the negative direction, N·m.
+    pub fn static_neg(&self) -> f64 {
+        self.static_neg_nm.unwrap_or(self.static_nm)
+    }
+    /// Coulomb level while slipping in the positive direction, N·m.
+    pub fn coulomb_pos(&self) -> f64 {
+        self.coulomb_nm
+    }
+    /// Coulomb level while slipping in the negative direction, N·m.
+    pub fn coulomb_neg(&self) -> f64 {
+        self.coulomb_neg_nm.unwrap_or(self.coulomb_nm)
+    }
 }
 
 /// Low-pass dynamics of the force measurement (effect `sensor_filter`).

@@ -160,6 +160,26 @@ impl ParamSet {
                 true,
                 false,
             );
+            if f.asymmetric() {
+                p.push(
+                    "friction_static_neg_nm",
+                    f.static_neg(),
+                    "N·m",
+                    0.0,
+                    5.0,
+                    true,
+                    false,
+                );
+                p.push(
+                    "friction_coulomb_neg_nm",
+                    f.coulomb_neg(),
+                    "N·m",
+                    0.0,
+                    5.0,
+                    true,
+                    false,
+                );
+            }
             p.push(
                 "friction_viscous_nms",
                 f.viscous_nms,
@@ -326,6 +346,8 @@ impl ArmModel {
                 "friction_static_nm" => friction(&mut m).static_nm = v,
                 "friction_coulomb_nm" => friction(&mut m).coulomb_nm = v,
                 "friction_viscous_nms" => friction(&mut m).viscous_nms = v,
+                "friction_static_neg_nm" => friction(&mut m).static_neg_nm = Some(v),
+                "friction_coulomb_neg_nm" => friction(&mut m).coulomb_neg_nm = Some(v),
                 "actuation_delay_s" => m.effects.actuation_delay_s = Some(v),
                 "sensor_filter_hz" => filter(&mut m).cutoff_hz = v,
                 "torque_limit_nm" => m.effects.torque_saturation_nm = Some(v),

@@ -161,11 +161,7 @@ fn elastic_frictionless_undamped_contact_conserves_energy() {
 fn torque_below_breakaway_never_moves_the_joint() {
     for rig in [Rig::rigid(), Rig::paper()] {
         let mut m = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
-        m.effects.joint_friction = Some(JointFriction {
-            static_nm: 0.1,
-            coulomb_nm: 0.08,
-            viscous_nms: 0.0,
-        });
+        m.effects.joint_friction = Some(JointFriction::symmetric(0.1, 0.08, 0.0));
         let below = Law::OpenLoop {
             profile: TorqueProfile::Ramp {
                 peak_nm: 0.095,
@@ -203,11 +199,7 @@ fn rigid_joint_slides_as_the_closed_form() {
     // Rigid joint, constant torque above breakaway: θ = (τ − τ_c) t² / (2 I).
     let rig = Rig::rigid();
     let mut m = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
-    m.effects.joint_friction = Some(JointFriction {
-        static_nm: 0.1,
-        coulomb_nm: 0.06,
-        viscous_nms: 0.0,
-    });
+    m.effects.joint_friction = Some(JointFriction::symmetric(0.1, 0.06, 0.0));
     let law = Law::OpenLoop {
         profile: TorqueProfile::Step {
             torque_nm: 0.3,
@@ -222,6 +214,45 @@ fn rigid_joint_slides_as_the_closed_form() {
         (tr.theta[100] - want).abs() < 1e-9 * want,
         "{} vs {want}",
         tr.theta[100]
+    );
+}
+
+#[test]
+fn per_direction_friction_breaks_away_and_slides_at_its_own_levels() {
+    // Rigid joint, static 0.1 / Coulomb 0.06 positive, 0.15 / 0.09 negative.
+    // Below either breakaway the joint stays; a constant torque above it slides as
+    // θ = (τ ∓ τ_c) t² / (2 I) with that direction's Coulomb level.
+    let rig = Rig::rigid();
+    let mut m = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
+    let mut f = JointFriction::symmetric(0.1, 0.06, 0.0);
+    f.static_neg_nm = Some(0.15);
+    f.coulomb_neg_nm = Some(0.09);
+    m.effects.joint_friction = Some(f);
+    let step = |tau: f64| {
+        let law = Law::OpenLoop {
+            profile: TorqueProfile::Step {
+                torque_nm: tau,
+                start_s: 0.0,
+            },
+        };
+        let mut sim = HybridSim::new(&m, false, HybridOptions::default()).unwrap();
+        sim.run(&law, 101, None).unwrap().theta[100]
+    };
+    // −0.12 N·m: above the positive breakaway in size, below the negative one: stuck.
+    assert_eq!(step(-0.12), 0.0);
+    assert!(step(0.12) > 0.0);
+    let t: f64 = 0.1;
+    let i = rig.hub_inertia_kg_m2;
+    let want_pos = (0.3 - 0.06) * t * t / (2.0 * i);
+    let want_neg = -(0.3 - 0.09) * t * t / (2.0 * i);
+    let (pos, neg) = (step(0.3), step(-0.3));
+    assert!(
+        (pos - want_pos).abs() < 1e-9 * want_pos,
+        "{pos} vs {want_pos}"
+    );
+    assert!(
+        (neg - want_neg).abs() < 1e-9 * want_neg.abs(),
+        "{neg} vs {want_neg}"
     );
 }
 

@@ -369,11 +369,8 @@ fn locked_static_response_is_k_inverse_f() {
     // And the discrete model under a constant torque with damping settles there.
     let mut damped = model.clone();
     damped.effects.modal_damping = Some(vec![0.05, 0.05]);
-    damped.effects.joint_friction = Some(flexarm_simulate::JointFriction {
-        static_nm: 0.0,
-        coulomb_nm: 0.0,
-        viscous_nms: 0.05,
-    });
+    damped.effects.joint_friction =
+        Some(flexarm_simulate::JointFriction::symmetric(0.0, 0.0, 0.05));
     let d = damped.discretize(Configuration::Locked, 1e-3).unwrap();
     let law = Law::OpenLoop {
         profile: TorqueProfile::Step {

@@ -87,6 +87,7 @@ pub fn run(args: Args) -> Result<()> {
         nelder_mead_iters: args.nelder_mead_iters,
         lm_iters: args.lm_iters,
         initial_estimates: true,
+        ..FitSettings::default()
     };
     if settings.lm_iters == 0 {
         bail!("--lm-iters must be > 0");
