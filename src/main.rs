@@ -33,6 +33,8 @@ enum Command {
     Spectrum(commands::spectrum::Args),
     /// Fits the model to a campaign (output error, all runs at once).
     Identify(commands::identify::Args),
+    /// Finds what the locked-contact model gets wrong, names the causes, extends the model, measures the gain.
+    Diagnose(commands::diagnose::Args),
 }
 
 fn main() {
@@ -47,6 +49,7 @@ fn main() {
         Command::Datasets(a) => commands::datasets::run(a),
         Command::Spectrum(args) => commands::spectrum::run(args),
         Command::Identify(a) => commands::identify::run(a),
+        Command::Diagnose(a) => commands::diagnose::run(a),
     };
     if let Err(err) = result {
         eprintln!("flexarm: error: {err:#}");

@@ -79,6 +79,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod campaign;
+pub mod diagnose;
 pub mod dist;
 pub mod error;
 pub mod filter;

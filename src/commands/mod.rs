@@ -2,6 +2,7 @@
 
 pub mod datasets;
 pub mod demo;
+pub mod diagnose;
 pub mod identify;
 pub mod ingest;
 pub mod inspect;

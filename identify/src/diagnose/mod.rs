@@ -1,0 +1,1006 @@
+//! Diagnosis (issue 6): start from the seed paper's locked-contact model (Eq. 6–9: no
+//! separation, no damping, no friction, no delay), find from the data what it gets wrong,
+//! name the causes, extend the model and measure the gain on runs not used for fitting.
+//!
+//! ```no_run
+//! use flexarm_identify::diagnose::{diagnose, load_campaign, DiagnoseSettings};
+//! use flexarm_simulate::{ArmModel, ModeSource, Rig};
+//! let rig = Rig::paper();
+//! let base = ArmModel::from_rig(&rig, ModeSource::Table, None)?;
+//! let (data, _files) = load_campaign(&["campaign/".into()])?;
+//! let d = diagnose(&base, &rig, &data, &DiagnoseSettings::default())?;
+//! println!("baseline {:.1} % → final {:.1} %", d.baseline.fit_percent, d.final_fit.fit_percent);
+//! for e in &d.effects { println!("{}: {}", e.name, e.evidence); }
+//! # Ok::<(), flexarm_identify::IdentifyError>(())
+//! ```
+//!
+//! # Method
+//! 1. **Split**: per experiment, every second run (in file order) is held out; experiments
+//!    with a single run are used for estimation only (their fit % is reported as such).
+//! 2. **Baseline**: output-error fit ([`crate::fit`]) of the model without effects to the
+//!    estimation runs; fit % per run, signal and experiment on the held-out runs.
+//! 3. **Signatures** ([`signatures`]) of the current model against every run, each a number
+//!    with a noise-derived threshold, and the generic residual tests (whiteness, input
+//!    cross-correlation at lags ≥ 0, model-error model) of the estimation residuals.
+//! 4. **Greedy search**: every effect a fired signature points to is switched on and screened
+//!    by a short fit on the estimation runs (cut to `screen_duration_s`); it passes when the
+//!    held-out fit % rises by at least `min_gain_percent` **and** the BIC of the estimation
+//!    residuals falls. The best passing one is accepted and the model refitted fully; the
+//!    signatures are recomputed against the new model; repeat until none passes.
+//! 5. **Gain**: held-out fit % and BIC before and after each accepted effect, the final
+//!    model's held-out fit % per experiment, and the critical `K_f` of the baseline (locked
+//!    linear, Eq. 8) and of the final model (closed-loop replay, cli.md `stability`).
+//!
+//! Diagnosis takes a [`FitData`] — runs only. The truth record of a synthetic campaign is
+//! never an input; [`load_campaign`] opens only files with run-file names.
+//!
+//! # Limitations
+//! - Greedy forward selection: two effects that only help together are not found.
+//! - Screening fits are short (few Levenberg–Marquardt iterations, truncated runs): an effect
+//!   whose parameters start far from their values can be rejected although a full fit would
+//!   keep it. Starting values come from the signatures where they measure them.
+//! - Detectability floors (measured by `examples/diagnose_sweep.rs`, see the README): an
+//!   actuation delay below about half a sample, a sensor filter whose cut-off is above about
+//!   the sample rate and a torque limit above the largest commanded torque leave no trace in
+//!   the data and are not named.
+
+pub mod candidates;
+pub mod load;
+pub mod signatures;
+
+pub use load::{is_run_file_name, list_campaign_dir, load_campaign, CampaignFiles};
+pub use signatures::Signature;
+
+use crate::campaign::{FitData, FitRun};
+use crate::error::{IdentifyError, Result};
+use crate::fit::{fit_campaign, BlockFit, Estimate, FitResult, FitSettings};
+use crate::problem::{Method, OeProblem};
+use crate::stats;
+use flexarm_simulate::effects::EFFECT_NAMES;
+use flexarm_simulate::{stability, ArmModel, Configuration, Effects, ParamSet, Rig, Trace};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+/// Settings of [`diagnose`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DiagnoseSettings {
+    /// How closed-loop runs are simulated (default: the controller replayed).
+    pub method: Method,
+    /// Levenberg–Marquardt iterations of the baseline fit (default 10).
+    pub baseline_lm_iters: u64,
+    /// Levenberg–Marquardt iterations of a candidate's screening fit (default 4).
+    pub screen_lm_iters: u64,
+    /// Levenberg–Marquardt iterations of the full refit after an acceptance (default 10).
+    pub refit_lm_iters: u64,
+    /// Screening fits use the estimation runs cut to this length in s (torque ramps are kept
+    /// whole: their breakaway comes late). Default 3 s.
+    pub screen_duration_s: f64,
+    /// Minimum held-out fit % gain (percentage points) to accept an effect (default 0.5).
+    pub min_gain_percent: f64,
+    /// At most this many effects are accepted (default 7).
+    pub max_effects: usize,
+    /// The effects that may be named (default: all seven of cli.md).
+    pub candidates: Vec<String>,
+    /// Screen every remaining candidate each round, not only those a signature points to.
+    pub screen_all: bool,
+    /// `(K_v, f_d)` of the critical-gain comparison; `None` skips it (default (0.05, 1.0)).
+    pub stability: Option<(f64, f64)>,
+}
+
+impl Default for DiagnoseSettings {
+    fn default() -> Self {
+        DiagnoseSettings {
+            method: Method::ClosedLoop,
+            baseline_lm_iters: 10,
+            screen_lm_iters: 4,
+            refit_lm_iters: 10,
+            screen_duration_s: 3.0,
+            min_gain_percent: 0.5,
+            max_effects: 7,
+            candidates: EFFECT_NAMES.iter().map(|s| s.to_string()).collect(),
+            screen_all: false,
+            stability: Some((0.05, 1.0)),
+        }
+    }
+}
+
+impl DiagnoseSettings {
+    /// Checks the settings.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name: &'static str, value: f64, reason: &'static str| {
+            Err(IdentifyError::InvalidSetting {
+                name,
+                value,
+                reason,
+            })
+        };
+        if self.baseline_lm_iters == 0 || self.screen_lm_iters == 0 || self.refit_lm_iters == 0 {
+            return bad("lm_iters", 0.0, "every fit needs at least one iteration");
+        }
+        if self.screen_duration_s.is_nan() || self.screen_duration_s <= 0.0 {
+            return bad(
+                "screen_duration_s",
+                self.screen_duration_s,
+                "must be positive",
+            );
+        }
+        if self.min_gain_percent.is_nan() || self.min_gain_percent < 0.0 {
+            return bad("min_gain_percent", self.min_gain_percent, "must be >= 0");
+        }
+        for c in &self.candidates {
+            if !EFFECT_NAMES.contains(&c.as_str()) {
+                return Err(IdentifyError::Param {
+                    name: c.clone(),
+                    reason: format!("not an effect (known: {})", EFFECT_NAMES.join(", ")),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Fit % of one experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExperimentFit {
+    /// Experiment name (run-format.md).
+    pub experiment: String,
+    /// Mean fit % over its blocks.
+    pub fit_percent: f64,
+    /// Whether these are held-out runs (false: estimation runs, no run of it was held out).
+    pub held_out: bool,
+    /// Runs counted.
+    pub runs: Vec<String>,
+}
+
+/// The quality of one model on the held-out data.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StageFit {
+    /// Mean fit % over the held-out blocks (run × signal).
+    pub fit_percent: f64,
+    /// Mean NRMSE over the held-out blocks.
+    pub nrmse: f64,
+    /// BIC of the estimation residuals.
+    pub bic: f64,
+    /// Per experiment (held-out runs where there are any, else estimation runs).
+    pub per_experiment: Vec<ExperimentFit>,
+    /// Per run and signal, held-out and estimation runs.
+    pub blocks: Vec<BlockFit>,
+}
+
+/// An effect accepted into the model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AcceptedEffect {
+    /// cli.md name.
+    pub name: String,
+    /// The signatures that proposed it, in words with numbers.
+    pub evidence: String,
+    /// Held-out fit % and BIC before and after.
+    pub gain: Gain,
+    /// Its parameters as fitted.
+    pub params: BTreeMap<String, f64>,
+}
+
+/// Before/after numbers of one effect.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Gain {
+    /// Held-out fit % without the effect.
+    pub fit_percent_before: f64,
+    /// Held-out fit % with it (after the full refit).
+    pub fit_percent_after: f64,
+    /// BIC change on the estimation runs (negative: better).
+    pub bic_delta: f64,
+}
+
+/// An effect not accepted.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RejectedEffect {
+    /// cli.md name.
+    pub name: String,
+    /// Why.
+    pub why: String,
+    /// Screening numbers when it was screened (held-out fit % gain, BIC change).
+    pub screened: Option<Gain>,
+}
+
+/// Generic residual tests of one estimation block of the baseline.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResidualTest {
+    /// Run id.
+    pub run_id: String,
+    /// Signal.
+    pub signal: String,
+    /// Ljung–Box whiteness at 99 %.
+    pub white: bool,
+    /// Input–residual independence at lags ≥ 0 (99 %).
+    pub independent_of_input: bool,
+    /// Share of frequencies where the model-error model is outside its 99 % band.
+    pub model_error_significant_fraction: f64,
+    /// Frequency of the largest significant model-error response, Hz.
+    pub model_error_peak_hz: Option<f64>,
+}
+
+/// Critical force gains of the baseline and the final model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CriticalKf {
+    /// K_v used.
+    pub kv: f64,
+    /// f_d used (replay).
+    pub fd: f64,
+    /// Baseline: locked linear model, pole modulus test (Eq. 8).
+    pub baseline: Option<f64>,
+    /// Final model: closed-loop replay with all its effects.
+    pub final_model: Option<f64>,
+}
+
+/// Wall time of one stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StageTime {
+    /// Stage.
+    pub stage: String,
+    /// Seconds.
+    pub seconds: f64,
+}
+
+/// Which runs were used for what.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Split {
+    /// Estimation runs.
+    pub estimation: Vec<String>,
+    /// Held-out runs.
+    pub held_out: Vec<String>,
+}
+
+/// Everything [`diagnose`] found.
+#[derive(Debug, Clone, Serialize)]
+pub struct Diagnosis {
+    /// The split.
+    pub split: Split,
+    /// Baseline (locked contact, no effects).
+    pub baseline: StageFit,
+    /// The baseline fit on the estimation runs.
+    pub baseline_fit: FitResult,
+    /// Signatures against the baseline.
+    pub signatures: Vec<Signature>,
+    /// Generic residual tests of the baseline's estimation residuals.
+    pub residual_tests: Vec<ResidualTest>,
+    /// Accepted effects, in order of acceptance (the strongest first).
+    pub effects: Vec<AcceptedEffect>,
+    /// Effects not accepted, with why.
+    pub rejected: Vec<RejectedEffect>,
+    /// The final model on the held-out data.
+    pub final_fit: StageFit,
+    /// The final fit on the estimation runs (parameters, intervals).
+    pub fit: FitResult,
+    /// The final model (effects and fitted values).
+    pub final_model: ArmModel,
+    /// The baseline model with its fitted values.
+    pub baseline_model: ArmModel,
+    /// Critical K_f of baseline and final model.
+    pub critical_kf: Option<CriticalKf>,
+    /// Seconds per stage.
+    pub stages: Vec<StageTime>,
+    /// The finding in one paragraph, from measured numbers.
+    pub finding: String,
+    /// Notes (split fallbacks, loader notes).
+    pub notes: Vec<String>,
+}
+
+impl Diagnosis {
+    /// Final parameters (cli.md `final.params`).
+    pub fn final_params(&self) -> BTreeMap<String, f64> {
+        self.fit.params_map()
+    }
+
+    /// Estimates of the final fit (values and 95 % intervals).
+    pub fn estimates(&self) -> &[Estimate] {
+        &self.fit.estimates
+    }
+}
+
+/// Splits the runs: per experiment, every second run is held out.
+pub fn split_runs(data: &FitData) -> (Vec<usize>, Vec<usize>) {
+    let mut groups: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
+    for (i, r) in data.runs.iter().enumerate() {
+        groups.entry(r.experiment.as_str()).or_default().push(i);
+    }
+    let (mut est, mut val) = (Vec::new(), Vec::new());
+    for idx in groups.values() {
+        for (j, &i) in idx.iter().enumerate() {
+            if idx.len() >= 2 && j % 2 == 1 {
+                val.push(i);
+            } else {
+                est.push(i);
+            }
+        }
+    }
+    est.sort();
+    val.sort();
+    (est, val)
+}
+
+fn subset(data: &FitData, idx: &[usize]) -> FitData {
+    FitData {
+        runs: idx.iter().map(|&i| data.runs[i].clone()).collect(),
+        notes: Vec::new(),
+    }
+}
+
+fn truncate(r: &FitRun, max_s: f64) -> FitRun {
+    if r.experiment == "torque_ramp" {
+        return r.clone();
+    }
+    let n = ((max_s / r.sample_period_s).round() as usize)
+        .max(64)
+        .min(r.len());
+    let cut = |v: &Option<Vec<f64>>| v.as_ref().map(|x| x[..n].to_vec());
+    FitRun {
+        tau_cmd: r.tau_cmd[..n].to_vec(),
+        theta: cut(&r.theta),
+        theta_dot: cut(&r.theta_dot),
+        force: cut(&r.force),
+        ..r.clone()
+    }
+}
+
+/// Any one parameter name (the problem needs a free parameter to exist; only simulated).
+fn any_param(model: &ArmModel) -> Result<String> {
+    model
+        .params()
+        .params
+        .first()
+        .map(|p| p.name.clone())
+        .ok_or_else(|| IdentifyError::Param {
+            name: "params".into(),
+            reason: "the model has no parameters".into(),
+        })
+}
+
+/// Fit quality of `model` (its values as they are) on `runs`, per block.
+pub fn evaluate(model: &ArmModel, runs: &[FitRun], method: Method) -> Result<Vec<BlockFit>> {
+    let p = model.params();
+    let pr = OeProblem::new(model, &p, &[any_param(model)?], runs, method)?;
+    let sims = pr.simulate_blocks(&p);
+    let mut out = Vec::new();
+    for (b, s) in pr.blocks().iter().zip(&sims) {
+        let run = &runs[b.run];
+        let y = pr.measured(b);
+        let Some(s) = s else {
+            out.push(BlockFit {
+                run_id: run.run_id.clone(),
+                signal: b.signal.as_str().into(),
+                sigma: b.sigma,
+                fit_percent: f64::NEG_INFINITY,
+                nrmse: f64::INFINITY,
+                white: false,
+                independent_of_input: false,
+            });
+            continue;
+        };
+        let e: Vec<f64> = s.iter().zip(y).map(|(s, y)| (y - s) / b.sigma).collect();
+        let lag = 25.min(e.len() / 4).max(1);
+        out.push(BlockFit {
+            run_id: run.run_id.clone(),
+            signal: b.signal.as_str().into(),
+            sigma: b.sigma,
+            fit_percent: stats::fit_percent(y, s).unwrap_or(f64::NEG_INFINITY),
+            nrmse: stats::nrmse(y, s).unwrap_or(f64::INFINITY),
+            white: stats::autocorrelation_test(&e, lag)
+                .map(|t| t.passes)
+                .unwrap_or(false),
+            independent_of_input: stats::cross_correlation_test(&run.tau_cmd, &e, lag)
+                .map(|t| t.positive.passes)
+                .unwrap_or(false),
+        });
+    }
+    Ok(out)
+}
+
+/// Weighted residuals of `model` on `runs` and their BIC with `k` free parameters.
+fn bic_of(model: &ArmModel, runs: &[FitRun], method: Method, k: usize) -> Result<f64> {
+    let p = model.params();
+    let pr = OeProblem::new(model, &p, &[any_param(model)?], runs, method)?;
+    let r = pr.residuals_at(&p);
+    Ok(stats::information_criteria(&r, k)?.bic)
+}
+
+/// Mean fit % (a failed simulation counts as −1000 %).
+fn mean_fit(blocks: &[&BlockFit]) -> (f64, f64) {
+    if blocks.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = blocks.len() as f64;
+    let f = blocks
+        .iter()
+        .map(|b| b.fit_percent.max(-1000.0))
+        .sum::<f64>()
+        / n;
+    let e = blocks.iter().map(|b| b.nrmse.min(11.0)).sum::<f64>() / n;
+    (f, e)
+}
+
+/// Held-out quality of a model: every run evaluated, the held-out ones averaged.
+fn stage(
+    model: &ArmModel,
+    data: &FitData,
+    val: &[usize],
+    method: Method,
+    bic: f64,
+) -> Result<StageFit> {
+    let blocks = evaluate(model, &data.runs, method)?;
+    let held: Vec<&str> = val.iter().map(|&i| data.runs[i].run_id.as_str()).collect();
+    let is_val = |b: &BlockFit| held.contains(&b.run_id.as_str());
+    let vb: Vec<&BlockFit> = blocks.iter().filter(|b| is_val(b)).collect();
+    let (fit_percent, nrmse) = if vb.is_empty() {
+        mean_fit(&blocks.iter().collect::<Vec<_>>())
+    } else {
+        mean_fit(&vb)
+    };
+    let mut exps: Vec<String> = data.runs.iter().map(|r| r.experiment.clone()).collect();
+    exps.sort();
+    exps.dedup();
+    let mut per_experiment = Vec::new();
+    for x in exps {
+        let of_x: Vec<&BlockFit> = blocks
+            .iter()
+            .filter(|b| {
+                data.runs
+                    .iter()
+                    .any(|r| r.run_id == b.run_id && r.experiment == x)
+            })
+            .collect();
+        let v: Vec<&BlockFit> = of_x.iter().copied().filter(|b| is_val(b)).collect();
+        let (use_, held_out) = if v.is_empty() {
+            (of_x, false)
+        } else {
+            (v, true)
+        };
+        let mut runs: Vec<String> = use_.iter().map(|b| b.run_id.clone()).collect();
+        runs.dedup();
+        per_experiment.push(ExperimentFit {
+            experiment: x,
+            fit_percent: mean_fit(&use_).0,
+            held_out,
+            runs,
+        });
+    }
+    Ok(StageFit {
+        fit_percent,
+        nrmse,
+        bic,
+        per_experiment,
+        blocks,
+    })
+}
+
+/// Noise-free simulations of every run on `model` (`None` where one failed).
+pub fn simulate_runs(
+    model: &ArmModel,
+    data: &FitData,
+    method: Method,
+) -> Result<Vec<Option<Trace>>> {
+    let p = model.params();
+    let pr = OeProblem::new(model, &p, &[any_param(model)?], &data.runs, method)?;
+    Ok((0..data.runs.len())
+        .map(|k| pr.simulate(&p, k).ok())
+        .collect())
+}
+
+fn residual_tests(model: &ArmModel, est: &FitData, method: Method) -> Result<Vec<ResidualTest>> {
+    let p = model.params();
+    let pr = OeProblem::new(model, &p, &[any_param(model)?], &est.runs, method)?;
+    let sims = pr.simulate_blocks(&p);
+    let mut out = Vec::new();
+    for (b, s) in pr.blocks().iter().zip(&sims) {
+        let run = &est.runs[b.run];
+        let Some(s) = s else { continue };
+        let y = pr.measured(b);
+        let e: Vec<f64> = s.iter().zip(y).map(|(s, y)| (y - s) / b.sigma).collect();
+        let lag = 25.min(e.len() / 4).max(1);
+        let white = stats::autocorrelation_test(&e, lag)
+            .map(|t| t.passes)
+            .unwrap_or(false);
+        let indep = stats::cross_correlation_test(&run.tau_cmd, &e, lag)
+            .map(|t| t.positive.passes)
+            .unwrap_or(false);
+        let fs = 1.0 / run.sample_period_s;
+        let (frac, peak) =
+            match stats::model_error_model(&run.tau_cmd, &e, 20.min(e.len() / 10).max(1), fs, 64) {
+                Ok(m) => {
+                    let n = m.significant.iter().filter(|s| **s).count();
+                    let peak = m
+                        .significant
+                        .iter()
+                        .zip(m.magnitude.iter().zip(&m.freq_hz))
+                        .filter(|(s, _)| **s)
+                        .max_by(|a, b| a.1 .0.total_cmp(b.1 .0))
+                        .map(|(_, (_, f))| *f);
+                    (n as f64 / m.significant.len().max(1) as f64, peak)
+                }
+                Err(_) => (f64::NAN, None),
+            };
+        out.push(ResidualTest {
+            run_id: run.run_id.clone(),
+            signal: b.signal.as_str().into(),
+            white,
+            independent_of_input: indep,
+            model_error_significant_fraction: frac,
+            model_error_peak_hz: peak,
+        });
+    }
+    Ok(out)
+}
+
+fn signatures_of(model: &ArmModel, data: &FitData, method: Method) -> Result<Vec<Signature>> {
+    let sims = simulate_runs(model, data, method)?;
+    let views: Vec<signatures::RunView<'_>> = data
+        .runs
+        .iter()
+        .zip(&sims)
+        .map(|(run, sim)| signatures::RunView {
+            run,
+            sim: sim.as_ref(),
+        })
+        .collect();
+    Ok(signatures::compute(model, &views))
+}
+
+struct Screen {
+    name: String,
+    model: ArmModel,
+    gain: f64,
+    bic_delta: f64,
+    held_out: f64,
+}
+
+/// Diagnoses a campaign: see the module docs. `base` is the rig's model without effects
+/// (the paper's locked-contact model); `rig` supplies the beam for `unmodeled_mode`.
+pub fn diagnose(
+    base: &ArmModel,
+    rig: &Rig,
+    data: &FitData,
+    settings: &DiagnoseSettings,
+) -> Result<Diagnosis> {
+    settings.validate()?;
+    if data.runs.is_empty() {
+        return Err(IdentifyError::Input {
+            path: "campaign".into(),
+            message: "no runs".into(),
+        });
+    }
+    let method = settings.method;
+    let mut stages = Vec::new();
+    let mut notes = data.notes.clone();
+    let mut clock = Instant::now();
+    let mut lap = |stages: &mut Vec<StageTime>, name: &str| {
+        stages.push(StageTime {
+            stage: name.into(),
+            seconds: clock.elapsed().as_secs_f64(),
+        });
+        clock = Instant::now();
+    };
+    let base = base.with_effects(rig, Effects::default())?;
+    let n_base_modes = base.n_modes();
+    let (est_i, mut val_i) = split_runs(data);
+    if val_i.is_empty() {
+        notes.push(
+            "no experiment has two runs: nothing held out, fit % is on the estimation runs".into(),
+        );
+        val_i = est_i.clone();
+    }
+    let est = subset(data, &est_i);
+    let screen = FitData {
+        runs: est
+            .runs
+            .iter()
+            .map(|r| truncate(r, settings.screen_duration_s))
+            .collect(),
+        notes: Vec::new(),
+    };
+    let split = Split {
+        estimation: est_i.iter().map(|&i| data.runs[i].run_id.clone()).collect(),
+        held_out: val_i.iter().map(|&i| data.runs[i].run_id.clone()).collect(),
+    };
+
+    // Baseline.
+    let fs0 = FitSettings {
+        free: None,
+        method,
+        nelder_mead_iters: 0,
+        lm_iters: settings.baseline_lm_iters,
+        initial_estimates: true,
+    };
+    let baseline_fit = fit_campaign(&base, &est, &fs0)?;
+    let baseline_model = base.with_params(&baseline_fit.params)?;
+    let baseline = stage(
+        &baseline_model,
+        data,
+        &val_i,
+        method,
+        baseline_fit.criteria.bic,
+    )?;
+    lap(&mut stages, "baseline fit");
+    let residual_tests = residual_tests(&baseline_model, &est, method)?;
+    let baseline_signatures = signatures_of(&baseline_model, data, method)?;
+    lap(&mut stages, "signatures");
+
+    // Greedy search.
+    let mut cur_model = baseline_model.clone();
+    let mut cur_fit = baseline_fit.clone();
+    let mut cur_stage = baseline.clone();
+    let mut cur_k = baseline_fit.criteria.k;
+    let mut sigs = baseline_signatures.clone();
+    let mut accepted: Vec<AcceptedEffect> = Vec::new();
+    let mut last_why: BTreeMap<String, RejectedEffect> = BTreeMap::new();
+    let mut screened_any = 0usize;
+    while accepted.len() < settings.max_effects {
+        let on = cur_model.effects.names();
+        let mut cands: Vec<String> = Vec::new();
+        for s in sigs.iter().filter(|s| s.fired) {
+            for e in &s.points_to {
+                if settings.candidates.contains(e)
+                    && !on.contains(&e.as_str())
+                    && !cands.contains(e)
+                {
+                    cands.push(e.clone());
+                }
+            }
+        }
+        if settings.screen_all {
+            for e in &settings.candidates {
+                if !on.contains(&e.as_str()) && !cands.contains(e) {
+                    cands.push(e.clone());
+                }
+            }
+        }
+        if cands.is_empty() {
+            break;
+        }
+        let cur_values = cur_model.params().to_map();
+        let bic_before = bic_of(&cur_model, &screen.runs, method, cur_k)?;
+        let mut passing: Vec<Screen> = Vec::new();
+        for name in &cands {
+            screened_any += 1;
+            let effects = candidates::with_effect(&base, &cur_model.effects, name);
+            let mut values = cur_values.clone();
+            for s in sigs.iter().filter(|s| s.points_to.contains(name)) {
+                for (k, v) in &s.initial {
+                    values.insert(k.clone(), *v);
+                }
+            }
+            let m0 = candidates::build(&base, rig, &effects, &values)?;
+            let mut free = candidates::core_free(&m0, n_base_modes);
+            let extra = candidates::effect_params(&m0, name, n_base_modes);
+            free.extend(extra.iter().cloned());
+            let fs = FitSettings {
+                free: Some(free),
+                method,
+                nelder_mead_iters: 0,
+                lm_iters: settings.screen_lm_iters,
+                initial_estimates: false,
+            };
+            let fit = match fit_campaign(&m0, &screen, &fs) {
+                Ok(f) => f,
+                Err(e) => {
+                    last_why.insert(
+                        name.clone(),
+                        RejectedEffect {
+                            name: name.clone(),
+                            why: format!("screening fit failed: {e}"),
+                            screened: None,
+                        },
+                    );
+                    continue;
+                }
+            };
+            let m1 = m0.with_params(&fit.params)?;
+            let k_after = cur_k + extra.len();
+            let bic_after = bic_of(&m1, &screen.runs, method, k_after)?;
+            let st = stage(&m1, data, &val_i, method, f64::NAN)?;
+            let gain = st.fit_percent - cur_stage.fit_percent;
+            let bic_delta = bic_after - bic_before;
+            let per_exp = st
+                .per_experiment
+                .iter()
+                .map(|x| format!("{} {:.1}", x.experiment, x.fit_percent))
+                .collect::<Vec<_>>()
+                .join(", ");
+            notes.push(format!(
+                "round {}: {name}: held-out {:.2} → {:.2} % ({per_exp}), BIC {:+.1}",
+                accepted.len() + 1,
+                cur_stage.fit_percent,
+                st.fit_percent,
+                bic_delta
+            ));
+            let g = Gain {
+                fit_percent_before: cur_stage.fit_percent,
+                fit_percent_after: st.fit_percent,
+                bic_delta,
+            };
+            if gain >= settings.min_gain_percent && bic_delta < 0.0 {
+                passing.push(Screen {
+                    name: name.clone(),
+                    model: m1,
+                    gain,
+                    bic_delta,
+                    held_out: st.fit_percent,
+                });
+                last_why.remove(name);
+            } else {
+                let why = match (gain >= settings.min_gain_percent, bic_delta < 0.0) {
+                    (false, false) => format!(
+                        "held-out fit {:+.2} points (needs ≥ {:.2}) and BIC {:+.1} on the \
+                         estimation runs",
+                        gain, settings.min_gain_percent, bic_delta
+                    ),
+                    (false, true) => format!(
+                        "BIC improves by {:.1} but the held-out fit changes by only {:+.2} \
+                         points (needs ≥ {:.2})",
+                        -bic_delta, gain, settings.min_gain_percent
+                    ),
+                    _ => format!(
+                        "held-out fit {:+.2} points but BIC rises by {:.1}: the extra \
+                         parameters are not worth it",
+                        gain, bic_delta
+                    ),
+                };
+                last_why.insert(
+                    name.clone(),
+                    RejectedEffect {
+                        name: name.clone(),
+                        why,
+                        screened: Some(g),
+                    },
+                );
+            }
+        }
+        let Some(best) = passing.into_iter().max_by(|a, b| a.gain.total_cmp(&b.gain)) else {
+            break;
+        };
+        // Full refit of the model with the accepted effect.
+        let free = candidates::full_free(&best.model);
+        let fs = FitSettings {
+            free: Some(free.clone()),
+            method,
+            nelder_mead_iters: 0,
+            lm_iters: settings.refit_lm_iters,
+            initial_estimates: false,
+        };
+        let (new_model, new_fit) = match fit_campaign(&best.model, &est, &fs) {
+            Ok(f) => (best.model.with_params(&f.params)?, f),
+            Err(e) => {
+                notes.push(format!(
+                    "full refit with {} failed ({e}); screening values kept",
+                    best.name
+                ));
+                let f = fit_campaign(
+                    &best.model,
+                    &est,
+                    &FitSettings {
+                        lm_iters: 1,
+                        ..fs.clone()
+                    },
+                )?;
+                (best.model.clone(), f)
+            }
+        };
+        let new_stage = stage(&new_model, data, &val_i, method, new_fit.criteria.bic)?;
+        // Keep whichever of screening and refit predicts the held-out runs better.
+        let (new_model, new_fit, new_stage) = if new_stage.fit_percent + 1e-9 >= best.held_out {
+            (new_model, new_fit, new_stage)
+        } else {
+            let f = fit_campaign(&best.model, &est, &FitSettings { lm_iters: 1, ..fs })?;
+            let m = best.model.with_params(&f.params)?;
+            let s = stage(&m, data, &val_i, method, f.criteria.bic)?;
+            (m, f, s)
+        };
+        let evidence = sigs
+            .iter()
+            .filter(|s| s.fired && s.points_to.contains(&best.name))
+            .map(|s| {
+                format!(
+                    "{} ({}: {:.4} > {:.4} {})",
+                    s.detail, s.name, s.value, s.threshold, s.unit
+                )
+            })
+            .collect::<Vec<_>>()
+            .join("; ");
+        let evidence = if evidence.is_empty() {
+            format!(
+                "no signature; screened: held-out fit {:+.2} points, BIC {:+.1}",
+                best.gain, best.bic_delta
+            )
+        } else {
+            evidence
+        };
+        let pnames = candidates::effect_params(&new_model, &best.name, n_base_modes);
+        let params = pnames
+            .iter()
+            .filter_map(|n| new_fit.params.get(n).map(|v| (n.clone(), v)))
+            .collect();
+        accepted.push(AcceptedEffect {
+            name: best.name.clone(),
+            evidence,
+            gain: Gain {
+                fit_percent_before: cur_stage.fit_percent,
+                fit_percent_after: new_stage.fit_percent,
+                bic_delta: new_fit.criteria.bic - cur_fit.criteria.bic,
+            },
+            params,
+        });
+        lap(&mut stages, &format!("screen + accept {}", best.name));
+        cur_k = new_fit.criteria.k;
+        cur_model = new_model;
+        cur_fit = new_fit;
+        cur_stage = new_stage;
+        sigs = signatures_of(&cur_model, data, method)?;
+    }
+    if screened_any > 0 {
+        lap(&mut stages, "last screening round");
+    }
+    // Rejected: screened and never accepted, or never proposed.
+    let on = cur_model.effects.names();
+    let mut rejected = Vec::new();
+    for name in &settings.candidates {
+        if on.contains(&name.as_str()) {
+            continue;
+        }
+        if let Some(r) = last_why.remove(name) {
+            rejected.push(r);
+            continue;
+        }
+        let s: Vec<&Signature> = baseline_signatures
+            .iter()
+            .filter(|s| s.points_to.contains(name))
+            .collect();
+        let why = if s.is_empty() {
+            "no signature points to it".to_string()
+        } else {
+            format!(
+                "no signature: {}",
+                s.iter()
+                    .map(|s| format!("{} {:.4} ≤ {:.4} {}", s.name, s.value, s.threshold, s.unit))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        };
+        rejected.push(RejectedEffect {
+            name: name.clone(),
+            why,
+            screened: None,
+        });
+    }
+
+    // Stability.
+    let critical_kf = match settings.stability {
+        Some((kv, fd)) if base.sensor.is_some() => {
+            let d =
+                baseline_model.discretize(Configuration::Locked, baseline_model.sample_period_s)?;
+            let b = stability::critical_kf(&d, kv, 10.0, 1e-4);
+            let f = stability::replay_critical_kf(&cur_model, kv, fd, 0.5, 1e-3)?;
+            Some(CriticalKf {
+                kv,
+                fd,
+                baseline: b,
+                final_model: f,
+            })
+        }
+        _ => None,
+    };
+    lap(&mut stages, "stability");
+    let finding = finding_text(
+        &baseline_signatures,
+        &accepted,
+        &baseline,
+        &cur_stage,
+        critical_kf.as_ref(),
+    );
+    Ok(Diagnosis {
+        split,
+        baseline,
+        baseline_fit,
+        signatures: baseline_signatures,
+        residual_tests,
+        effects: accepted,
+        rejected,
+        final_fit: cur_stage,
+        fit: cur_fit,
+        final_model: cur_model,
+        baseline_model,
+        critical_kf,
+        stages,
+        finding,
+        notes,
+    })
+}
+
+fn fmt_opt(x: Option<f64>) -> String {
+    x.map(|v| format!("{v:.3}"))
+        .unwrap_or_else(|| "none below the scan limit".into())
+}
+
+/// The finding in one paragraph, from the measured numbers.
+fn finding_text(
+    sigs: &[Signature],
+    accepted: &[AcceptedEffect],
+    baseline: &StageFit,
+    fin: &StageFit,
+    kf: Option<&CriticalKf>,
+) -> String {
+    let get = |n: &str| sigs.iter().find(|s| s.name == n);
+    let mut s = String::new();
+    if accepted.is_empty() {
+        s.push_str(&format!(
+            "The locked-contact baseline explains the held-out runs to {:.1} % and no signature \
+             of a missing effect passes its noise threshold: nothing is added.",
+            baseline.fit_percent
+        ));
+        return s;
+    }
+    s.push_str(&format!(
+        "The locked-contact baseline fits the held-out runs to {:.1} %. ",
+        baseline.fit_percent
+    ));
+    if let Some(sep) = get("separation").filter(|x| x.fired) {
+        s.push_str(&format!("{}. ", capitalise(&sep.detail)));
+    }
+    if let Some(d) = get("delay") {
+        s.push_str(&format!("{}. ", capitalise(&d.detail)));
+    }
+    if let Some(i) = get("impacts").filter(|x| x.fired) {
+        s.push_str(&format!("{}. ", capitalise(&i.detail)));
+    }
+    let first = &accepted[0];
+    s.push_str(&format!(
+        "The first cause named is `{}` (held-out fit {:.1} → {:.1} %, BIC {:+.0})",
+        first.name,
+        first.gain.fit_percent_before,
+        first.gain.fit_percent_after,
+        first.gain.bic_delta
+    ));
+    if first.name == "contact_separation" {
+        s.push_str(
+            ": the tip separates from the sensor, which the locked-contact assumption forbids",
+        );
+    }
+    s.push('.');
+    if accepted.len() > 1 {
+        s.push_str(&format!(
+            " Then {}.",
+            accepted[1..]
+                .iter()
+                .map(|a| format!(
+                    "`{}` ({:.1} → {:.1} %)",
+                    a.name, a.gain.fit_percent_before, a.gain.fit_percent_after
+                ))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    s.push_str(&format!(
+        " The extended model fits the held-out runs to {:.1} %.",
+        fin.fit_percent
+    ));
+    if let Some(k) = kf {
+        s.push_str(&format!(
+            " Critical K_f (K_v = {}): {} for the locked baseline, {} for the extended model.",
+            k.kv,
+            fmt_opt(k.baseline),
+            fmt_opt(k.final_model)
+        ));
+    }
+    s
+}
+
+fn capitalise(t: &str) -> String {
+    let mut c = t.chars();
+    match c.next() {
+        Some(f) => f.to_uppercase().collect::<String>() + c.as_str(),
+        None => String::new(),
+    }
+}
+
+/// The final model's parameter set (helper for writers).
+pub fn final_param_set(d: &Diagnosis) -> ParamSet {
+    d.fit.params.clone()
+}

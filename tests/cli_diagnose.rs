@@ -1,0 +1,184 @@
+//! `flexarm diagnose` end to end: cli.md keys, the parameter file it writes, the report,
+//! bad input, and that it never opens anything but run files (a FIFO named like a truth
+//! file sits in the campaign folder: opening it for reading would block forever).
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn flexarm() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_flexarm"))
+}
+
+fn generate(
+    dir: &std::path::Path,
+    effects: Option<&str>,
+    seed: &str,
+    runs: &str,
+) -> std::path::PathBuf {
+    let camp = dir.join("camp");
+    let mut c = flexarm();
+    c.args([
+        "datasets", "generate", "--rig", "paper", "--seed", seed, "--runs", runs,
+    ])
+    .arg("--out")
+    .arg(&camp)
+    .arg("--truth-out")
+    .arg(dir.join("truth.json"));
+    if let Some(e) = effects {
+        c.args(["--effects", e]);
+    }
+    let out = c.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    camp
+}
+
+#[test]
+fn diagnose_prints_cli_keys_writes_params_and_report_and_never_opens_the_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let camp = generate(
+        dir.path(),
+        Some("contact_separation:gap=0,joint_friction"),
+        "5",
+        "free_random:1,torque_ramp:1,step:2,closed_loop:2",
+    );
+    // A FIFO where a careless loader would look for the truth: open() blocks until a writer
+    // comes, so if diagnose opened it the run below would hang and time out.
+    let fifo = camp.join("truth.json");
+    let st = Command::new("mkfifo").arg(&fifo).status().unwrap();
+    assert!(st.success());
+    let fit = dir.path().join("fit.json");
+    let report = dir.path().join("report");
+    let mut child = flexarm()
+        .arg("diagnose")
+        .arg(&camp)
+        .args(["--rig", "paper", "--json", "--params-out"])
+        .arg(&fit)
+        .arg("--report")
+        .arg(&report)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        if t0.elapsed() > Duration::from_secs(600) {
+            child.kill().unwrap();
+            panic!("diagnose did not finish: it may have opened the FIFO truth.json");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for k in ["fit_percent", "nrmse"] {
+        assert!(v["baseline"][k].is_number(), "baseline.{k}: {v}");
+    }
+    assert!(v["final"]["fit_percent"].is_number());
+    assert!(v["final"]["params"]["mode1_hz"].is_number());
+    let names = [
+        "contact_separation",
+        "joint_friction",
+        "modal_damping",
+        "actuation_delay",
+        "sensor_filter",
+        "unmodeled_mode",
+        "torque_saturation",
+    ];
+    let effects = v["effects"].as_array().unwrap();
+    let rejected = v["rejected"].as_array().unwrap();
+    for e in effects {
+        assert!(names.contains(&e["name"].as_str().unwrap()));
+        assert!(e["evidence"].is_string());
+        for k in ["fit_percent_before", "fit_percent_after", "bic_delta"] {
+            assert!(e["gain"][k].is_number(), "{k}: {e}");
+        }
+    }
+    for r in rejected {
+        assert!(names.contains(&r["name"].as_str().unwrap()));
+        assert!(r["why"].is_string());
+    }
+    // Every effect is either accepted or rejected, once.
+    assert_eq!(effects.len() + rejected.len(), names.len());
+    // Only run files were read; the FIFO is listed as skipped.
+    let inputs: Vec<&str> = v["inputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_str().unwrap())
+        .collect();
+    assert!(inputs.iter().all(|p| p.ends_with(".csv")), "{inputs:?}");
+    assert_eq!(inputs.len(), 6);
+    assert!(v["skipped"].to_string().contains("truth.json"));
+    // The parameter file is the one `stability --params` reads.
+    let out = flexarm()
+        .args(["stability", "--kv", "0.05", "--json", "--params"])
+        .arg(&fit)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // The report: Markdown and HTML with the finding, tables and figures.
+    let md = std::fs::read_to_string(report.join("report.md")).unwrap();
+    assert!(md.contains(v["finding"].as_str().unwrap()));
+    assert!(md.contains("| effect |"));
+    assert!(std::fs::read_to_string(report.join("report.html"))
+        .unwrap()
+        .contains("<table>"));
+    let svgs = std::fs::read_dir(&report)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "svg")
+        })
+        .count();
+    assert!(svgs >= 3, "{svgs} figures");
+}
+
+#[test]
+fn diagnose_bad_input_names_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    std::fs::write(empty.join("notes.txt.json"), "{}").unwrap();
+    let out = flexarm()
+        .arg("diagnose")
+        .arg(&empty)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("empty") && err.contains("no run files"),
+        "{err}"
+    );
+    let bad = dir.path().join("bad");
+    std::fs::create_dir(&bad).unwrap();
+    std::fs::write(bad.join("run-01.csv"), "t,tau_cmd\n0,1\nx,2\n").unwrap();
+    let out = flexarm()
+        .arg("diagnose")
+        .arg(&bad)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("run-01.csv"), "{err}");
+}
