@@ -127,6 +127,7 @@ fn reference_settings() -> FitSettings {
         nelder_mead_iters: 0,
         lm_iters: 40,
         initial_estimates: false,
+        ..FitSettings::default()
     }
 }
 
@@ -225,10 +226,10 @@ fn bench_fit(c: &mut Criterion) {
     let mut g = c.benchmark_group("fit");
     g.sample_size(10).measurement_time(Duration::from_secs(20));
     // Whole fit, issue 5's size: 5 runs, 20 s, 3 effects, default settings.
-    let (truth, _) = oe_common::draw_truth(4, EFFECTS_3);
+    let truth = oe_common::nominal(&oe_common::rig_of_seed(4), EFFECTS_3);
     let data = campaign_20s(&truth);
     let samples: usize = data.runs.iter().map(|r| r.len()).sum();
-    let nominal = oe_common::nominal(EFFECTS_3);
+    let nominal = oe_common::nominal(&flexarm_simulate::Rig::paper(), EFFECTS_3);
     let settings = FitSettings::default();
     let once = fit_campaign(&nominal, &data, &settings).unwrap();
     report_fit(
@@ -255,10 +256,10 @@ fn bench_fit(c: &mut Criterion) {
         b.iter(|| black_box(problem.residuals_at(black_box(&p0))))
     });
     // The reference problem of reference_fit.py.
-    let (rtruth, _) = oe_common::draw_truth(9, "modal_damping");
+    let rtruth = oe_common::nominal(&oe_common::rig_of_seed(9), "modal_damping");
     let rdata = reference_campaign(&rtruth);
     let rsamples: usize = rdata.runs.iter().map(|r| r.len()).sum();
-    let rstart = oe_common::nominal("modal_damping");
+    let rstart = oe_common::nominal(&flexarm_simulate::Rig::paper(), "modal_damping");
     let rfit = fit_campaign(&rstart, &rdata, &reference_settings()).unwrap();
     report_fit(
         "reference problem (locked + modal damping, 4 runs / 11 s, 5 free)",

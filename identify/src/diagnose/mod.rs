@@ -609,6 +609,7 @@ pub fn diagnose(
         nelder_mead_iters: 0,
         lm_iters: settings.baseline_lm_iters,
         initial_estimates: true,
+        ..FitSettings::default()
     };
     let baseline_fit = fit_campaign(&base, &est, &fs0)?;
     let baseline_model = base.with_params(&baseline_fit.params)?;
@@ -678,6 +679,7 @@ pub fn diagnose(
                 nelder_mead_iters: 0,
                 lm_iters: settings.screen_lm_iters,
                 initial_estimates: false,
+                ..FitSettings::default()
             };
             let fit = match fit_campaign(&m0, &screen, &fs) {
                 Ok(f) => f,
@@ -765,6 +767,7 @@ pub fn diagnose(
             nelder_mead_iters: 0,
             lm_iters: settings.refit_lm_iters,
             initial_estimates: false,
+            ..FitSettings::default()
         };
         let (new_model, new_fit) = match fit_campaign(&best.model, &est, &fs) {
             Ok(f) => (best.model.with_params(&f.params)?, f),

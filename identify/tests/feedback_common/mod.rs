@@ -237,6 +237,8 @@ pub fn fit(start: &ArmModel, data: &FitData, method: Method, lm_iters: u64) -> F
         nelder_mead_iters: 0,
         lm_iters,
         initial_estimates: false,
+        // The study compares the two methods under the same fixed noise weights.
+        reweight_passes: 0,
     };
     fit_campaign(start, data, &settings).unwrap()
 }
