@@ -122,6 +122,7 @@ fn main() {
         grid.kf_max
     );
     let (mut within, mut counted) = (0usize, 0usize);
+    let (mut within_upper, mut counted_upper) = (0usize, 0usize);
     let (mut agree_final, mut agree_base, mut compared) = (0usize, 0usize, 0usize);
     let (mut err_final, mut err_base, mut err_base_upper) = (Vec::new(), Vec::new(), Vec::new());
     for seed in first..first + seeds {
@@ -209,6 +210,10 @@ fn main() {
         if let Some(e) = eu {
             err_base_upper.push(e.abs());
         }
+        if let (Some(f), Some(t)) = (upper(&sf), upper(&st)) {
+            counted_upper += 1;
+            within_upper += ((f / t - 1.0).abs() <= 0.1) as usize;
+        }
         let pct = |e: Option<f64>| {
             e.map(|e| format!("{:+.1}", 100.0 * e))
                 .unwrap_or("-".into())
@@ -270,6 +275,9 @@ fn main() {
         100.0 * median(&mut err_base),
         err_base.len(),
         100.0 * median(&mut err_base_upper)
+    );
+    println!(
+        "final model's upper onset within 10 % of the truth's: {within_upper}/{counted_upper} seeds"
     );
     println!(
         "closed-loop runs, observed class = predicted class: final {agree_final}/{compared}, \
