@@ -7,9 +7,11 @@
 //! locked-contact model (Eq. 6) or the free-motion model (Appendix A), its state space and
 //! zero-order hold (Eq. 7–8, [`linalg`]) and the discrete simulator ([`linear`]); with effects
 //! it runs in the event-driven hybrid simulator ([`hybrid`]). Also: the explicit force law
-//! (Eq. 9, [`law`]), closed-loop poles, critical gains and sweeps ([`stability`]), the named
-//! parameter set that identification moves ([`params`]) and the experiment generators of
-//! run-format.md ([`experiments`]).
+//! (Eq. 9, [`law`]), closed-loop poles, critical gains and sweeps, the noise-free
+//! replays of cli.md's `fitted` test with a non-monotone-aware critical-gain search and
+//! parallel stability maps ([`stability`]), one run classifier with its numbers
+//! ([`classify`]), the named parameter set that identification moves ([`params`]) and the
+//! experiment generators of run-format.md ([`experiments`]).
 //!
 //! ```
 //! use flexarm_simulate::{ArmModel, Configuration, ModeSource, Rig, stability};
