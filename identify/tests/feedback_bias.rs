@@ -56,8 +56,22 @@ fn the_generator_is_the_fitters_model_without_noise() {
                 .iter()
                 .zip(s)
                 .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            // Direct replays the logged command through the D/A quantiser, as the hardware
+            // (and this generator) applied it: exact. The closed-loop replay recomputes the
+            // command and applies it unquantised (smooth in the parameters, for the
+            // Jacobian): it differs by the D/A step's effect, well under 1 % of the force.
+            let nominal = common::nominal();
+            let da_force_n = nominal
+                .chain
+                .as_ref()
+                .map_or(0.0, |c| c.torque_per_count_nm())
+                / nominal.length_m;
+            let tol = match method {
+                Method::Direct => 1e-6 * scale,
+                Method::ClosedLoop => 1e-6 * scale + 3.0 * da_force_n,
+            };
             assert!(
-                err < 1e-6 * scale,
+                err < tol,
                 "{method:?} run {} {}: max |Δ| {err:e} of {scale:e}",
                 b.run,
                 b.signal.as_str()

@@ -148,6 +148,11 @@ pub fn campaign(
     let h = d.continuous.h_force.clone();
     let n = (duration_s / ts).round() as usize + 1;
     let mut rng = Rng::new(seed ^ 0xc105_ed10);
+    let da_step = truth
+        .chain
+        .as_ref()
+        .map(|c| c.torque_per_count_nm())
+        .filter(|q| *q > 0.0 && q.is_finite());
     let mut tables = Vec::new();
     for r in 0..runs {
         let law = ExplicitForce {
@@ -183,7 +188,9 @@ pub fn campaign(
             th.push(theta);
             thd.push(theta_dot);
             f.push(force);
-            let applied = u + ed.next(&mut rng);
+            // The hardware applies the D/A-quantised command (what the fitter's open-loop
+            // replay of the logged command models too).
+            let applied = da_step.map_or(u, |q| (u / q).round() * q) + ed.next(&mut rng);
             for (i, xi) in xn.iter_mut().enumerate() {
                 let row = &d.phi[i * nx..(i + 1) * nx];
                 *xi = row.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>() + d.gamma[i] * applied;
