@@ -120,6 +120,8 @@ const REFERENCE_FREE: [&str; 5] = [
     "sensor_stiffness_n_per_m",
 ];
 
+// `..default()` keeps this compiling when the fitter's settings grow.
+#[allow(clippy::needless_update)]
 fn reference_settings() -> FitSettings {
     FitSettings {
         free: Some(REFERENCE_FREE.iter().map(|s| s.to_string()).collect()),
@@ -127,6 +129,7 @@ fn reference_settings() -> FitSettings {
         nelder_mead_iters: 0,
         lm_iters: 40,
         initial_estimates: false,
+        ..FitSettings::default()
     }
 }
 

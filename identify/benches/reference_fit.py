@@ -127,8 +127,10 @@ def main():
         return np.concatenate(out)
 
     t0 = time.perf_counter()
+    c0 = time.process_time()
     res = least_squares(residuals, x0, method="lm", diff_step=1e-5, max_nfev=40 * (len(x0) + 1))
     elapsed = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     rust = prob["rust"]
     samples = sum(len(r["tau"]) for r in runs)
     print(f"reference problem: {len(runs)} runs, {samples} samples, {len(names)} free parameters")
@@ -139,7 +141,8 @@ def main():
     cost = 0.5 * float(res.fun @ res.fun)
     print(f"cost ½‖r‖²: scipy {cost:.6g}, flexarm {rust['cost']:.6g}")
     print(
-        f"scipy.optimize.least_squares (lm): {elapsed:.3f} s, {sims[0]} campaign simulations "
+        f"scipy.optimize.least_squares (lm): {elapsed:.3f} s wall ({cpu:.3f} s CPU), "
+        f"{sims[0]} campaign simulations "
         f"({sims[0] / sim_time[0]:.1f}/s), {100 * sim_time[0] / elapsed:.0f} % simulating, "
         f"status {res.status} ({res.message})"
     )

@@ -230,6 +230,8 @@ pub fn start_model(truth: &ParamSet, seed: u64, spread: f64) -> ArmModel {
 }
 
 /// Fits `data` by `method` from `start`, moving [`FREE`], Levenberg–Marquardt only.
+// `..default()` keeps this compiling when the fitter's settings grow.
+#[allow(clippy::needless_update)]
 pub fn fit(start: &ArmModel, data: &FitData, method: Method, lm_iters: u64) -> FitResult {
     let settings = FitSettings {
         free: Some(FREE.iter().map(|s| s.to_string()).collect()),
@@ -237,6 +239,7 @@ pub fn fit(start: &ArmModel, data: &FitData, method: Method, lm_iters: u64) -> F
         nelder_mead_iters: 0,
         lm_iters,
         initial_estimates: false,
+        ..FitSettings::default()
     };
     fit_campaign(start, data, &settings).unwrap()
 }
