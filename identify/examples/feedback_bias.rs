@@ -10,6 +10,27 @@
 //! Direct: the plant driven by the logged `tau_cmd` (which carries the noise the controller
 //! saw). Closed loop: Eq. 9 with the logged gains replayed with the simulated plant from
 //! `f_d`, so no noise enters the simulation.
+//!
+//! Findings (`--seeds 20 --disturbance-nm 0.01`, 3 runs × 2 s per seed, start at the truth
+//! ±2 %; mean relative error ± spread over seeds, `*` where |mean| > 3 standard errors):
+//!
+//! | noise | parameter | direct | closed loop |
+//! |---|---|---|---|
+//! | white measurement (σ_f 0.02 N, σ_θ̇ 0.02 rad/s) | mode1_hz | +0.001 ± 0.006 % | −0.000 ± 0.006 % |
+//! | | mode1_zeta | +0.07 ± 0.32 % | +0.95 ± 1.33 % * |
+//! | coloured measurement (AR(1) 0.9, same σ) | mode1_hz | −0.003 ± 0.021 % | −0.019 ± 0.054 % |
+//! | | mode1_zeta | +0.41 ± 1.89 % | +4.3 ± 5.2 % * |
+//! | white measurement + unlogged torque disturbance (0.01 N·m, AR(1) 0.9) | mode1_hz | +0.10 ± 0.08 % * | −0.002 ± 0.066 % |
+//! | | mode1_zeta | +191 ± 187 % * | −1.7 ± 32.6 % |
+//! | | mode2_hz | +0.8 ± 1.9 % | −0.05 ± 0.65 % |
+//! | | sensor_stiffness_n_per_m | −0.43 ± 1.36 % | +0.00 ± 0.34 % |
+//!
+//! So: measurement noise that enters the force loop does *not* bias the direct fit measurably
+//! (the plant is strictly proper, and the noise part of `tau_cmd` is small); an unmeasured
+//! torque disturbance in the loop does, strongly in the first mode's damping (ζ₁ 1.6 to 7
+//! times too large), while the closed-loop fit stays unbiased (only noisier: its information
+//! is the transient from rest). The closed-loop fit's small ζ₁ excess under measurement noise
+//! (+1 %, +4 %) is within its spread per seed and the 20 % tolerance of issue 5.
 
 #[path = "../tests/feedback_common/mod.rs"]
 mod common;
