@@ -1,6 +1,7 @@
 //! The `flexarm` binary: parses arguments, calls `commands::<name>::run`, picks the exit code.
 
 mod commands;
+mod pipeline;
 mod svg;
 
 use clap::{Parser, Subcommand};
@@ -33,6 +34,9 @@ enum Command {
     Spectrum(commands::spectrum::Args),
     /// Fits the model to a campaign (output error, all runs at once).
     Identify(commands::identify::Args),
+    /// Batch: every campaign of a config through ingest → identify → stability, with
+    /// parameter files, reports, replay MCAPs and a summary (skips unchanged work).
+    Pipeline(commands::pipeline::Args),
 }
 
 fn main() {
@@ -47,6 +51,7 @@ fn main() {
         Command::Datasets(a) => commands::datasets::run(a),
         Command::Spectrum(args) => commands::spectrum::run(args),
         Command::Identify(a) => commands::identify::run(a),
+        Command::Pipeline(a) => commands::pipeline::run(a),
     };
     if let Err(err) = result {
         eprintln!("flexarm: error: {err:#}");

@@ -1,7 +1,9 @@
-//! `flexarm datasets generate`: a synthetic campaign with a separate truth file (issue 3).
+//! `flexarm datasets generate`: a synthetic campaign with a separate truth file (issue 3);
+//! `flexarm datasets regress`: identification over the versioned regression set against its
+//! recorded baseline (issue 8, `crate::pipeline::regress`).
 
 use super::print_json;
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use flexarm_datasets::{write_campaign_dir, write_truth, CampaignSpec, LoggerTiming, SlowSignal};
 use flexarm_simulate::Rig;
 use serde_json::json;
@@ -19,6 +21,100 @@ pub struct Args {
 enum Sub {
     /// Simulates a campaign of runs with hidden effects and writes it with its truth.
     Generate(GenerateArgs),
+    /// Fits the versioned synthetic regression set and compares with its recorded baseline
+    /// (non-zero exit when recovery or fit quality fell past the tolerances).
+    Regress(RegressArgs),
+}
+
+/// Arguments of `flexarm datasets regress`.
+#[derive(Debug, clap::Args)]
+pub struct RegressArgs {
+    /// The set file.
+    #[arg(long, default_value = "datasets/regress/v1.toml")]
+    pub set: PathBuf,
+    /// The baseline file (default: `<set>-baseline.json` beside the set).
+    #[arg(long)]
+    pub baseline: Option<PathBuf>,
+    /// Only the cases of this slice (`fast` is what CI runs; `full`: every case).
+    #[arg(long, default_value = "full")]
+    pub slice: String,
+    /// At most this many cases.
+    #[arg(long)]
+    pub max: Option<usize>,
+    /// Record the results as the baseline instead of comparing.
+    #[arg(long)]
+    pub update_baseline: bool,
+    /// Scratch folder for the generated campaigns (removed case by case).
+    #[arg(long)]
+    pub work: Option<PathBuf>,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn regress(a: RegressArgs) -> Result<()> {
+    let work = a.work.clone().unwrap_or_else(|| {
+        std::env::temp_dir().join(format!("flexarm-regress-{}", std::process::id()))
+    });
+    let opts = crate::pipeline::regress::RegressOptions {
+        set: a.set.clone(),
+        baseline: a.baseline.clone(),
+        slice: a.slice.clone(),
+        max: a.max,
+        update_baseline: a.update_baseline,
+        work: work.clone(),
+    };
+    let r = crate::pipeline::regress::run(&opts);
+    if a.work.is_none() {
+        let _ = std::fs::remove_dir_all(&work);
+    }
+    let (report, pass) = r?;
+    if a.json {
+        print_json(&report)?;
+    } else if a.update_baseline {
+        println!(
+            "recorded {} cases in {}",
+            report["recorded"],
+            report["baseline"].as_str().unwrap_or("")
+        );
+    } else {
+        println!(
+            "{:<28} {:<28} {:>12} {:>12} {:>12}  result",
+            "case", "figure", "now", "baseline", "limit"
+        );
+        for c in report["checks"].as_array().into_iter().flatten() {
+            let n =
+                |v: &serde_json::Value| v.as_f64().map_or("–".to_string(), |x| format!("{x:.5}"));
+            println!(
+                "{:<28} {:<28} {:>12} {:>12} {:>12}  {}",
+                c["case"].as_str().unwrap_or(""),
+                c["what"].as_str().unwrap_or(""),
+                n(&c["value"]),
+                n(&c["baseline"]),
+                n(&c["limit"]),
+                if c["pass"].as_bool() == Some(true) {
+                    "ok"
+                } else {
+                    "FAIL"
+                }
+            );
+        }
+        for e in report["errors"].as_array().into_iter().flatten() {
+            println!(
+                "{}: error: {}",
+                e["case"].as_str().unwrap_or(""),
+                e["error"].as_str().unwrap_or("")
+            );
+        }
+    }
+    if !pass {
+        bail!(
+            "regression set {} fell below its baseline {} (see above)",
+            a.set.display(),
+            report["baseline"].as_str().unwrap_or("")
+        );
+    }
+    Ok(())
 }
 
 /// `--format`.
@@ -92,7 +188,10 @@ pub struct GenerateArgs {
 
 /// Runs the command.
 pub fn run(args: Args) -> Result<()> {
-    let Sub::Generate(a) = args.command;
+    let a = match args.command {
+        Sub::Generate(a) => a,
+        Sub::Regress(a) => return regress(a),
+    };
     let rig = Rig::load(&a.rig).with_context(|| format!("loading rig `{}`", a.rig))?;
     let mut spec = CampaignSpec::new(rig, a.effects.clone(), a.seed);
     spec.timing = LoggerTiming {

@@ -1,17 +1,21 @@
 //! `flexarm demo`: the README's main job. The seed paper's rig end to end on built-in data:
 //! the model from the paper's tables, the locked-contact stability limit, a synthetic "as
-//! measured" campaign written as ROS 2 MCAP, read back through the same reader users' logs go
-//! through, a spectrum of a free-motion run against the model's modes, what the step runs show,
-//! and the replayed stability of the as-measured model against the locked one.
+//! measured" campaign written as ROS 2 MCAP, then **the batch pipeline** on it
+//! (`flexarm pipeline`, with the config the demo writes to `pipeline.toml`: ingest through the
+//! MCAP reader users' logs go through, the output-error fit, stability, the replay MCAP and the
+//! HTML report), and from the pipeline's tables a spectrum of the free-motion runs against the
+//! model's modes, what the step runs show, and the replayed stability of the true as-measured
+//! model against the fitted and the locked ones.
 //!
 //! Every number comes from a library call that the other commands make too; the demo only
-//! chains them and writes `summary.json` / `summary.md` (whole or not at all).
+//! chains them and writes `summary.json` / `summary.md` (whole or not at all). Run twice with
+//! the same seed, the campaign is byte-identical and the pipeline skips its work.
 
 use super::print_json;
 use anyhow::{bail, Context, Result};
 use flexarm_datasets::{write_campaign_dir, write_truth, CampaignSpec, Format};
 use flexarm_identify::spectral::{spectrum_pooled, PeakConfig, SpectrumRecord, WelchConfig};
-use flexarm_ingest::{read_run, write_table, ReadOptions, Role, RunTable};
+use flexarm_ingest::{Role, RunTable};
 use flexarm_simulate::{stability, ArmModel, Configuration, Effects, ModeSource, Rig};
 use serde_json::{json, Value};
 use std::fmt::Write as _;
@@ -33,7 +37,14 @@ pub struct Args {
     /// Print one JSON object (the summary) instead of the text.
     #[arg(long)]
     pub json: bool,
+    /// Levenberg–Marquardt iterations of the pipeline's fit (the demo keeps it short).
+    #[arg(long, default_value_t = 12)]
+    pub lm_iters: u64,
 }
+
+/// The effects of the fitted model in the demo: the as-measured effects whose parameters the
+/// default fit moves (the contact gap and the torque limit stay at the rig's values).
+const DEMO_FIT_EFFECTS: &str = "contact_separation,joint_friction,modal_damping,sensor_filter";
 
 /// Table 2 of the seed paper, as printed (y_i(l) in m, a, E_i, C_ij in kg·m²).
 const TABLE2: [(&str, f64); 7] = [
@@ -198,36 +209,132 @@ pub fn run(args: Args) -> Result<()> {
         ),
     );
 
-    // 4. Read every run back the way a user's recording is read, and write Parquet tables.
-    let tables_dir = out.join("tables");
-    std::fs::create_dir_all(&tables_dir)
-        .with_context(|| format!("creating {}", tables_dir.display()))?;
-    let mut runs: Vec<(String, RunTable)> = Vec::new();
-    let mut samples = 0usize;
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&camp_dir)
-        .with_context(|| format!("listing {}", camp_dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
-        .collect();
-    files.sort();
-    for path in &files {
-        let table = read_run(path, &ReadOptions::default())
-            .with_context(|| format!("reading {}", path.display()))?;
-        let stem = path.file_stem().unwrap_or_default().to_string_lossy();
-        let pq = tables_dir.join(format!("{stem}.parquet"));
-        write_table(&table, &pq).with_context(|| format!("writing {}", pq.display()))?;
-        samples += table.len();
-        runs.push((stem.to_string(), table));
+    // 4. The batch pipeline on the campaign: ingest (the MCAP reader) → identify → stability,
+    // the replay MCAP and the report, configured by a file the demo writes.
+    let cfg_path = out.join("pipeline.toml");
+    let cfg_text = format!(
+        "# Written by `flexarm demo`; run it again with `flexarm pipeline {cfg}`.\n\
+         out = \"pipeline\"\nrig = \"paper\"\nmodes = \"table\"\n\
+         run = [\"ingest\", \"identify\", \"stability\"]\n\n\
+         [[campaign]]\nname = \"as-measured\"\npath = \"campaign\"\n\n\
+         [identify]\neffects = \"{DEMO_FIT_EFFECTS}\"\nnelder_mead_iters = 0\nlm_iters = {lm}\n\n\
+         [stability]\nkv = {kv}\nf_d = 1.0\nkf_max = 1.0\nreplay = true\n",
+        cfg = cfg_path.display(),
+        lm = args.lm_iters,
+        kv = args.kv,
+    );
+    crate::pipeline::manifest::write_file(&cfg_path, cfg_text.as_bytes())?;
+    let loaded = crate::pipeline::config::load(&cfg_path)?;
+    let piped = crate::pipeline::run(
+        &loaded,
+        &crate::pipeline::RunOptions {
+            quiet: args.json,
+            ..Default::default()
+        },
+    )?;
+    let o = piped
+        .outcomes
+        .first()
+        .context("the pipeline processed no campaign")?;
+    if o.status != "ok" {
+        bail!(
+            "the pipeline failed on {} in stage {}: {}",
+            o.name,
+            o.failed_stage.as_deref().unwrap_or("?"),
+            o.error.as_deref().unwrap_or("")
+        );
     }
+    let camp_out = loaded.out_dir().join(&o.name);
+    let tables_dir = camp_out.join("ingest");
+    let runs: Vec<(String, RunTable)> = crate::pipeline::stages::Ctx {
+        config: &loaded.config,
+        rig: &rig,
+        base_model: &table,
+        modes: "table",
+        campaign: &o.name,
+        files: &[],
+        dir: &camp_out,
+        results: &o.results,
+    }
+    .tables()?
+    .into_iter()
+    .map(|(p, t)| {
+        let id = t.run_id().map(str::to_string).unwrap_or_else(|| {
+            p.file_stem()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .into_owned()
+        });
+        (id, t)
+    })
+    .collect();
+    let samples: usize = runs.iter().map(|(_, t)| t.len()).sum();
     if runs.is_empty() {
-        bail!("the campaign in {} holds no MCAP runs", camp_dir.display());
+        bail!("the campaign in {} holds no runs", camp_dir.display());
+    }
+    let ran: Vec<String> = o
+        .stages
+        .iter()
+        .map(|(n, a, t)| match a {
+            crate::pipeline::manifest::Action::Ran => format!("{n} {t:.1} s"),
+            crate::pipeline::manifest::Action::Skipped => format!("{n} skipped"),
+            crate::pipeline::manifest::Action::Failed => format!("{n} failed"),
+        })
+        .collect();
+    say(
+        &mut md,
+        format!(
+            "4. Pipeline ({}): {} MCAP runs ({samples} samples) -> Parquet in {}; stages: {}",
+            cfg_path.display(),
+            runs.len(),
+            tables_dir.display(),
+            ran.join(", ")
+        ),
+    );
+    let fit = &o.results["identify"];
+    let truth_params = &campaign.truth.params;
+    let mut rows = Vec::new();
+    for k in [
+        "mode1_hz",
+        "mode2_hz",
+        "mode1_zeta",
+        "friction_coulomb_nm",
+        "sensor_filter_hz",
+    ] {
+        if let (Some(est), Some(tru)) = (fit["params"][k].as_f64(), truth_params.get(k)) {
+            let iv = fit["intervals_95"][k]
+                .as_array()
+                .map(|a| {
+                    format!(
+                        " [{:.4}, {:.4}]",
+                        a[0].as_f64().unwrap_or(f64::NAN),
+                        a[1].as_f64().unwrap_or(f64::NAN)
+                    )
+                })
+                .unwrap_or_else(|| " (no interval)".into());
+            rows.push(format!("{k} {est:.4}{iv} (truth {tru:.4})"));
+        }
     }
     say(
         &mut md,
         format!(
-            "4. Ingest: {} MCAP runs ({samples} samples) aligned onto the command clock -> Parquet in {}",
-            runs.len(),
-            tables_dir.display()
+            "   Fit ({} effects, {} LM iterations): fit {:.1} % (the rig's nominal model: {:.1} %), status {}; {}",
+            DEMO_FIT_EFFECTS.split(',').count(),
+            args.lm_iters,
+            fit["fit_percent"].as_f64().unwrap_or(f64::NAN),
+            fit["fit_percent_before"].as_f64().unwrap_or(f64::NAN),
+            fit["status"].as_str().unwrap_or("?"),
+            rows.join("; ")
+        ),
+    );
+    say(
+        &mut md,
+        format!(
+            "   Report {}, replay MCAP (/measured, /simulated) {}, parameter files {} and .toml, summary {}",
+            camp_out.join("report/index.html").display(),
+            camp_out.join("replay/replay.mcap").display(),
+            camp_out.join("identify/params.json").display(),
+            loaded.out_dir().join("summary.parquet").display()
         ),
     );
 
@@ -314,13 +421,16 @@ pub fn run(args: Args) -> Result<()> {
         m
     };
     let kf_replay = stability::replay_critical_kf(&noiseless, args.kv, fd, 2.0, 1e-3)?;
+    let kf_fitted = o.results["stability"]["critical_kf"]["fitted"].as_f64();
     say(
         &mut md,
         format!(
             "7. Replayed stability of the as-measured model (5 s of Eq. 9 from light contact, f_d = {fd} N): \
-             critical K_f = {} vs {kf_locked:.4} locked (the paper's experiment: about 0.04). \
+             critical K_f = {} vs {kf_locked:.4} locked (the paper's experiment: about 0.04); \
+             the pipeline's fitted model replayed: {}. \
              See simulate/NOTES.md for why the modelled friction makes it more, not less, stable.",
-            kf_replay.map_or("none up to 2".to_string(), |k| format!("{k:.3}"))
+            kf_replay.map_or("none up to 2".to_string(), |k| format!("{k:.3}")),
+            kf_fitted.map_or("none up to 1".to_string(), |k| format!("{k:.3}"))
         ),
     );
 
@@ -329,11 +439,18 @@ pub fn run(args: Args) -> Result<()> {
         "table2": dev.iter().map(|(n, p, s, r)| json!({"entry": n, "paper": p, "solved": s, "rel_dev": r})).collect::<Vec<_>>(),
         "table2_worst_rel_dev": worst,
         "free_natural_hz": free_hz,
-        "critical_kf": {"locked_linear": kf_locked, "as_measured_replay": kf_replay},
+        "critical_kf": {"locked_linear": kf_locked, "as_measured_replay": kf_replay,
+                        "fitted_replay": kf_fitted},
         "kv": args.kv,
         "campaign": {"dir": camp_dir.display().to_string(), "runs": campaign.truth.runs.len(),
                      "effects": measured.effects.names(), "effects_spec": effects_spec, "seed": args.seed},
         "ingest": {"runs": runs.len(), "samples": samples, "tables": tables_dir.display().to_string()},
+        "pipeline": {"config": cfg_path.display().to_string(), "out": loaded.out_dir().display().to_string(),
+                     "campaign": o.name, "stages": o.stages.iter().map(|(n, a, t)| json!({"stage": n, "action": a, "elapsed_s": t})).collect::<Vec<_>>(),
+                     "identify": fit, "stability": o.results["stability"],
+                     "report": camp_out.join("report/index.html").display().to_string(),
+                     "mcap": camp_out.join("replay/replay.mcap").display().to_string(),
+                     "summary": piped.summary_files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>()},
         "spectrum": spectrum_json,
         "steps": steps,
         "elapsed_s": started.elapsed().as_secs_f64(),

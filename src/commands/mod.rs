@@ -6,6 +6,7 @@ pub mod identify;
 pub mod ingest;
 pub mod inspect;
 pub mod model;
+pub mod pipeline;
 pub mod simulate;
 pub mod spectrum;
 pub mod stability;
@@ -47,12 +48,32 @@ impl RigArgs {
         let Some(p) = params else {
             return self.load();
         };
-        let f = flexarm_identify::paramfile::ParamFile::read(p)?;
+        let f = read_param_file(p)?;
         let m = f.model(p)?;
         let rig = Rig::load(&f.rig)
             .with_context(|| format!("{}: loading rig `{}`", p.display(), f.rig))?;
         Ok((rig, m))
     }
+}
+
+/// Reads a fitted parameter file, JSON or (by the `.toml` extension) TOML.
+pub fn read_param_file(p: &std::path::Path) -> Result<flexarm_identify::paramfile::ParamFile> {
+    use flexarm_identify::paramfile::{ParamFile, FORMAT};
+    if p.extension().is_some_and(|e| e == "toml") {
+        let text =
+            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+        let f: ParamFile = toml::from_str(&text)
+            .map_err(|e| anyhow::anyhow!("{}: {}", p.display(), e.message()))?;
+        if f.format != FORMAT {
+            anyhow::bail!(
+                "{}: key `format`: `{}` (want `{FORMAT}`)",
+                p.display(),
+                f.format
+            );
+        }
+        return Ok(f);
+    }
+    Ok(ParamFile::read(p)?)
 }
 
 /// Loads a rig by name or file and builds its model.
