@@ -117,6 +117,14 @@ fn folder_campaign(name: String, dir: &Path) -> CampaignInput {
     c
 }
 
+/// Whether two paths name the same existing folder (the output folder is never a campaign).
+fn same_dir(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    }
+}
+
 fn name_of(p: &Path) -> String {
     p.file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -138,7 +146,7 @@ pub fn resolve_campaigns(l: &Loaded) -> Result<Vec<CampaignInput>> {
         let mut n = 0;
         for m in matches {
             let m = m.with_context(|| format!("{}: campaigns[{i}]", l.path.display()))?;
-            if m.is_dir() {
+            if m.is_dir() && !same_dir(&m, &l.out_dir()) {
                 out.push(folder_campaign(name_of(&m), &m));
                 n += 1;
             }
@@ -597,5 +605,28 @@ impl Progress {
 
     fn finish(&self) {
         self.total.finish_and_clear();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_partition_names() {
+        assert!(Shard::parse("2/2").is_err());
+        assert!(Shard::parse("0/0").is_err());
+        assert!(Shard::parse("a/2").is_err());
+        assert!(Shard::parse("3").is_err());
+        let shards: Vec<Shard> = (0..3)
+            .map(|i| Shard::parse(&format!("{i}/3")).unwrap())
+            .collect();
+        for k in 0..200 {
+            let name = format!("campaign-{k}");
+            assert_eq!(shards.iter().filter(|s| s.owns(&name)).count(), 1, "{name}");
+        }
+        // FNV-1a 64 of "a" is 0xaf63dc4c8601ec8c (the published test vector), even: shard 0/2.
+        assert_eq!(fnv1a64(b"a"), 0xaf63_dc4c_8601_ec8c);
+        assert!(Shard::parse("0/2").unwrap().owns("a"));
     }
 }

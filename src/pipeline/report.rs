@@ -49,7 +49,14 @@ pub fn write_report(ctx: &Ctx, out: &Path) -> Result<Value> {
         c = escape(ctx.campaign),
         rig = escape(&ctx.config.rig),
         n = ctx.files.len(),
-        stages = escape(&ctx.results.keys().cloned().collect::<Vec<_>>().join(", ")),
+        stages = escape(
+            &["ingest", "identify", "diagnose", "stability", "replay"]
+                .iter()
+                .filter(|s| ctx.results.contains_key(**s))
+                .copied()
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
     );
     if let Some(ing) = ctx.results.get("ingest") {
         html.push_str("<h2>Runs</h2>\n<table><tr><th>run</th><th>experiment</th><th>samples</th><th>duration, s</th><th>file</th></tr>\n");

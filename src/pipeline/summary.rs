@@ -258,3 +258,30 @@ pub fn write_summary(
     write_file(&js, serde_json::to_string_pretty(&rows)?.as_bytes())?;
     Ok((rows.clone(), text_table(&rows), vec![pq, csv, js]))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_quotes_what_needs_it_and_frame_has_every_column() {
+        assert_eq!(csv_field(&json!("a,b")), "\"a,b\"");
+        assert_eq!(csv_field(&json!("say \"x\"")), "\"say \"\"x\"\"\"");
+        assert_eq!(csv_field(&Value::Null), "");
+        assert_eq!(csv_field(&json!(1.5)), "1.5");
+        let rows = vec![
+            json!({"campaign": "a", "status": "ok", "mode1_hz": 23.7, "mode1_hz_lo": 23.6}),
+            json!({"campaign": "b", "status": "failed", "error": "x.csv: line 3"}),
+        ];
+        let df = dataframe(&rows).unwrap();
+        assert_eq!(df.height(), 2);
+        assert_eq!(df.width(), columns().len());
+        let text = csv_text(&rows);
+        assert_eq!(text.lines().count(), 3);
+        assert!(text
+            .lines()
+            .nth(2)
+            .unwrap()
+            .starts_with("b,failed,,x.csv: line 3,"));
+    }
+}
