@@ -364,6 +364,7 @@ fn run_campaign_inner(
         let name = stage.name();
         key = manifest::key_of(&json!({
             "upstream": key, "stage": name, "settings": stage.settings(&sh.loaded.config),
+            "flexarm": env!("CARGO_PKG_VERSION"),
         }));
         let sdir = dir.join(name);
         if let Some(rec) = m.stages.get(name) {

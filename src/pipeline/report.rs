@@ -3,33 +3,23 @@
 //! the manifest — the numbers are the ones the summary and `--json` carry.
 
 use super::stages::{method_of, simulate_runs, Ctx};
-use crate::svg::{escape, fmt_num, Axis, Figure, Panel, Series};
+use crate::figures::{file_stem, html_page, signals_figure, SignalPair};
+use crate::svg::{escape, fmt_num};
 use anyhow::Result;
 use flexarm_identify::campaign::FitData;
 use serde_json::{json, Value};
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// At most this many points per drawn series (evenly decimated; enough for a 900 px figure).
-const MAX_POINTS: usize = 1800;
-
-fn decimate(t: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
-    let n = t.len().min(y.len());
-    let step = n.div_ceil(MAX_POINTS).max(1);
-    (0..n).step_by(step).map(|i| (t[i], y[i])).collect()
-}
-
-fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in vals.filter(|v| v.is_finite()) {
-        lo = lo.min(v);
-        hi = hi.max(v);
-    }
-    if !lo.is_finite() {
-        return (-1.0, 1.0);
-    }
-    let pad = ((hi - lo) * 0.05).max(1e-9);
-    (lo - pad, hi + pad)
+/// `fit 93.1 %` of a run's signal in the fit's block table, if it was fitted.
+fn fit_note(fit: Option<&Value>, run_id: &str, signal: &str) -> Option<String> {
+    fit?["blocks"]
+        .as_array()?
+        .iter()
+        .find(|b| b["run_id"] == run_id && b["signal"] == signal)
+        .and_then(|b| b["fit_percent"].as_f64())
+        .map(|f| format!("fit {f:.1} %"))
+        .or_else(|| Some("not in the fit".into()))
 }
 
 fn num(v: &Value) -> String {
@@ -41,11 +31,7 @@ pub fn write_report(ctx: &Ctx, out: &Path) -> Result<Value> {
     let mut html = String::new();
     let _ = write!(
         html,
-        "<!doctype html>\n<html><head><meta charset=\"utf-8\"><title>flexarm: {c}</title>\
-         <style>body{{font-family:Helvetica,Arial,sans-serif;max-width:980px;margin:2em auto}}\
-         table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:2px 8px;text-align:right}}\
-         th{{background:#eee}}td:first-child{{text-align:left}}</style></head><body>\n\
-         <h1>Campaign {c}</h1>\n<p>rig <code>{rig}</code>, {n} run files; stages: {stages}</p>\n",
+        "<h1>Campaign {c}</h1>\n<p>rig <code>{rig}</code>, {n} run files; stages: {stages}</p>\n",
         c = escape(ctx.campaign),
         rig = escape(&ctx.config.rig),
         n = ctx.files.len(),
@@ -160,71 +146,54 @@ pub fn write_report(ctx: &Ctx, out: &Path) -> Result<Value> {
         let sims = simulate_runs(&model, &data.runs, method_of(&ctx.config.identify.method))?;
         html.push_str("<h2>Measured and simulated</h2>\n");
         for (k, run) in data.runs.iter().enumerate() {
-            let (name, unit, y, ys) = match (&run.force, &run.theta) {
-                (Some(f), _) if run.contact => (
-                    "force",
-                    "N",
-                    f.clone(),
-                    sims[k].as_ref().map(|s| s.force.clone()),
-                ),
-                (_, Some(th)) => (
-                    "theta",
-                    "rad",
-                    th.clone(),
-                    sims[k].as_ref().map(|s| s.theta.clone()),
-                ),
-                _ => continue,
-            };
-            let t: Vec<f64> = (0..y.len())
-                .map(|i| i as f64 * run.sample_period_s)
-                .collect();
-            let mut series =
-                vec![Series::line(decimate(&t, &y), "#1f77b4", 1.2).labelled("measured")];
-            let mut all: Vec<f64> = y.clone();
-            if let Some(ys) = ys.filter(|s| s.len() == y.len()) {
-                all.extend(ys.iter().copied());
-                series.push(
-                    Series::line(decimate(&t, &ys), "#d62728", 1.2)
-                        .dashed("5 3")
-                        .labelled("simulated"),
-                );
+            let sim = sims[k].as_ref().filter(|s| s.len() == run.len());
+            let mut pairs = Vec::new();
+            if let (Some(y), Some(s)) = (&run.theta, sim) {
+                pairs.push(SignalPair {
+                    name: "theta".into(),
+                    unit: "rad".into(),
+                    measured: y,
+                    model: &s.theta,
+                    note: fit_note(fit, &run.run_id, "theta"),
+                });
             }
-            let fig = Figure {
-                title: format!("{} — {}", run.run_id, run.experiment),
-                subtitle: Some(format!("{name}: measured vs model")),
-                x: Axis::linear("time, s", (0.0, t.last().copied().unwrap_or(1.0).max(1e-3))),
-                panels: vec![Panel::new(
-                    Axis::linear(format!("{name}, {unit}"), range(all.into_iter())),
-                    series,
-                )],
-                markers: Vec::new(),
-                width: 900.0,
-                height: 300.0,
-            };
-            let file = format!("fig-{}.svg", sanitize(&run.run_id));
+            if let (Some(y), Some(s)) = (&run.force, sim) {
+                if run.contact && s.force.len() == y.len() {
+                    pairs.push(SignalPair {
+                        name: "force".into(),
+                        unit: "N".into(),
+                        measured: y,
+                        model: &s.force,
+                        note: fit_note(fit, &run.run_id, "force"),
+                    });
+                }
+            }
+            if pairs.is_empty() {
+                let _ = writeln!(
+                    html,
+                    "<p>{}: no simulation of the model to compare with</p>",
+                    escape(&run.run_id)
+                );
+                continue;
+            }
+            let fig = signals_figure(
+                &format!("{} — {}", run.run_id, run.experiment),
+                Some("measured vs the model's simulation (same input), residual under each".into()),
+                run.sample_period_s,
+                &pairs,
+            );
+            let file = format!("fig-{}.svg", file_stem(&run.run_id));
             super::manifest::write_file(&out.join(&file), fig.to_svg().as_bytes())?;
             let _ = writeln!(
                 html,
-                "<p><img src=\"{}\" alt=\"{}\" width=\"900\"></p>",
+                "<p><img src=\"{}\" alt=\"{}\"></p>",
                 escape(&file),
                 escape(&run.run_id)
             );
             figures.push(file);
         }
     }
-    html.push_str("</body></html>\n");
-    super::manifest::write_file(&out.join("index.html"), html.as_bytes())?;
+    let page = html_page(&format!("flexarm: {}", ctx.campaign), &html);
+    super::manifest::write_file(&out.join("index.html"), page.as_bytes())?;
     Ok(json!({"html": "index.html", "figures": figures}))
-}
-
-fn sanitize(s: &str) -> String {
-    s.chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect()
 }

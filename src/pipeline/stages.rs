@@ -371,7 +371,7 @@ impl Stage for Report {
         "report"
     }
     fn settings(&self, c: &Config) -> Value {
-        json!({"report": 1, "method": c.identify.method})
+        json!({"report": 2, "method": c.identify.method})
     }
     fn run(&self, ctx: &Ctx, out: &Path) -> Result<Value> {
         report::write_report(ctx, out)
