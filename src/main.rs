@@ -2,6 +2,7 @@
 
 mod commands;
 mod figures;
+mod heatmap;
 mod pipeline;
 mod svg;
 
