@@ -36,6 +36,8 @@ enum Command {
     Spectrum(commands::spectrum::Args),
     /// Fits the model to a campaign (output error, all runs at once).
     Identify(commands::identify::Args),
+    /// Finds what the locked-contact model gets wrong, names the causes, extends the model, measures the gain.
+    Diagnose(commands::diagnose::Args),
     /// Batch: every campaign of a config through ingest → identify → stability, with
     /// parameter files, reports, replay MCAPs and a summary (skips unchanged work).
     Pipeline(commands::pipeline::Args),
@@ -53,6 +55,7 @@ fn main() {
         Command::Datasets(a) => commands::datasets::run(a),
         Command::Spectrum(args) => commands::spectrum::run(args),
         Command::Identify(a) => commands::identify::run(a),
+        Command::Diagnose(a) => commands::diagnose::run(a),
         Command::Pipeline(a) => commands::pipeline::run(a),
     };
     if let Err(err) = result {

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Stage names `run` may list, in the order they run.
-pub const STAGES: [&str; 3] = ["ingest", "identify", "stability"];
+pub const STAGES: [&str; 4] = ["ingest", "identify", "diagnose", "stability"];
 
 /// When the command exits non-zero.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -61,17 +61,55 @@ impl Default for IdentifyConfig {
     }
 }
 
-/// `[diagnose]`: settings of the `diagnose` stage.
+/// `[diagnose]`: settings of the `diagnose` stage (flexarm diagnose; defaults are its own).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DiagnoseConfig {
-    /// Levenberg–Marquardt iterations of each refit (default 40).
-    pub lm_iters: u64,
+    /// Levenberg–Marquardt iterations of the baseline fit (default 10).
+    pub baseline_lm_iters: u64,
+    /// Levenberg–Marquardt iterations of a candidate's screening fit (default 4).
+    pub screen_lm_iters: u64,
+    /// Levenberg–Marquardt iterations of the refit after an acceptance (default 10).
+    pub refit_lm_iters: u64,
+    /// Minimum held-out fit % gain, percentage points, to accept an effect (default 0.5).
+    pub min_gain_percent: f64,
+    /// Screen every remaining effect each round, not only those a signature points to.
+    pub screen_all: bool,
+    /// Effects that may be named (default: all seven of cli.md).
+    pub candidates: Option<Vec<String>>,
 }
 
 impl Default for DiagnoseConfig {
     fn default() -> Self {
-        DiagnoseConfig { lm_iters: 40 }
+        let d = flexarm_identify::diagnose::DiagnoseSettings::default();
+        DiagnoseConfig {
+            baseline_lm_iters: d.baseline_lm_iters,
+            screen_lm_iters: d.screen_lm_iters,
+            refit_lm_iters: d.refit_lm_iters,
+            min_gain_percent: d.min_gain_percent,
+            screen_all: d.screen_all,
+            candidates: None,
+        }
+    }
+}
+
+impl DiagnoseConfig {
+    /// The library settings (the stability comparison is the `stability` stage's job).
+    pub fn settings(&self, method: &str) -> flexarm_identify::diagnose::DiagnoseSettings {
+        let mut s = flexarm_identify::diagnose::DiagnoseSettings {
+            method: crate::pipeline::stages::method_of(method),
+            baseline_lm_iters: self.baseline_lm_iters,
+            screen_lm_iters: self.screen_lm_iters,
+            refit_lm_iters: self.refit_lm_iters,
+            min_gain_percent: self.min_gain_percent,
+            screen_all: self.screen_all,
+            stability: None,
+            ..Default::default()
+        };
+        if let Some(c) = &self.candidates {
+            s.candidates = c.clone();
+        }
+        s
     }
 }
 
@@ -274,9 +312,10 @@ pub fn parse(text: &str, path: &Path) -> Result<Config> {
     if c.identify.lm_iters == 0 {
         return Err(bad("identify.lm_iters", "must be > 0".into()));
     }
-    if c.diagnose.lm_iters == 0 {
-        return Err(bad("diagnose.lm_iters", "must be > 0".into()));
-    }
+    c.diagnose
+        .settings(&c.identify.method)
+        .validate()
+        .map_err(|e| bad("diagnose", e.to_string()))?;
     for (k, v) in [
         ("stability.kv", c.stability.kv),
         ("stability.f_d", c.stability.f_d),
@@ -385,5 +424,14 @@ mod tests {
         assert!(e.contains("campaigns"), "{e}");
         let e = err("out = \"r\"\n[[campaign]]\npath = \"x\"\nname = \"../up\"\n");
         assert!(e.contains("campaign[0].name"), "{e}");
+        let e = err(
+            "out = \"r\"\ncampaigns = [\"d\"]\nrun = [\"ingest\", \"identify\", \"diagnose\"]\n",
+        );
+        assert!(e.contains("choose one"), "{e}");
+        let e = err("out = \"r\"\ncampaigns = [\"d\"]\n[diagnose]\ncandidates = [\"gremlins\"]\n");
+        assert!(
+            e.contains("key `diagnose`") && e.contains("gremlins"),
+            "{e}"
+        );
     }
 }

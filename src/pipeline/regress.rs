@@ -175,6 +175,7 @@ pub fn run_case(set: &RegressSet, case: &Case, work: &Path) -> Result<CaseResult
             nelder_mead_iters: set.fit.nelder_mead_iters,
             lm_iters: set.fit.lm_iters,
             initial_estimates: true,
+            ..FitSettings::default()
         };
         let fit = fit_campaign(&model, &data, &settings)?;
         let est = fit.params_map();

@@ -65,7 +65,10 @@ pub fn write_report(ctx: &Ctx, out: &Path) -> Result<Value> {
         .or_else(|| ctx.results.get("identify"));
     if let Some(d) = ctx.results.get("diagnose") {
         html.push_str("<h2>Diagnosis</h2>\n<table><tr><th>effect</th><th>fit % before</th><th>fit % after</th><th>ΔBIC</th><th>evidence</th></tr>\n");
-        for e in d["effects"].as_array().into_iter().flatten() {
+        if let Some(f) = d["finding"].as_str() {
+            let _ = writeln!(html, "<p>{}</p>", escape(f));
+        }
+        for e in d["accepted"].as_array().into_iter().flatten() {
             let _ = writeln!(
                 html,
                 "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td style=\"text-align:left\">{}</td></tr>",
@@ -76,7 +79,8 @@ pub fn write_report(ctx: &Ctx, out: &Path) -> Result<Value> {
                 escape(e["evidence"].as_str().unwrap_or(""))
             );
         }
-        html.push_str("</table>\n");
+        html.push_str("</table>\n<p>diagnose's own report, with the baseline against the extended model: \
+                       <a href=\"../diagnose/report/report.html\">diagnose/report/report.html</a></p>\n");
         for r in d["rejected"].as_array().into_iter().flatten() {
             let _ = writeln!(
                 html,

@@ -96,6 +96,7 @@ pub fn stages_for(config: &Config) -> Vec<Box<dyn Stage>> {
         match s.as_str() {
             "ingest" => v.push(Box::new(Ingest)),
             "identify" => v.push(Box::new(Identify)),
+            "diagnose" => v.push(Box::new(Diagnose)),
             "stability" => v.push(Box::new(Stability)),
             _ => {}
         }
@@ -256,6 +257,7 @@ impl Stage for Identify {
             nelder_mead_iters: c.nelder_mead_iters,
             lm_iters: c.lm_iters,
             initial_estimates: true,
+            ..FitSettings::default()
         };
         let before = fit_percent_of(&model, &model.params(), &data.runs, settings.method)?;
         let fit = fit_campaign(&model, &data, &settings)?;
@@ -286,6 +288,77 @@ impl Stage for Identify {
             serde_json::to_string_pretty(&result)?.as_bytes(),
         )?;
         Ok(result)
+    }
+}
+
+/// `diagnose`: the locked-contact baseline, what it gets wrong, the effects that fix it, the
+/// gain on held-out runs (flexarm diagnose), and the final model's parameter files.
+pub struct Diagnose;
+
+impl Stage for Diagnose {
+    fn name(&self) -> &'static str {
+        "diagnose"
+    }
+    fn settings(&self, c: &Config) -> Value {
+        json!({"rig": c.rig, "modes": c.modes, "diagnose": c.diagnose, "method": c.identify.method})
+    }
+    fn run(&self, ctx: &Ctx, out: &Path) -> Result<Value> {
+        use flexarm_identify::diagnose::{diagnose, CampaignFiles};
+        let settings = ctx.config.diagnose.settings(&ctx.config.identify.method);
+        let data = FitData::from_tables(&ctx.tables()?)?;
+        let d = diagnose(ctx.base_model, ctx.rig, &data, &settings)
+            .context("diagnosing the campaign")?;
+        let fs = FitSettings {
+            free: Some(d.fit.estimates.iter().map(|e| e.name.clone()).collect()),
+            method: settings.method,
+            nelder_mead_iters: 0,
+            lm_iters: settings.refit_lm_iters,
+            initial_estimates: false,
+            ..FitSettings::default()
+        };
+        let files: Vec<&Path> = ctx.files.iter().map(PathBuf::as_path).collect();
+        let pf = ParamFile::from_fit(
+            &ctx.config.rig,
+            ctx.modes,
+            &d.final_model,
+            &d.fit,
+            &fs,
+            &files,
+        )?;
+        write_param_files(&pf, out)?;
+        let cf = CampaignFiles {
+            read: ctx.files.to_vec(),
+            skipped: Vec::new(),
+        };
+        let full = crate::commands::diagnose::to_json(&d, &cf);
+        super::manifest::write_file(
+            &out.join("diagnosis.json"),
+            serde_json::to_string_pretty(&full)?.as_bytes(),
+        )?;
+        // diagnose's own report (Markdown + HTML + figures: baseline vs extended model).
+        crate::commands::diagnose::write_report(
+            &out.join("report"),
+            &d,
+            &data,
+            &cf,
+            settings.method,
+        )?;
+        Ok(json!({
+            "effects": d.effects.iter().map(|e| e.name.clone()).collect::<Vec<_>>(),
+            "accepted": full["effects"],
+            "rejected": full["rejected"],
+            "baseline": full["baseline"],
+            "final": full["final"],
+            "finding": d.finding,
+            "status": serde_json::to_value(d.fit.status)?,
+            "fit_percent_before": finite(d.baseline.fit_percent),
+            "fit_percent": finite(d.final_fit.fit_percent),
+            "params": d.final_params(),
+            "intervals_95": d.fit.intervals_map(),
+            "units": d.fit.estimates.iter().map(|e| (e.name.clone(), e.unit.clone())).collect::<BTreeMap<_, _>>(),
+            "blocks": d.final_fit.blocks.iter().map(|b| json!({"run_id": b.run_id, "signal": b.signal,
+                "fit_percent": finite(b.fit_percent)})).collect::<Vec<_>>(),
+        }))
     }
 }
 
