@@ -51,8 +51,10 @@ fn demo_runs_end_to_end_and_its_numbers_match_the_paper() {
         );
     }
     let camp = out.join("pipeline").join("as-measured");
-    assert!(camp.join("identify/params.json").is_file());
-    assert!(camp.join("identify/params.toml").is_file());
+    assert_eq!(p["fit_stage"], "diagnose");
+    assert!(camp.join("diagnose/params.json").is_file());
+    assert!(camp.join("diagnose/params.toml").is_file());
+    assert!(camp.join("diagnose/report/report.html").is_file());
     assert!(out.join("pipeline/summary.parquet").is_file());
     assert!(
         p["stages"]
@@ -65,7 +67,7 @@ fn demo_runs_end_to_end_and_its_numbers_match_the_paper() {
     // The fitted first mode against the generator's truth (read only here).
     let truth: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("truth.json")).unwrap()).unwrap();
-    let est = p["identify"]["params"]["mode1_hz"].as_f64().unwrap();
+    let est = p["fit"]["params"]["mode1_hz"].as_f64().unwrap();
     let tru = truth["params"]["mode1_hz"].as_f64().unwrap();
     assert!(
         (est / tru - 1.0).abs() < 0.01,
@@ -110,5 +112,5 @@ fn demo_runs_end_to_end_and_its_numbers_match_the_paper() {
     let s2: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let st = s2["pipeline"]["stages"].as_array().unwrap();
     assert!(st.iter().all(|st| st["action"] == "skipped"), "{st:?}");
-    assert_eq!(s2["pipeline"]["identify"], s["pipeline"]["identify"]);
+    assert_eq!(s2["pipeline"]["fit"], s["pipeline"]["fit"]);
 }

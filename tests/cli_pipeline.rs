@@ -409,7 +409,9 @@ fn regress_fails_when_recovery_falls_below_the_baseline() {
     let base = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/regress/v1-baseline.json");
     let run = |baseline: &Path| {
         flexarm()
-            .args(["datasets", "regress", "--slice", "fast", "--json", "--set"])
+            .args([
+                "datasets", "regress", "--slice", "fast", "--max", "2", "--json", "--set",
+            ])
             .arg(&set)
             .arg("--baseline")
             .arg(baseline)
@@ -423,7 +425,7 @@ fn regress_fails_when_recovery_falls_below_the_baseline() {
     ok(&o);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["pass"], true);
-    assert_eq!(v["cases"], 2, "the fast slice: {v}");
+    assert_eq!(v["cases"], 2, "the first two of the fast slice: {v}");
     // A baseline claiming better damping recovery than the fit reaches fails the run.
     let mut b = json_file(&base);
     b["cases"]["damping-s21"]["rel_err"]["mode1_zeta"] = serde_json::json!(0.0);

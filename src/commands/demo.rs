@@ -37,9 +37,22 @@ pub struct Args {
     /// Print one JSON object (the summary) instead of the text.
     #[arg(long)]
     pub json: bool,
-    /// Levenberg–Marquardt iterations of the pipeline's fit (the demo keeps it short).
+    /// How the pipeline fits the campaign: `diagnose` (find the effects, the default) or
+    /// `identify` (fit the as-measured effects as named; quicker).
+    #[arg(long, value_enum, default_value = "diagnose")]
+    pub fit: FitStage,
+    /// Levenberg–Marquardt iterations of the `identify` fit.
     #[arg(long, default_value_t = 12)]
     pub lm_iters: u64,
+}
+
+/// `--fit`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum FitStage {
+    /// flexarm diagnose: baseline, signatures, effects found, gains.
+    Diagnose,
+    /// flexarm identify with the as-measured effects named.
+    Identify,
 }
 
 /// The effects of the fitted model in the demo: the as-measured effects whose parameters the
@@ -209,13 +222,18 @@ pub fn run(args: Args) -> Result<()> {
         ),
     );
 
-    // 4. The batch pipeline on the campaign: ingest (the MCAP reader) → identify → stability,
-    // the replay MCAP and the report, configured by a file the demo writes.
+    // 4. The batch pipeline on the campaign: ingest (the MCAP reader) → diagnose (or
+    // identify) → stability, the replay MCAP and the report, configured by a file the demo
+    // writes.
+    let stage = match args.fit {
+        FitStage::Diagnose => "diagnose",
+        FitStage::Identify => "identify",
+    };
     let cfg_path = out.join("pipeline.toml");
     let cfg_text = format!(
         "# Written by `flexarm demo`; run it again with `flexarm pipeline {cfg}`.\n\
          out = \"pipeline\"\nrig = \"paper\"\nmodes = \"table\"\n\
-         run = [\"ingest\", \"identify\", \"stability\"]\n\n\
+         run = [\"ingest\", \"{stage}\", \"stability\"]\n\n\
          [[campaign]]\nname = \"as-measured\"\npath = \"campaign\"\n\n\
          [identify]\neffects = \"{DEMO_FIT_EFFECTS}\"\nnelder_mead_iters = 0\nlm_iters = {lm}\n\n\
          [stability]\nkv = {kv}\nf_d = 1.0\nkf_max = 1.0\nreplay = true\n",
@@ -291,7 +309,7 @@ pub fn run(args: Args) -> Result<()> {
             ran.join(", ")
         ),
     );
-    let fit = &o.results["identify"];
+    let fit = &o.results[stage];
     let truth_params = &campaign.truth.params;
     let mut rows = Vec::new();
     for k in [
@@ -315,25 +333,44 @@ pub fn run(args: Args) -> Result<()> {
             rows.push(format!("{k} {est:.4}{iv} (truth {tru:.4})"));
         }
     }
-    say(
-        &mut md,
-        format!(
-            "   Fit ({} effects, {} LM iterations): fit {:.1} % (the rig's nominal model: {:.1} %), status {}; {}",
-            DEMO_FIT_EFFECTS.split(',').count(),
+    let hidden = measured.effects.names();
+    let fit_line = match args.fit {
+        FitStage::Diagnose => {
+            let named: Vec<&str> = fit["effects"]
+                .as_array()
+                .map(|a| a.iter().filter_map(|v| v.as_str()).collect())
+                .unwrap_or_default();
+            let missed: Vec<&&str> = hidden.iter().filter(|h| !named.contains(h)).collect();
+            let extra: Vec<&&str> = named.iter().filter(|n| !hidden.contains(n)).collect();
+            format!(
+                "   Diagnosis: the locked-contact baseline fits {:.1} % of the held-out runs; effects named {} \
+                 (hidden: {}; missed: {}; not hidden: {}); the extended model fits {:.1} %; {}",
+                fit["fit_percent_before"].as_f64().unwrap_or(f64::NAN),
+                if named.is_empty() { "none".to_string() } else { named.join(", ") },
+                hidden.join(", "),
+                if missed.is_empty() { "none".to_string() } else { missed.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ") },
+                if extra.is_empty() { "none".to_string() } else { extra.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ") },
+                fit["fit_percent"].as_f64().unwrap_or(f64::NAN),
+                rows.join("; ")
+            )
+        }
+        FitStage::Identify => format!(
+            "   Fit ({DEMO_FIT_EFFECTS}, {} LM iterations): fit {:.1} % (the rig's nominal model: {:.1} %), status {}; {}",
             args.lm_iters,
             fit["fit_percent"].as_f64().unwrap_or(f64::NAN),
             fit["fit_percent_before"].as_f64().unwrap_or(f64::NAN),
             fit["status"].as_str().unwrap_or("?"),
             rows.join("; ")
         ),
-    );
+    };
+    say(&mut md, fit_line);
     say(
         &mut md,
         format!(
             "   Report {}, replay MCAP (/measured, /simulated) {}, parameter files {} and .toml, summary {}",
             camp_out.join("report/index.html").display(),
             camp_out.join("replay/replay.mcap").display(),
-            camp_out.join("identify/params.json").display(),
+            camp_out.join(stage).join("params.json").display(),
             loaded.out_dir().join("summary.parquet").display()
         ),
     );
@@ -447,7 +484,7 @@ pub fn run(args: Args) -> Result<()> {
         "ingest": {"runs": runs.len(), "samples": samples, "tables": tables_dir.display().to_string()},
         "pipeline": {"config": cfg_path.display().to_string(), "out": loaded.out_dir().display().to_string(),
                      "campaign": o.name, "stages": o.stages.iter().map(|(n, a, t)| json!({"stage": n, "action": a, "elapsed_s": t})).collect::<Vec<_>>(),
-                     "identify": fit, "stability": o.results["stability"],
+                     "fit_stage": stage, "fit": fit, "stability": o.results["stability"],
                      "report": camp_out.join("report/index.html").display().to_string(),
                      "mcap": camp_out.join("replay/replay.mcap").display().to_string(),
                      "summary": piped.summary_files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>()},

@@ -2,7 +2,8 @@
 //! a fixed, versioned set of synthetic campaigns (`datasets/regress/v1.toml`: seeds, hidden
 //! effects, the fitted model, what is checked), compared with the recorded baseline beside it
 //! (`v1-baseline.json`). Fails when a parameter's recovery error grows or the fit % drops past
-//! the set's tolerances; `--update-baseline` records the current figures instead.
+//! the set's tolerances, or when diagnosis names fewer of the hidden effects (recall) or more
+//! effects that were not hidden; `--update-baseline` records the current figures instead.
 //!
 //! Recovery is measured against the generator's truth (an independent source: the parameters
 //! the campaign was simulated with), never against an earlier fit.
@@ -72,6 +73,13 @@ pub struct Case {
     /// Slices the case belongs to (`fast` runs in CI; every case is in `full`).
     #[serde(default)]
     pub slices: Vec<String>,
+    /// Experiments of this campaign, overriding the set's `fit.runs`.
+    #[serde(default)]
+    pub runs: Option<String>,
+    /// Also diagnose the campaign (flexarm diagnose, default settings) and check which
+    /// effects it names against the hidden ones.
+    #[serde(default)]
+    pub diagnose: bool,
 }
 
 /// A regression set file.
@@ -134,6 +142,22 @@ pub struct CaseResult {
     /// fails the run only where the baseline has figures).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
+    /// Diagnosis: what was named and how it compares with the hidden effects.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detection: Option<Detection>,
+}
+
+/// What `diagnose` named on a case, against the campaign's hidden effects.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Detection {
+    /// Effects named (accepted), in order.
+    pub named: Vec<String>,
+    /// The hidden effects (the generator's truth).
+    pub hidden: Vec<String>,
+    /// Share of the hidden effects named (1 when none is hidden).
+    pub recall: f64,
+    /// Effects named that were not hidden.
+    pub false_positives: usize,
 }
 
 /// The baseline file.
@@ -153,7 +177,7 @@ pub fn run_case(set: &RegressSet, case: &Case, work: &Path) -> Result<CaseResult
     let rig = Rig::load(&set.rig).with_context(|| format!("loading rig `{}`", set.rig))?;
     let effects = (!case.effects.trim().is_empty()).then(|| case.effects.clone());
     let mut spec = CampaignSpec::new(rig.clone(), effects, case.seed);
-    spec.runs = CampaignSpec::parse_runs(&set.fit.runs)?;
+    spec.runs = CampaignSpec::parse_runs(case.runs.as_deref().unwrap_or(&set.fit.runs))?;
     let dir = work.join(&case.name);
     if dir.exists() {
         std::fs::remove_dir_all(&dir)?;
@@ -191,7 +215,32 @@ pub fn run_case(set: &RegressSet, case: &Case, work: &Path) -> Result<CaseResult
                 .with_context(|| format!("case {}: the truth has no `{p}`", case.name))?;
             rel_err.insert(p.clone(), (e / t - 1.0).abs());
         }
+        let detection = if case.diagnose {
+            let settings = flexarm_identify::diagnose::DiagnoseSettings {
+                method: settings.method,
+                stability: None,
+                ..Default::default()
+            };
+            let d = flexarm_identify::diagnose::diagnose(&base, &rig, &data, &settings)
+                .with_context(|| format!("case {}: diagnosing", case.name))?;
+            let named: Vec<String> = d.effects.iter().map(|e| e.name.clone()).collect();
+            let hidden = camp.truth.effects_on.clone();
+            let hit = hidden.iter().filter(|h| named.contains(h)).count();
+            Some(Detection {
+                recall: if hidden.is_empty() {
+                    1.0
+                } else {
+                    hit as f64 / hidden.len() as f64
+                },
+                false_positives: named.iter().filter(|n| !hidden.contains(n)).count(),
+                named,
+                hidden,
+            })
+        } else {
+            None
+        };
         Ok(CaseResult {
+            detection,
             rel_err,
             fit_percent: Some(fit.fit_percent).filter(|f| f.is_finite()),
             status: serde_json::to_value(fit.status)?
@@ -210,6 +259,7 @@ pub fn run_case(set: &RegressSet, case: &Case, work: &Path) -> Result<CaseResult
         status: "error".into(),
         elapsed_s: t0.elapsed().as_secs_f64(),
         error: Some(format!("{e:#}")),
+        detection: None,
     }))
 }
 
@@ -269,6 +319,25 @@ pub fn compare(
                 baseline: bv,
                 limit,
                 pass: limit.is_some_and(|l| v.is_finite() && *v <= l),
+            });
+        }
+        if let Some(d) = &r.detection {
+            let bd = b.and_then(|b| b.detection.as_ref());
+            out.push(Check {
+                case: name.clone(),
+                what: format!("detection.recall (named: {})", d.named.join(",")),
+                value: d.recall,
+                baseline: bd.map(|b| b.recall),
+                limit: bd.map(|b| b.recall),
+                pass: bd.is_some_and(|b| d.recall >= b.recall - 1e-12),
+            });
+            out.push(Check {
+                case: name.clone(),
+                what: "detection.false_positives".into(),
+                value: d.false_positives as f64,
+                baseline: bd.map(|b| b.false_positives as f64),
+                limit: bd.map(|b| b.false_positives as f64),
+                pass: bd.is_some_and(|b| d.false_positives <= b.false_positives),
             });
         }
         let bv = b.and_then(|b| b.fit_percent);
