@@ -67,6 +67,30 @@ fn demo_runs_end_to_end_and_its_numbers_match_the_paper() {
     // The fitted first mode against the generator's truth (read only here).
     let truth: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("truth.json")).unwrap()).unwrap();
+    // Diagnosis against the hidden effects: every effect it names was hidden (no false
+    // positive on this campaign), and the strongest ones, contact separation and friction,
+    // are among them; the extended model fits the held-out runs better than the baseline.
+    let hidden: Vec<&str> = truth["effects_on"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    let named: Vec<&str> = p["fit"]["effects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    for n in &named {
+        assert!(hidden.contains(n), "{n} named but not hidden ({hidden:?})");
+    }
+    for h in ["contact_separation", "joint_friction"] {
+        assert!(named.contains(&h), "{h} not named: {named:?}");
+    }
+    let before = p["fit"]["fit_percent_before"].as_f64().unwrap();
+    let after = p["fit"]["fit_percent"].as_f64().unwrap();
+    assert!(after > before + 10.0, "{before} -> {after}");
     let est = p["fit"]["params"]["mode1_hz"].as_f64().unwrap();
     let tru = truth["params"]["mode1_hz"].as_f64().unwrap();
     assert!(
