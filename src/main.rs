@@ -3,6 +3,7 @@
 mod commands;
 mod figures;
 mod heatmap;
+mod pipeline;
 mod svg;
 
 use clap::{Parser, Subcommand};
@@ -37,6 +38,9 @@ enum Command {
     Identify(commands::identify::Args),
     /// Finds what the locked-contact model gets wrong, names the causes, extends the model, measures the gain.
     Diagnose(commands::diagnose::Args),
+    /// Batch: every campaign of a config through ingest → identify → stability, with
+    /// parameter files, reports, replay MCAPs and a summary (skips unchanged work).
+    Pipeline(commands::pipeline::Args),
 }
 
 fn main() {
@@ -52,6 +56,7 @@ fn main() {
         Command::Spectrum(args) => commands::spectrum::run(args),
         Command::Identify(a) => commands::identify::run(a),
         Command::Diagnose(a) => commands::diagnose::run(a),
+        Command::Pipeline(a) => commands::pipeline::run(a),
     };
     if let Err(err) = result {
         eprintln!("flexarm: error: {err:#}");
