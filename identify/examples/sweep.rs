@@ -8,8 +8,8 @@
 //! Prints per seed the relative errors (the delay: in samples) and whether the truth is
 //! inside the 95 % interval; then per parameter the median and maximum error, the share
 //! within the issue-5 tolerance, the coverage of the 95 % interval and its median relative
-//! width. With `--starts N`: for the first seed, N fits from starts perturbed by a factor
-//! in [0.5, 1.5] per free parameter (no data-driven estimates), the share that diverged or
+//! width. With `--starts N`: for the first seed, N fits from nominal models perturbed by a
+//! factor in [0.5, 1.5] per free parameter (full procedure), the share that diverged or
 //! stopped elsewhere (cost above the best by more than 1 %) and the spread of the estimates.
 
 #[path = "../tests/oe_common/mod.rs"]
@@ -193,7 +193,7 @@ fn main() {
 }
 
 /// 25-start robustness on one campaign: every free parameter of the nominal model scaled by
-/// a factor drawn uniformly in [0.5, 1.5] (within its bounds), no data-driven estimates.
+/// a factor drawn uniformly in [0.5, 1.5] (within its bounds), then the full procedure.
 fn robustness(rig: &Rig, effects: &str, seed: u64, starts: usize, settings: &FitSettings) {
     let (data, truth) = common::campaign(&common::rig_of_seed(seed), effects, seed);
     let nominal = common::nominal(rig, effects);
@@ -214,10 +214,9 @@ fn robustness(rig: &Rig, effects: &str, seed: u64, starts: usize, settings: &Fit
             }
         }
         let start = nominal.with_params(&p).unwrap();
-        let st = FitSettings {
-            initial_estimates: false,
-            ..settings.clone()
-        };
+        // The whole procedure (data-driven estimates, staged grids, LM) from a perturbed
+        // nominal model: what a user with a wrong rig description would get.
+        let st = settings.clone();
         match fit_campaign(&start, &data, &st) {
             Ok(f) => {
                 println!(

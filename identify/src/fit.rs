@@ -37,7 +37,7 @@ pub struct FitSettings {
 }
 
 fn default_reweight() -> u64 {
-    2
+    1
 }
 
 impl Default for FitSettings {
@@ -537,37 +537,88 @@ fn staged_start(
         .cloned()
         .collect();
     if !modes.is_empty() {
-        let mut best = cost_on(model, &p, &stage1, &free_runs, method);
+        // The broadband runs carry the modes; the torque ramps (long slides, friction
+        // dominated) would only blur the grid.
+        let grid_runs: Vec<_> = {
+            let fr: Vec<_> = free_runs
+                .iter()
+                .filter(|r| r.experiment == "free_random")
+                .cloned()
+                .collect();
+            if fr.is_empty() {
+                free_runs.clone()
+            } else {
+                fr
+            }
+        };
+        let best = std::cell::Cell::new(cost_on(model, &p, &stage1, &grid_runs, method));
         let ts = model.sample_period_s;
-        let delay_free = stage1.iter().any(|n| n == "actuation_delay_s");
-        for _pass in 0..2 {
-            if delay_free {
+        let try_value = |p: &mut ParamSet, name: &str, v: f64| {
+            let mut q = p.clone();
+            if q.set(name, v).is_ok() {
+                let c = cost_on(model, &q, &stage1, &grid_runs, method);
+                if c < best.get() {
+                    best.set(c);
+                    *p = q;
+                }
+            }
+        };
+        for pass in 0..3 {
+            if stage1.iter().any(|n| n == "actuation_delay_s") {
                 for i in 0..=16 {
-                    let mut q = p.clone();
-                    if q.set("actuation_delay_s", 0.25 * ts * i as f64).is_err() {
-                        continue;
+                    try_value(&mut p, "actuation_delay_s", 0.25 * ts * i as f64);
+                }
+            }
+            // Coulomb level (as a share of the breakaway) and viscous level, on every
+            // free-motion run (the slides of the torque ramps carry them).
+            if let Some(st) = p.get("friction_static_nm") {
+                if stage1.iter().any(|n| n == "friction_coulomb_nm") {
+                    let mut best_c = cost_on(model, &p, &stage1, &free_runs, method);
+                    for ratio in [0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95] {
+                        let mut q = p.clone();
+                        if q.set("friction_coulomb_nm", st * ratio).is_ok() {
+                            let c = cost_on(model, &q, &stage1, &free_runs, method);
+                            if c < best_c {
+                                best_c = c;
+                                p = q;
+                            }
+                        }
                     }
-                    let c = cost_on(model, &q, &stage1, &free_runs, method);
-                    if c < best {
-                        best = c;
-                        p = q;
+                    if stage1.iter().any(|n| n == "friction_viscous_nms") {
+                        for b in [1e-4, 3e-4, 6e-4, 1e-3, 2e-3, 3e-3, 4.5e-3, 7e-3, 1e-2] {
+                            let mut q = p.clone();
+                            if q.set("friction_viscous_nms", b).is_ok() {
+                                let c = cost_on(model, &q, &stage1, &free_runs, method);
+                                if c < best_c {
+                                    best_c = c;
+                                    p = q;
+                                }
+                            }
+                        }
                     }
+                    best.set(cost_on(model, &p, &stage1, &grid_runs, method));
                 }
             }
             for name in &modes {
                 let v0 = p.get(name).unwrap_or(f64::NAN);
-                for k in -20..=20 {
-                    if k == 0 {
-                        continue;
+                if pass == 0 {
+                    // ×0.5 … ×1.6 of the rig's value in 0.5 % (log) steps.
+                    for k in -139..=94 {
+                        if k != 0 {
+                            try_value(&mut p, name, v0 * (0.005 * k as f64).exp());
+                        }
                     }
-                    let mut q = p.clone();
-                    if q.set(name, v0 * (1.0 + 0.005 * k as f64)).is_err() {
-                        continue;
+                } else {
+                    for k in -20..=20 {
+                        if k != 0 {
+                            try_value(&mut p, name, v0 * (1.0 + 0.001 * k as f64));
+                        }
                     }
-                    let c = cost_on(model, &q, &stage1, &free_runs, method);
-                    if c < best {
-                        best = c;
-                        p = q;
+                }
+                let zname = format!("{}_zeta", name.trim_end_matches("_hz"));
+                if stage1.contains(&zname) {
+                    for z in [0.003, 0.005, 0.007, 0.01, 0.014, 0.02, 0.028, 0.04] {
+                        try_value(&mut p, &zname, z);
                     }
                 }
             }
@@ -609,24 +660,51 @@ fn staged_start(
         }
     };
     if let Some(k0) = p.get("sensor_stiffness_n_per_m") {
-        let ks: Vec<f64> = (0..=60).map(|i| k0 * (0.7 + 0.01 * i as f64)).collect();
+        // ×0.5 … ×1.6 in 1 % (log) steps.
+        let ks: Vec<f64> = (-70..=47).map(|i| k0 * (0.01 * i as f64).exp()).collect();
         scan(&mut p, "sensor_stiffness_n_per_m", &ks, &mut best);
     }
-    scan(
-        &mut p,
-        "sensor_filter_hz",
-        &[
+    // Filter cut-off jointly with the delay around its stage-1 value: a second-order
+    // filter at f_c lags the force by about √2 / (2π f_c) (0.1–0.3 ms here), the size of a
+    // tenth of a sample of delay error.
+    let delays: Vec<f64> = match p.get("actuation_delay_s") {
+        Some(d) if free.iter().any(|f| f == "actuation_delay_s") => (-4..=4)
+            .map(|i| d + 0.05 * model.sample_period_s * i as f64)
+            .filter(|v| *v >= 0.0)
+            .collect(),
+        _ => vec![f64::NAN],
+    };
+    if free.iter().any(|f| f == "sensor_filter_hz") {
+        let mut best_p = p.clone();
+        for hz in [
             300.0, 400.0, 500.0, 600.0, 800.0, 1000.0, 1250.0, 1600.0, 2000.0, 2500.0, 3200.0,
             4000.0,
-        ],
-        &mut best,
-    );
+        ] {
+            for &d in &delays {
+                let mut r = p.clone();
+                if r.set("sensor_filter_hz", hz).is_err()
+                    || (d.is_finite() && r.set("actuation_delay_s", d).is_err())
+                {
+                    continue;
+                }
+                let c = cost_on(model, &r, &grid_free, &contact_runs, method);
+                if c < best {
+                    best = c;
+                    best_p = r;
+                }
+            }
+        }
+        p = best_p;
+    }
     if let Some(k0) = p.get("sensor_stiffness_n_per_m") {
         let ks: Vec<f64> = (-12..=12).map(|i| k0 * (1.0 + 0.0025 * i as f64)).collect();
         scan(&mut p, "sensor_stiffness_n_per_m", &ks, &mut best);
     }
     notes.push(format!("stage 2 grid: {}", summary(&p, &grid_free)));
-    let stage2: Vec<String> = grid_free;
+    let mut stage2: Vec<String> = grid_free;
+    if free.iter().any(|f| f == "actuation_delay_s") {
+        stage2.push("actuation_delay_s".into());
+    }
     p = stage_fit(model, &p, &stage2, &contact_runs, method, lm_settings)?;
     notes.push(format!(
         "stage 2 ({} contact runs): {}",
