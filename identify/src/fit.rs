@@ -215,6 +215,47 @@ pub fn initial_estimates(
             }
         }
     }
+    // Rigid joint: the inverse-dynamics least squares of [`crate::rigid`] (filtered
+    // differentiation of θ, regressor of θ̈, θ̇, sign θ̇ and 1) on every run with an angle,
+    // pooled by regression rows; the output-error fit refines it.
+    if model.n_modes() == 0 && model.sensor.is_none() {
+        let mut acc = [0.0f64; 4];
+        let mut rows = 0usize;
+        // Runs that move both ways (a one-way slide cannot tell Coulomb from the offset).
+        let both_ways = |r: &&crate::campaign::FitRun| {
+            r.theta_dot.as_ref().is_some_and(|v| {
+                let rms = (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt();
+                v.iter().any(|x| *x > 0.2 * rms) && v.iter().any(|x| *x < -0.2 * rms)
+            })
+        };
+        let use_runs: Vec<&crate::campaign::FitRun> = if data.runs.iter().any(|r| both_ways(&r)) {
+            data.runs.iter().filter(|r| both_ways(r)).collect()
+        } else {
+            data.runs.iter().collect()
+        };
+        for r in use_runs {
+            let Some(th) = &r.theta else { continue };
+            let Ok(cfg) = crate::rigid::RigidConfig::new(r.sample_period_s) else {
+                continue;
+            };
+            if let Ok(f) = crate::rigid::fit_rigid_joint(th, &r.tau_cmd, &cfg) {
+                for (a, (_, v)) in acc.iter_mut().zip(f.params()) {
+                    *a += v * f.rows as f64;
+                }
+                rows += f.rows;
+            }
+        }
+        if rows > 0 {
+            for (name, a) in crate::rigid::PARAM_NAMES.iter().zip(acc) {
+                let v = a / rows as f64;
+                if is_free(name) && p.set(name, v).is_ok() {
+                    notes.push(format!(
+                        "{name}: {v:.5e} from inverse-dynamics least squares ({rows} rows)"
+                    ));
+                }
+            }
+        }
+    }
     // Static friction: breakaway torque of the torque ramps; Coulomb at 80 % of it.
     if is_free("friction_static_nm") || is_free("friction_coulomb_nm") {
         let thr = model
@@ -239,7 +280,9 @@ pub fn initial_estimates(
                 .map(|q| q.upper)
                 .unwrap_or(5.0);
             if s > 1e-4 && s < lim {
-                let _ = p.set("friction_coulomb_nm", 0.8 * s);
+                if model.n_modes() > 0 || model.sensor.is_some() {
+                    let _ = p.set("friction_coulomb_nm", 0.8 * s);
+                }
                 let _ = p.set("friction_static_nm", s);
                 notes.push(format!(
                     "friction_static_nm: breakaway at {s:.4} N·m (torque ramp)"
@@ -251,6 +294,14 @@ pub fn initial_estimates(
     if let (Some(s), Some(c)) = (p.get("friction_static_nm"), p.get("friction_coulomb_nm")) {
         if s <= c * 1.001 {
             let _ = p.set("friction_static_nm", c * 1.05);
+        }
+    }
+    if let (Some(s), Some(c)) = (
+        p.get("friction_static_neg_nm"),
+        p.get("friction_coulomb_neg_nm"),
+    ) {
+        if s <= c * 1.001 {
+            let _ = p.set("friction_static_neg_nm", c * 1.05);
         }
     }
     // A zero viscous level cannot start a log parameter.
@@ -447,6 +498,60 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
     })
 }
 
+/// Rigid joint: from the inverse-dynamics start, coordinate grids on the inertia (×0.5–2),
+/// the Coulomb share of the breakaway and the viscous level (the output-error cost of a
+/// stick-slip joint is rough: a one-sided regression start can sit in the wrong basin),
+/// then LM on every run.
+fn rigid_start(
+    model: &ArmModel,
+    data: &FitData,
+    mut p: ParamSet,
+    free: &[String],
+    method: Method,
+    lm_settings: &LmSettings,
+    notes: &mut Vec<String>,
+) -> Result<ParamSet> {
+    let runs = &data.runs;
+    let best = std::cell::Cell::new(cost_on(model, &p, free, runs, method));
+    let try_value = |p: &mut ParamSet, name: &str, v: f64| {
+        if !free.iter().any(|f| f == name) {
+            return;
+        }
+        let mut q = p.clone();
+        if q.set(name, v).is_ok() {
+            if let (Some(s), Some(c)) = (q.get("friction_static_nm"), q.get("friction_coulomb_nm"))
+            {
+                if c >= s {
+                    return;
+                }
+            }
+            let c = cost_on(model, &q, free, runs, method);
+            if c < best.get() {
+                best.set(c);
+                *p = q;
+            }
+        }
+    };
+    for _pass in 0..2 {
+        if let Some(j0) = p.get("joint_inertia_kg_m2") {
+            for k in -35..=35 {
+                try_value(&mut p, "joint_inertia_kg_m2", j0 * (0.02 * k as f64).exp());
+            }
+        }
+        if let Some(st) = p.get("friction_static_nm") {
+            for ratio in [0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95] {
+                try_value(&mut p, "friction_coulomb_nm", st * ratio);
+            }
+        }
+        for b in [1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2, 0.1] {
+            try_value(&mut p, "friction_viscous_nms", b);
+        }
+        try_value(&mut p, "torque_offset_nm", 0.0);
+    }
+    notes.push(format!("rigid grid: {}", summary(&p, free)));
+    stage_fit(model, &p, free, runs, method, lm_settings)
+}
+
 /// Names only the free-motion runs inform (no sensor in front of the tip).
 fn free_motion_param(name: &str) -> bool {
     !(name.starts_with("sensor_") || name.starts_with("contact_"))
@@ -514,6 +619,9 @@ fn staged_start(
     lm_settings: &LmSettings,
     notes: &mut Vec<String>,
 ) -> Result<ParamSet> {
+    if model.n_modes() == 0 && model.sensor.is_none() {
+        return rigid_start(model, data, p, free, settings.method, lm_settings, notes);
+    }
     let (free_runs, contact_runs): (Vec<_>, Vec<_>) = data
         .runs
         .iter()

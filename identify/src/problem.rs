@@ -5,7 +5,8 @@
 //! Parameters are the named [`ParamSet`] of the model (cli.md names). The optimiser moves
 //! transformed coordinates that keep the model physical by construction (no clipping):
 //! `ln v` for positive quantities (frequencies, damping ratios, stiffnesses, friction levels,
-//! cut-offs), `friction_static_nm = friction_coulomb_nm · (1 + e^s)` so static ≥ Coulomb, and
+//! cut-offs), `friction_static_nm = friction_coulomb_nm · (1 + e^s)` so static ≥ Coulomb (likewise the
+//! negative direction's `friction_static_neg_nm` over `friction_coulomb_neg_nm`), and
 //! the value itself for signed or bounded-at-zero ones (delay, gap, restitution).
 //!
 //! Two ways to drive the model for closed-loop runs:
@@ -98,6 +99,16 @@ pub struct Block {
     pub skip: usize,
 }
 
+/// The Coulomb level a breakaway level is built on (`static = coulomb · (1 + e^s)`):
+/// `friction_coulomb_neg_nm` for the negative direction's `friction_static_neg_nm`.
+fn coulomb_partner(static_name: &str) -> &'static str {
+    if static_name == "friction_static_neg_nm" {
+        "friction_coulomb_neg_nm"
+    } else {
+        "friction_coulomb_nm"
+    }
+}
+
 /// Noise standard deviation of a sampled signal from its third differences:
 /// for white noise `var(Δ³y) = 20 σ²`, while a smooth signal's own third difference is
 /// `O(ω³T³)` (0.3 % of its amplitude at 25 Hz and 1 kHz). Robust (median absolute
@@ -113,7 +124,12 @@ pub fn noise_sigma(y: &[f64], floor: f64) -> f64 {
     let mid = d3.len() / 2;
     d3.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
     let s = 1.4826 * d3[mid] / 20f64.sqrt();
-    s.max(floor).max(f64::MIN_POSITIVE)
+    // A noise-free log (no quantiser, no noise) would get an arbitrarily small weight:
+    // keep it at 1e-4 of the signal's spread (the re-estimation from residuals follows).
+    let n = y.len() as f64;
+    let mean = y.iter().sum::<f64>() / n;
+    let spread = (y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
+    s.max(floor).max(1e-4 * spread).max(f64::MIN_POSITIVE)
 }
 
 /// The output-error least-squares problem over a campaign.
@@ -166,7 +182,7 @@ impl<'a> OeProblem<'a> {
                     ),
                 })?;
             let p = &params.params[i];
-            let t = if p.name == "friction_static_nm" {
+            let t = if p.name == "friction_static_nm" || p.name == "friction_static_neg_nm" {
                 Transform::StaticOverCoulomb
             } else if p.log_scale || p.name.starts_with("friction_") {
                 Transform::Log
@@ -209,18 +225,6 @@ impl<'a> OeProblem<'a> {
                     });
                 angle_q <= 0.0 || hi - lo > 200.0 * angle_q
             };
-            let position_loop = method == Method::ClosedLoop
-                && matches!(
-                    replay_law_with(
-                        &r.metadata,
-                        model.length_m,
-                        &r.tau_cmd,
-                        r.theta.as_deref(),
-                        r.theta_dot.as_deref()
-                    )
-                    .0,
-                    Law::PositionLoop { .. }
-                );
             let sig_theta = |th: &[f64]| noise_sigma(th, (angle_q / 12f64.sqrt()).max(1e-9));
             if free_motion {
                 if let Some(thd) = &r.theta_dot {
@@ -232,7 +236,10 @@ impl<'a> OeProblem<'a> {
                     });
                 }
                 if let Some(th) = &r.theta {
-                    if r.theta_dot.is_none() || (position_loop && theta_block(th)) {
+                    // With a velocity logged, the angle of a stick-slip joint adds little
+                    // but its drift: each slip's end point depends on the feedback noise
+                    // the noise-free replay does not have, and the errors accumulate.
+                    if r.theta_dot.is_none() {
                         blocks.push(Block {
                             run: k,
                             signal: Signal::Theta,
@@ -358,7 +365,7 @@ impl<'a> OeProblem<'a> {
                     Transform::Linear => v,
                     Transform::Log => v.max(1e-300).ln(),
                     Transform::StaticOverCoulomb => {
-                        let c = val("friction_coulomb_nm")?;
+                        let c = val(coulomb_partner(name))?;
                         let ratio = (v / c - 1.0).max(1e-6);
                         ratio.ln()
                     }
@@ -376,7 +383,7 @@ impl<'a> OeProblem<'a> {
                 Transform::Linear => xi,
                 Transform::Log => xi.exp(),
                 Transform::StaticOverCoulomb => {
-                    let c = p.get("friction_coulomb_nm").unwrap_or(0.0);
+                    let c = p.get(coulomb_partner(&name)).unwrap_or(0.0);
                     c * (1.0 + xi.exp())
                 }
             };
@@ -393,14 +400,15 @@ impl<'a> OeProblem<'a> {
     /// parameters. Returns `(is_log, gradient)` per free parameter.
     pub fn delta_rows(&self, x: &[f64]) -> Vec<(bool, Vec<f64>)> {
         let k = x.len();
-        let ci = self
-            .free
-            .iter()
-            .position(|(i, _)| self.base.params[*i].name == "friction_coulomb_nm");
         self.free
             .iter()
             .enumerate()
-            .map(|(j, (_, t))| {
+            .map(|(j, (pi, t))| {
+                let partner = coulomb_partner(&self.base.params[*pi].name);
+                let ci = self
+                    .free
+                    .iter()
+                    .position(|(i, _)| self.base.params[*i].name == partner);
                 let mut g = vec![0.0; k];
                 match t {
                     Transform::Linear => {
