@@ -69,7 +69,7 @@ pub struct DiagnoseSettings {
     pub method: Method,
     /// Levenberg–Marquardt iterations of the baseline fit (default 10).
     pub baseline_lm_iters: u64,
-    /// Levenberg–Marquardt iterations of a candidate's screening fit (default 4).
+    /// Levenberg–Marquardt iterations of a candidate's screening fit (default 5).
     pub screen_lm_iters: u64,
     /// Levenberg–Marquardt iterations of the full refit after an acceptance (default 10).
     pub refit_lm_iters: u64,
@@ -84,6 +84,9 @@ pub struct DiagnoseSettings {
     pub candidates: Vec<String>,
     /// Screen every remaining candidate each round, not only those a signature points to.
     pub screen_all: bool,
+    /// Screening fits move every parameter of the candidate model (default), not only the
+    /// candidate's own plus the modal frequencies and sensor stiffness.
+    pub screen_full: bool,
     /// `(K_v, f_d)` of the critical-gain comparison; `None` skips it (default (0.05, 1.0)).
     pub stability: Option<(f64, f64)>,
 }
@@ -93,13 +96,14 @@ impl Default for DiagnoseSettings {
         DiagnoseSettings {
             method: Method::ClosedLoop,
             baseline_lm_iters: 10,
-            screen_lm_iters: 4,
+            screen_lm_iters: 5,
             refit_lm_iters: 10,
             screen_duration_s: 3.0,
             min_gain_percent: 0.5,
             max_effects: 7,
             candidates: EFFECT_NAMES.iter().map(|s| s.to_string()).collect(),
             screen_all: false,
+            screen_full: true,
             stability: Some((0.05, 1.0)),
         }
     }
@@ -669,9 +673,14 @@ pub fn diagnose(
                 }
             }
             let m0 = candidates::build(&base, rig, &effects, &values)?;
-            let mut free = candidates::core_free(&m0, n_base_modes);
             let extra = candidates::effect_params(&m0, name, n_base_modes);
-            free.extend(extra.iter().cloned());
+            let free = if settings.screen_full {
+                candidates::full_free(&m0)
+            } else {
+                let mut f = candidates::core_free(&m0, n_base_modes);
+                f.extend(extra.iter().cloned());
+                f
+            };
             let fs = FitSettings {
                 free: Some(free),
                 method,
@@ -849,15 +858,16 @@ pub fn diagnose(
             rejected.push(r);
             continue;
         }
-        let s: Vec<&Signature> = baseline_signatures
+        // Against the final model: what its signatures say now.
+        let s: Vec<&Signature> = sigs
             .iter()
-            .filter(|s| s.points_to.contains(name))
+            .filter(|s| s.points_to.contains(name) && !s.fired)
             .collect();
         let why = if s.is_empty() {
             "no signature points to it".to_string()
         } else {
             format!(
-                "no signature: {}",
+                "no signature against the final model: {}",
                 s.iter()
                     .map(|s| format!("{} {:.4} ≤ {:.4} {}", s.name, s.value, s.threshold, s.unit))
                     .collect::<Vec<_>>()

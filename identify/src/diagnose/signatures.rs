@@ -718,94 +718,64 @@ fn filter(views: &[RunView<'_>], qf: f64) -> Signature {
     sig
 }
 
-/// A flat top: the misfit concentrated where the command is at its largest (the response
-/// stops growing with the command above a torque level).
-fn saturation(views: &[RunView<'_>], qa: f64, qf: f64) -> Signature {
-    let mut taus: Vec<f64> = views
-        .iter()
-        .flat_map(|v| v.run.tau_cmd.iter().map(|t| t.abs()))
-        .collect();
-    if taus.len() < 100 {
+/// A flat top: the response stops growing with the command above a torque level, so the
+/// gain that scales the model's joint angle onto the measured one (`Σ y ŷ / Σ ŷ²` per run)
+/// falls from the runs with small commands to those with the largest.
+fn saturation(views: &[RunView<'_>], _qa: f64, _qf: f64) -> Signature {
+    let mut pts: Vec<(f64, f64)> = Vec::new();
+    for v in views {
+        let (Some(th), Some(sim)) = (&v.run.theta, v.sim) else {
+            continue;
+        };
+        if sim.theta.len() != th.len() || !v.run.contact {
+            continue;
+        }
+        let t0 = th[0];
+        let s0 = sim.theta[0];
+        let num: f64 = th
+            .iter()
+            .zip(&sim.theta)
+            .map(|(a, b)| (a - t0) * (b - s0))
+            .sum();
+        let den: f64 = sim.theta.iter().map(|b| (b - s0).powi(2)).sum();
+        let peak = v.run.tau_cmd.iter().map(|t| t.abs()).fold(0.0, f64::max);
+        if den > 0.0 && num.is_finite() {
+            pts.push((peak, num / den));
+        }
+    }
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    if pts.len() < 3 {
         return Signature::new(
             "saturation",
             0.0,
-            1.0,
-            "1",
+            1.25,
+            "ratio",
             &["torque_saturation"],
-            "too few samples".into(),
+            "fewer than three contact runs to compare gains".into(),
         );
     }
-    taus.sort_by(f64::total_cmp);
-    let level = taus[(taus.len() as f64 * 0.98) as usize];
-    // Residual power (normalised per signal) in the samples following a command above the
-    // level, against the rest.
-    let (mut hi, mut nhi, mut lo, mut nlo) = (0.0, 0usize, 0.0, 0usize);
-    for v in views {
-        let Some(sim) = v.sim else { continue };
-        let pairs: Vec<(&[f64], &[f64], f64)> = {
-            let mut p = Vec::new();
-            if let Some(f) = &v.run.force {
-                if sim.force.len() == f.len() && v.run.contact {
-                    p.push((
-                        f.as_slice(),
-                        sim.force.as_slice(),
-                        noise_sigma(f, qf / 12f64.sqrt()),
-                    ));
-                }
-            }
-            if let Some(t) = &v.run.theta {
-                if sim.theta.len() == t.len() {
-                    p.push((
-                        t.as_slice(),
-                        sim.theta.as_slice(),
-                        noise_sigma(t, qa / 12f64.sqrt()),
-                    ));
-                }
-            }
-            p
-        };
-        let above: Vec<bool> = v.run.tau_cmd.iter().map(|t| t.abs() >= level).collect();
-        // The response to a clipped command shows over the next ~20 ms.
-        let mut near = vec![false; above.len()];
-        for (k, &a) in above.iter().enumerate() {
-            if a {
-                for j in k..(k + 20).min(near.len()) {
-                    near[j] = true;
-                }
-            }
-        }
-        for (y, yh, s) in pairs {
-            let sc = y.iter().zip(yh).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / y.len() as f64;
-            let sc = sc.max(s * s);
-            for k in 1..y.len() {
-                // Change of the residual (its growth), so a slow drift does not count.
-                let r = ((y[k] - yh[k]) - (y[k - 1] - yh[k - 1])).powi(2) / sc;
-                if near[k] {
-                    hi += r;
-                    nhi += 1;
-                } else {
-                    lo += r;
-                    nlo += 1;
-                }
-            }
-        }
-    }
-    let ratio = if nhi > 10 && nlo > 10 && lo > 0.0 {
-        (hi / nhi as f64) / (lo / nlo as f64)
-    } else {
-        0.0
-    };
+    let half = pts.len() / 2;
+    let low: Vec<f64> = pts[..half].iter().map(|p| p.1).collect();
+    let high = pts[pts.len() - 1];
+    let g_low = low.iter().sum::<f64>() / low.len() as f64;
+    let ratio = if high.1 > 0.0 { g_low / high.1 } else { 0.0 };
+    let level = pts[half - 1].0;
     let detail = format!(
-        "residual change after commands above {level:.3} N·m (top 2 %) is {ratio:.1}× the rest"
+        "measured/model joint-angle gain {g_low:.3} in the runs with peak commands up to \
+         {level:.3} N·m, {:.3} in the run with {:.3} N·m",
+        high.1, high.0
     );
+    // 1.25: the gain scatter between runs of a correct model is a few %, a clipped step
+    // loses a quarter of its torque at least before this fires.
     let mut sig = Signature::new(
         "saturation",
         ratio,
-        3.0,
+        1.25,
         "ratio",
         &["torque_saturation"],
         detail,
     );
-    sig.initial.push(("torque_limit_nm".into(), level));
+    sig.initial
+        .push(("torque_limit_nm".into(), level.max(1e-2)));
     sig
 }

@@ -1,0 +1,148 @@
+//! Hidden-truth sweep of the diagnosis (issue 6): per seed a random subset (0–3) of the
+//! effects with random magnitudes above their floors (`tests/diagnose_common`), a default
+//! campaign with noise and quantisation, and `diagnose` told nothing. Prints per seed the
+//! true and named effects, then the confusion table (true vs named), the detection rate per
+//! effect and the false-accept rate on clean campaigns.
+//!
+//! `cargo run -p flexarm-identify --example diagnose_sweep -- --seeds 50 [--first 1]`
+
+#[path = "../tests/diagnose_common/mod.rs"]
+mod common;
+
+use flexarm_identify::diagnose::{diagnose, DiagnoseSettings};
+use flexarm_simulate::{ArmModel, ModeSource, Rig};
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let get = |k: &str| {
+        args.iter()
+            .position(|a| a == k)
+            .and_then(|i| args.get(i + 1))
+            .and_then(|s| s.parse::<u64>().ok())
+    };
+    let seeds = get("--seeds").unwrap_or(50);
+    let first = get("--first").unwrap_or(1);
+    let rig = Rig::paper();
+    let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
+    let settings = DiagnoseSettings {
+        stability: None,
+        ..DiagnoseSettings::default()
+    };
+    // confusion[true][named]; "none" row for clean campaigns, "none" column for nothing named.
+    let mut confusion: BTreeMap<String, BTreeMap<String, usize>> = BTreeMap::new();
+    let mut truth_count: BTreeMap<String, usize> = BTreeMap::new();
+    let (mut clean, mut clean_false) = (0usize, 0usize);
+    let mut wrong_names = 0usize;
+    let mut total_s = 0.0;
+    for seed in first..first + seeds {
+        let (names, spec) = common::draw(seed);
+        let data = common::campaign(seed, spec.clone());
+        let t0 = Instant::now();
+        let d = match diagnose(&base, &rig, &data, &settings) {
+            Ok(d) => d,
+            Err(e) => {
+                println!("seed {seed}: error {e}");
+                continue;
+            }
+        };
+        let dt = t0.elapsed().as_secs_f64();
+        total_s += dt;
+        if args.iter().any(|a| a == "--verbose") {
+            for s in &d.signatures {
+                println!(
+                    "    {} {} {:.4} / {:.4}: {}",
+                    if s.fired { "FIRED" } else { "     " },
+                    s.name,
+                    s.value,
+                    s.threshold,
+                    s.detail
+                );
+            }
+            for n in &d.notes {
+                println!("    {n}");
+            }
+            for r in &d.rejected {
+                println!("    rejected {}: {}", r.name, r.why);
+            }
+        }
+        let named: Vec<String> = d.effects.iter().map(|e| e.name.clone()).collect();
+        println!(
+            "seed {seed:3}: true [{}] named [{}]  held-out {:.1} → {:.1} %  {dt:.1} s  ({})",
+            names.join(", "),
+            named.join(", "),
+            d.baseline.fit_percent,
+            d.final_fit.fit_percent,
+            spec.as_deref().unwrap_or("clean")
+        );
+        let rows: Vec<String> = if names.is_empty() {
+            vec!["none".into()]
+        } else {
+            names.iter().map(|s| s.to_string()).collect()
+        };
+        if names.is_empty() {
+            clean += 1;
+            if !named.is_empty() {
+                clean_false += 1;
+            }
+        }
+        wrong_names += named
+            .iter()
+            .filter(|n| !names.contains(&n.as_str()))
+            .count();
+        for r in &rows {
+            *truth_count.entry(r.clone()).or_default() += 1;
+            let row = confusion.entry(r.clone()).or_default();
+            if named.is_empty() {
+                *row.entry("none".into()).or_default() += 1;
+            }
+            for n in &named {
+                *row.entry(n.clone()).or_default() += 1;
+            }
+        }
+    }
+    let mut cols: Vec<String> = common::EFFECTS.iter().map(|s| s.to_string()).collect();
+    cols.push("none".into());
+    println!("\nconfusion (rows: true effect, or none; columns: named; a seed with several");
+    println!("true effects counts in each of its rows)\n");
+    let short = |s: &str| {
+        s.split('_')
+            .map(|w| &w[..w.len().min(4)])
+            .collect::<Vec<_>>()
+            .join("_")
+    };
+    println!(
+        "| true \\ named | runs | {} |",
+        cols.iter()
+            .map(|c| short(c))
+            .collect::<Vec<_>>()
+            .join(" | ")
+    );
+    println!("|---|---|{}", "---|".repeat(cols.len()));
+    for (r, row) in &confusion {
+        println!(
+            "| {r} | {} | {} |",
+            truth_count[r],
+            cols.iter()
+                .map(|c| row.get(c).copied().unwrap_or(0).to_string())
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
+    }
+    println!("\ndetection rate (true effect named):");
+    for e in common::EFFECTS {
+        if let Some(n) = truth_count.get(e) {
+            let hit = confusion[e].get(e).copied().unwrap_or(0);
+            println!(
+                "  {e:<20} {hit}/{n} = {:.0} %",
+                100.0 * hit as f64 / *n as f64
+            );
+        }
+    }
+    println!(
+        "clean campaigns with something accepted: {clean_false}/{clean}; names not in the truth \
+         (all seeds): {wrong_names}; mean {:.1} s per diagnosis",
+        total_s / seeds.max(1) as f64
+    );
+}

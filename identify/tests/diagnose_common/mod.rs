@@ -1,0 +1,105 @@
+//! Hidden-truth campaigns for the diagnosis tests and the `diagnose_sweep` example: per seed
+//! a random subset (0 to 3) of the seven effects with random magnitudes above their
+//! detectability floors, a default campaign (`CampaignSpec::new`: 2 free_random,
+//! 1 torque_ramp, 2 step, 3 closed_loop, 1 open_then_closed) with noise and quantisation,
+//! generated in memory. Diagnosis sees only the run tables; the truth stays here.
+#![allow(dead_code)]
+
+use flexarm_datasets::{generate, CampaignSpec, MemoryWriter};
+use flexarm_identify::campaign::FitData;
+use flexarm_ingest::{Metadata, RunTable};
+use flexarm_simulate::rng::Rng;
+use flexarm_simulate::Rig;
+use std::path::PathBuf;
+
+/// The seven effects of cli.md.
+pub const EFFECTS: [&str; 7] = [
+    "contact_separation",
+    "joint_friction",
+    "modal_damping",
+    "actuation_delay",
+    "sensor_filter",
+    "unmodeled_mode",
+    "torque_saturation",
+];
+
+/// Magnitude ranges drawn per effect, all above the stated detectability floors:
+/// separation (gap 0–50 µm, restitution 0.1–0.6: always visible in contact runs), breakaway
+/// 0.05–0.15 N·m, damping ratio 0.005–0.03, delay 1–3 ms (floor 1 ms: one sample), filter
+/// cut-off 150–400 Hz (floor: the force phase lag must exceed ~0.3 ms), an extra solved mode,
+/// torque limit 0.3–0.45 N·m (floor: below the commanded torques of the steps and loops).
+pub fn spec_for(name: &str, rng: &mut Rng) -> String {
+    match name {
+        "contact_separation" => format!(
+            "contact_separation:gap={:.2e},restitution={:.3}",
+            if rng.uniform() < 0.5 {
+                0.0
+            } else {
+                rng.range(0.0, 50e-6)
+            },
+            rng.range(0.1, 0.6)
+        ),
+        "joint_friction" => {
+            let s = rng.range(0.05, 0.15);
+            format!(
+                "joint_friction:static={s:.4},coulomb={:.4},viscous={:.4}",
+                s * rng.range(0.6, 0.95),
+                rng.range(0.0, 0.005)
+            )
+        }
+        "modal_damping" => format!(
+            "modal_damping:zeta1={:.4},zeta2={:.4}",
+            rng.range(0.005, 0.03),
+            rng.range(0.005, 0.03)
+        ),
+        "actuation_delay" => format!("actuation_delay:delay={:.5}", rng.range(1e-3, 3e-3)),
+        "sensor_filter" => format!("sensor_filter:hz={:.1}", rng.range(150.0, 400.0)),
+        "unmodeled_mode" => "unmodeled_mode".to_string(),
+        "torque_saturation" => format!("torque_saturation:limit={:.3}", rng.range(0.3, 0.45)),
+        _ => unreachable!(),
+    }
+}
+
+/// The hidden effects of a seed: 0 to 3 distinct effects, with their spec.
+pub fn draw(seed: u64) -> (Vec<&'static str>, Option<String>) {
+    let mut rng = Rng::new(seed.wrapping_mul(0x2545_f491_4f6c_dd1d) ^ 0xd1a9);
+    let n = (rng.uniform() * 4.0).floor().min(3.0) as usize;
+    let mut pool: Vec<&'static str> = EFFECTS.to_vec();
+    let mut names = Vec::new();
+    for _ in 0..n {
+        let i = ((rng.uniform() * pool.len() as f64).floor() as usize).min(pool.len() - 1);
+        names.push(pool.remove(i));
+    }
+    names.sort_by_key(|n| EFFECTS.iter().position(|e| e == n));
+    if names.is_empty() {
+        return (names, None);
+    }
+    let spec = names
+        .iter()
+        .map(|n| spec_for(n, &mut rng))
+        .collect::<Vec<_>>()
+        .join(",");
+    (names, Some(spec))
+}
+
+/// The campaign of a seed, in memory, as the diagnosis would load it from files.
+pub fn campaign(seed: u64, effects: Option<String>) -> FitData {
+    let spec = CampaignSpec::new(Rig::paper(), effects, seed);
+    let mut w = MemoryWriter::default();
+    generate(&spec, &mut w).expect("campaign");
+    let mut tables = Vec::new();
+    for r in &w.runs {
+        let n = r.signal("tau_cmd").unwrap().len();
+        let t: Vec<f64> = (0..n).map(|k| k as f64 * r.sample_period_s).collect();
+        let cols: Vec<(String, Vec<f64>)> = r
+            .signals
+            .iter()
+            .filter(|(c, _)| c != "strain")
+            .map(|(c, v)| (c.clone(), v.clone()))
+            .collect();
+        let meta: Metadata = r.metadata.iter().cloned().collect();
+        let path = PathBuf::from(format!("memory:{}", r.run_id));
+        tables.push((path.clone(), RunTable::new(t, cols, meta, &path).unwrap()));
+    }
+    FitData::from_tables(&tables).unwrap()
+}
