@@ -97,7 +97,7 @@ pub fn run(args: Args) -> Result<()> {
             nelder_mead_iters: 0,
             lm_iters: settings.refit_lm_iters,
             initial_estimates: false,
-            ..FitSettings::default()
+            reweight_passes: 0,
         };
         let inputs: Vec<&Path> = files.read.iter().map(PathBuf::as_path).collect();
         let pf = ParamFile::from_fit(&args.rig, modes, &d.final_model, &d.fit, &fs, &inputs)?;

@@ -613,17 +613,14 @@ pub fn diagnose(
         nelder_mead_iters: 0,
         lm_iters: settings.baseline_lm_iters,
         initial_estimates: true,
-        ..FitSettings::default()
+        // Fixed noise weights: BIC is compared between models, so every model's residuals
+        // must carry the same weights (re-estimated weights would make RSS/n ≈ 1 for all).
+        reweight_passes: 0,
     };
     let baseline_fit = fit_campaign(&base, &est, &fs0)?;
     let baseline_model = base.with_params(&baseline_fit.params)?;
-    let baseline = stage(
-        &baseline_model,
-        data,
-        &val_i,
-        method,
-        baseline_fit.criteria.bic,
-    )?;
+    let baseline_bic = bic_of(&baseline_model, &est.runs, method, baseline_fit.criteria.k)?;
+    let baseline = stage(&baseline_model, data, &val_i, method, baseline_bic)?;
     lap(&mut stages, "baseline fit");
     let residual_tests = residual_tests(&baseline_model, &est, method)?;
     let baseline_signatures = signatures_of(&baseline_model, data, method)?;
@@ -638,12 +635,14 @@ pub fn diagnose(
     let mut accepted: Vec<AcceptedEffect> = Vec::new();
     let mut last_why: BTreeMap<String, RejectedEffect> = BTreeMap::new();
     let mut screened_any = 0usize;
+    let mut excluded: Vec<String> = Vec::new();
     while accepted.len() < settings.max_effects {
         let on = cur_model.effects.names();
         let mut cands: Vec<String> = Vec::new();
         for s in sigs.iter().filter(|s| s.fired) {
             for e in &s.points_to {
                 if settings.candidates.contains(e)
+                    && !excluded.contains(e)
                     && !on.contains(&e.as_str())
                     && !cands.contains(e)
                 {
@@ -653,7 +652,7 @@ pub fn diagnose(
         }
         if settings.screen_all {
             for e in &settings.candidates {
-                if !on.contains(&e.as_str()) && !cands.contains(e) {
+                if !on.contains(&e.as_str()) && !cands.contains(e) && !excluded.contains(e) {
                     cands.push(e.clone());
                 }
             }
@@ -688,7 +687,9 @@ pub fn diagnose(
                 nelder_mead_iters: 0,
                 lm_iters: settings.screen_lm_iters,
                 initial_estimates: false,
-                ..FitSettings::default()
+                // Fixed noise weights: BIC is compared between models, so every model's residuals
+                // must carry the same weights (re-estimated weights would make RSS/n ≈ 1 for all).
+                reweight_passes: 0,
             };
             let fit = match fit_campaign(&m0, &screen, &fs) {
                 Ok(f) => f,
@@ -776,35 +777,50 @@ pub fn diagnose(
             nelder_mead_iters: 0,
             lm_iters: settings.refit_lm_iters,
             initial_estimates: false,
-            ..FitSettings::default()
+            // Fixed noise weights: BIC is compared between models, so every model's residuals
+            // must carry the same weights (re-estimated weights would make RSS/n ≈ 1 for all).
+            reweight_passes: 0,
         };
-        let (new_model, new_fit) = match fit_campaign(&best.model, &est, &fs) {
-            Ok(f) => (best.model.with_params(&f.params)?, f),
-            Err(e) => {
-                notes.push(format!(
-                    "full refit with {} failed ({e}); screening values kept",
-                    best.name
-                ));
-                let f = fit_campaign(
-                    &best.model,
-                    &est,
-                    &FitSettings {
-                        lm_iters: 1,
-                        ..fs.clone()
-                    },
-                )?;
-                (best.model.clone(), f)
-            }
-        };
-        let new_stage = stage(&new_model, data, &val_i, method, new_fit.criteria.bic)?;
-        // Keep whichever of screening and refit predicts the held-out runs better.
-        let (new_model, new_fit, new_stage) = if new_stage.fit_percent + 1e-9 >= best.held_out {
-            (new_model, new_fit, new_stage)
-        } else {
-            let f = fit_campaign(&best.model, &est, &FitSettings { lm_iters: 1, ..fs })?;
+        let refit = || -> Result<(ArmModel, FitResult, StageFit)> {
+            let f = fit_campaign(&best.model, &est, &fs)?;
             let m = best.model.with_params(&f.params)?;
-            let s = stage(&m, data, &val_i, method, f.criteria.bic)?;
-            (m, f, s)
+            let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
+            let st = stage(&m, data, &val_i, method, b)?;
+            if st.fit_percent + 1e-9 >= best.held_out {
+                return Ok((m, f, st));
+            }
+            // The screening values predict the held-out runs better: keep them.
+            let f = fit_campaign(
+                &best.model,
+                &est,
+                &FitSettings {
+                    lm_iters: 1,
+                    ..fs.clone()
+                },
+            )?;
+            let m = best.model.with_params(&f.params)?;
+            let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
+            let st = stage(&m, data, &val_i, method, b)?;
+            Ok((m, f, st))
+        };
+        let (new_model, new_fit, new_stage) = match refit() {
+            Ok(x) => x,
+            Err(e) => {
+                last_why.insert(
+                    best.name.clone(),
+                    RejectedEffect {
+                        name: best.name.clone(),
+                        why: format!("passed screening but the full refit failed: {e}"),
+                        screened: Some(Gain {
+                            fit_percent_before: cur_stage.fit_percent,
+                            fit_percent_after: best.held_out,
+                            bic_delta: best.bic_delta,
+                        }),
+                    },
+                );
+                excluded.push(best.name.clone());
+                continue;
+            }
         };
         let evidence = sigs
             .iter()
@@ -836,7 +852,7 @@ pub fn diagnose(
             gain: Gain {
                 fit_percent_before: cur_stage.fit_percent,
                 fit_percent_after: new_stage.fit_percent,
-                bic_delta: new_fit.criteria.bic - cur_fit.criteria.bic,
+                bic_delta: new_stage.bic - cur_stage.bic,
             },
             params,
         });

@@ -1,0 +1,72 @@
+//! Diagnosis against hidden truths (the fast slice of `examples/diagnose_sweep.rs`): the
+//! campaigns are generated here, diagnose sees only their runs.
+
+mod diagnose_common;
+use diagnose_common as common;
+
+use flexarm_identify::diagnose::{diagnose, list_campaign_dir, DiagnoseSettings, Diagnosis};
+use flexarm_simulate::{ArmModel, ModeSource, Rig};
+
+fn run(spec: Option<String>, seed: u64) -> Diagnosis {
+    let rig = Rig::paper();
+    let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
+    let data = common::campaign(seed, spec);
+    let settings = DiagnoseSettings {
+        stability: None,
+        ..DiagnoseSettings::default()
+    };
+    diagnose(&base, &rig, &data, &settings).unwrap()
+}
+
+fn named(d: &Diagnosis) -> Vec<&str> {
+    d.effects.iter().map(|e| e.name.as_str()).collect()
+}
+
+#[test]
+fn clean_campaign_accepts_nothing() {
+    // Seed 3 of the sweep draws no hidden effect.
+    let (names, spec) = common::draw(3);
+    assert!(names.is_empty());
+    let d = run(spec, 3);
+    assert!(named(&d).is_empty(), "named {:?}", named(&d));
+    assert!(d.baseline.fit_percent > 80.0, "{}", d.baseline.fit_percent);
+    // Every effect is reported as rejected, with why.
+    assert_eq!(d.rejected.len(), 7);
+    assert!(d.finding.contains("nothing is added"), "{}", d.finding);
+}
+
+#[test]
+fn hidden_sensor_filter_is_named_with_its_gain() {
+    // Seed 11 of the sweep hides a sensor filter (cut-off drawn in 150–400 Hz).
+    let (names, spec) = common::draw(11);
+    assert_eq!(names, vec!["sensor_filter"]);
+    let d = run(spec.clone(), 11);
+    assert_eq!(named(&d), names, "{spec:?}");
+    let e = &d.effects[0];
+    assert!(
+        e.gain.fit_percent_after > e.gain.fit_percent_before,
+        "{e:?}"
+    );
+    assert!(e.gain.bic_delta < 0.0, "{e:?}");
+    assert!(d.final_params().contains_key("sensor_filter_hz"));
+}
+
+#[test]
+fn campaign_listing_never_opens_the_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("camp");
+    let mut spec = flexarm_datasets::CampaignSpec::new(Rig::paper(), None, 2);
+    spec.runs = vec![(flexarm_simulate::experiments::ExperimentKind::Step, 2)];
+    let c =
+        flexarm_datasets::write_campaign_dir(&spec, &out, flexarm_datasets::Format::Csv).unwrap();
+    // The truth inside the folder, under names a careless loader would try.
+    flexarm_datasets::write_truth(&c.truth, &out.join("truth.json")).unwrap();
+    flexarm_datasets::write_truth(&c.truth, &out.join(".truth.csv")).unwrap();
+    let files = list_campaign_dir(&out).unwrap();
+    assert_eq!(files.read.len(), 2);
+    assert!(files
+        .read
+        .iter()
+        .all(|p| p.extension().unwrap() == "csv" && !p.to_string_lossy().contains("truth")));
+    assert_eq!(files.skipped.len(), 2);
+}
