@@ -69,7 +69,7 @@ pub struct DiagnoseSettings {
     pub method: Method,
     /// Levenberg–Marquardt iterations of the baseline fit (default 10).
     pub baseline_lm_iters: u64,
-    /// Levenberg–Marquardt iterations of a candidate's screening fit (default 4).
+    /// Levenberg–Marquardt iterations of a candidate's screening fit (default 5).
     pub screen_lm_iters: u64,
     /// Levenberg–Marquardt iterations of the full refit after an acceptance (default 10).
     pub refit_lm_iters: u64,
@@ -84,6 +84,9 @@ pub struct DiagnoseSettings {
     pub candidates: Vec<String>,
     /// Screen every remaining candidate each round, not only those a signature points to.
     pub screen_all: bool,
+    /// Screening fits move every parameter of the candidate model (default), not only the
+    /// candidate's own plus the modal frequencies and sensor stiffness.
+    pub screen_full: bool,
     /// `(K_v, f_d)` of the critical-gain comparison; `None` skips it (default (0.05, 1.0)).
     pub stability: Option<(f64, f64)>,
 }
@@ -93,13 +96,14 @@ impl Default for DiagnoseSettings {
         DiagnoseSettings {
             method: Method::ClosedLoop,
             baseline_lm_iters: 10,
-            screen_lm_iters: 4,
+            screen_lm_iters: 5,
             refit_lm_iters: 10,
             screen_duration_s: 3.0,
             min_gain_percent: 0.5,
             max_effects: 7,
             candidates: EFFECT_NAMES.iter().map(|s| s.to_string()).collect(),
             screen_all: false,
+            screen_full: true,
             stability: Some((0.05, 1.0)),
         }
     }
@@ -609,17 +613,14 @@ pub fn diagnose(
         nelder_mead_iters: 0,
         lm_iters: settings.baseline_lm_iters,
         initial_estimates: true,
-        ..FitSettings::default()
+        // Fixed noise weights: BIC is compared between models, so every model's residuals
+        // must carry the same weights (re-estimated weights would make RSS/n ≈ 1 for all).
+        reweight_passes: 0,
     };
     let baseline_fit = fit_campaign(&base, &est, &fs0)?;
     let baseline_model = base.with_params(&baseline_fit.params)?;
-    let baseline = stage(
-        &baseline_model,
-        data,
-        &val_i,
-        method,
-        baseline_fit.criteria.bic,
-    )?;
+    let baseline_bic = bic_of(&baseline_model, &est.runs, method, baseline_fit.criteria.k)?;
+    let baseline = stage(&baseline_model, data, &val_i, method, baseline_bic)?;
     lap(&mut stages, "baseline fit");
     let residual_tests = residual_tests(&baseline_model, &est, method)?;
     let baseline_signatures = signatures_of(&baseline_model, data, method)?;
@@ -634,12 +635,14 @@ pub fn diagnose(
     let mut accepted: Vec<AcceptedEffect> = Vec::new();
     let mut last_why: BTreeMap<String, RejectedEffect> = BTreeMap::new();
     let mut screened_any = 0usize;
+    let mut excluded: Vec<String> = Vec::new();
     while accepted.len() < settings.max_effects {
         let on = cur_model.effects.names();
         let mut cands: Vec<String> = Vec::new();
         for s in sigs.iter().filter(|s| s.fired) {
             for e in &s.points_to {
                 if settings.candidates.contains(e)
+                    && !excluded.contains(e)
                     && !on.contains(&e.as_str())
                     && !cands.contains(e)
                 {
@@ -649,7 +652,7 @@ pub fn diagnose(
         }
         if settings.screen_all {
             for e in &settings.candidates {
-                if !on.contains(&e.as_str()) && !cands.contains(e) {
+                if !on.contains(&e.as_str()) && !cands.contains(e) && !excluded.contains(e) {
                     cands.push(e.clone());
                 }
             }
@@ -670,16 +673,23 @@ pub fn diagnose(
                 }
             }
             let m0 = candidates::build(&base, rig, &effects, &values)?;
-            let mut free = candidates::core_free(&m0, n_base_modes);
             let extra = candidates::effect_params(&m0, name, n_base_modes);
-            free.extend(extra.iter().cloned());
+            let free = if settings.screen_full {
+                candidates::full_free(&m0)
+            } else {
+                let mut f = candidates::core_free(&m0, n_base_modes);
+                f.extend(extra.iter().cloned());
+                f
+            };
             let fs = FitSettings {
                 free: Some(free),
                 method,
                 nelder_mead_iters: 0,
                 lm_iters: settings.screen_lm_iters,
                 initial_estimates: false,
-                ..FitSettings::default()
+                // Fixed noise weights: BIC is compared between models, so every model's residuals
+                // must carry the same weights (re-estimated weights would make RSS/n ≈ 1 for all).
+                reweight_passes: 0,
             };
             let fit = match fit_campaign(&m0, &screen, &fs) {
                 Ok(f) => f,
@@ -767,35 +777,50 @@ pub fn diagnose(
             nelder_mead_iters: 0,
             lm_iters: settings.refit_lm_iters,
             initial_estimates: false,
-            ..FitSettings::default()
+            // Fixed noise weights: BIC is compared between models, so every model's residuals
+            // must carry the same weights (re-estimated weights would make RSS/n ≈ 1 for all).
+            reweight_passes: 0,
         };
-        let (new_model, new_fit) = match fit_campaign(&best.model, &est, &fs) {
-            Ok(f) => (best.model.with_params(&f.params)?, f),
-            Err(e) => {
-                notes.push(format!(
-                    "full refit with {} failed ({e}); screening values kept",
-                    best.name
-                ));
-                let f = fit_campaign(
-                    &best.model,
-                    &est,
-                    &FitSettings {
-                        lm_iters: 1,
-                        ..fs.clone()
-                    },
-                )?;
-                (best.model.clone(), f)
-            }
-        };
-        let new_stage = stage(&new_model, data, &val_i, method, new_fit.criteria.bic)?;
-        // Keep whichever of screening and refit predicts the held-out runs better.
-        let (new_model, new_fit, new_stage) = if new_stage.fit_percent + 1e-9 >= best.held_out {
-            (new_model, new_fit, new_stage)
-        } else {
-            let f = fit_campaign(&best.model, &est, &FitSettings { lm_iters: 1, ..fs })?;
+        let refit = || -> Result<(ArmModel, FitResult, StageFit)> {
+            let f = fit_campaign(&best.model, &est, &fs)?;
             let m = best.model.with_params(&f.params)?;
-            let s = stage(&m, data, &val_i, method, f.criteria.bic)?;
-            (m, f, s)
+            let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
+            let st = stage(&m, data, &val_i, method, b)?;
+            if st.fit_percent + 1e-9 >= best.held_out {
+                return Ok((m, f, st));
+            }
+            // The screening values predict the held-out runs better: keep them.
+            let f = fit_campaign(
+                &best.model,
+                &est,
+                &FitSettings {
+                    lm_iters: 1,
+                    ..fs.clone()
+                },
+            )?;
+            let m = best.model.with_params(&f.params)?;
+            let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
+            let st = stage(&m, data, &val_i, method, b)?;
+            Ok((m, f, st))
+        };
+        let (new_model, new_fit, new_stage) = match refit() {
+            Ok(x) => x,
+            Err(e) => {
+                last_why.insert(
+                    best.name.clone(),
+                    RejectedEffect {
+                        name: best.name.clone(),
+                        why: format!("passed screening but the full refit failed: {e}"),
+                        screened: Some(Gain {
+                            fit_percent_before: cur_stage.fit_percent,
+                            fit_percent_after: best.held_out,
+                            bic_delta: best.bic_delta,
+                        }),
+                    },
+                );
+                excluded.push(best.name.clone());
+                continue;
+            }
         };
         let evidence = sigs
             .iter()
@@ -827,7 +852,7 @@ pub fn diagnose(
             gain: Gain {
                 fit_percent_before: cur_stage.fit_percent,
                 fit_percent_after: new_stage.fit_percent,
-                bic_delta: new_fit.criteria.bic - cur_fit.criteria.bic,
+                bic_delta: new_stage.bic - cur_stage.bic,
             },
             params,
         });
@@ -852,15 +877,16 @@ pub fn diagnose(
             rejected.push(r);
             continue;
         }
-        let s: Vec<&Signature> = baseline_signatures
+        // Against the final model: what its signatures say now.
+        let s: Vec<&Signature> = sigs
             .iter()
-            .filter(|s| s.points_to.contains(name))
+            .filter(|s| s.points_to.contains(name) && !s.fired)
             .collect();
         let why = if s.is_empty() {
             "no signature points to it".to_string()
         } else {
             format!(
-                "no signature: {}",
+                "no signature against the final model: {}",
                 s.iter()
                     .map(|s| format!("{} {:.4} ≤ {:.4} {}", s.name, s.value, s.threshold, s.unit))
                     .collect::<Vec<_>>()
