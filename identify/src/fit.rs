@@ -34,6 +34,16 @@ pub struct FitSettings {
     /// third-difference estimates of [`crate::problem::noise_sigma`].
     #[serde(default = "default_reweight")]
     pub reweight_passes: u64,
+    /// With `initial_estimates`: the staged grid searches before LM (delay, friction,
+    /// modes ×0.5–1.6, damping on the free runs; sensor stiffness, filter × delay on the
+    /// contact runs). Off: LM starts from the spectral/breakaway estimates directly (much
+    /// cheaper; what diagnose's screening baseline uses).
+    #[serde(default = "default_staged")]
+    pub staged_start: bool,
+}
+
+fn default_staged() -> bool {
+    true
 }
 
 fn default_reweight() -> u64 {
@@ -49,6 +59,7 @@ impl Default for FitSettings {
             lm_iters: 40,
             initial_estimates: true,
             reweight_passes: default_reweight(),
+            staged_start: default_staged(),
         }
     }
 }
@@ -351,7 +362,7 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
         ..LmSettings::default()
     };
     let mut notes = notes;
-    if settings.initial_estimates {
+    if settings.initial_estimates && settings.staged_start {
         p = staged_start(model, data, p, &free, settings, &lm_settings, &mut notes)?;
     }
     let mut problem = OeProblem::new(model, &p, &free, &data.runs, settings.method)?;

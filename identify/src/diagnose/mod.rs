@@ -616,6 +616,7 @@ pub fn diagnose(
         // Fixed noise weights: BIC is compared between models, so every model's residuals
         // must carry the same weights (re-estimated weights would make RSS/n ≈ 1 for all).
         reweight_passes: 0,
+        staged_start: false,
     };
     let baseline_fit = fit_campaign(&base, &est, &fs0)?;
     let baseline_model = base.with_params(&baseline_fit.params)?;
@@ -690,6 +691,7 @@ pub fn diagnose(
                 // Fixed noise weights: BIC is compared between models, so every model's residuals
                 // must carry the same weights (re-estimated weights would make RSS/n ≈ 1 for all).
                 reweight_passes: 0,
+                staged_start: false,
             };
             let fit = match fit_campaign(&m0, &screen, &fs) {
                 Ok(f) => f,
@@ -780,6 +782,7 @@ pub fn diagnose(
             // Fixed noise weights: BIC is compared between models, so every model's residuals
             // must carry the same weights (re-estimated weights would make RSS/n ≈ 1 for all).
             reweight_passes: 0,
+            staged_start: false,
         };
         let refit = || -> Result<(ArmModel, FitResult, StageFit)> {
             let f = fit_campaign(&best.model, &est, &fs)?;

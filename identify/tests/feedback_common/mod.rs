@@ -248,6 +248,7 @@ pub fn fit(start: &ArmModel, data: &FitData, method: Method, lm_iters: u64) -> F
         initial_estimates: false,
         // The study compares the two methods under the same fixed noise weights.
         reweight_passes: 0,
+        staged_start: false,
     };
     fit_campaign(start, data, &settings).unwrap()
 }
