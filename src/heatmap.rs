@@ -3,7 +3,7 @@
 //! Used for the stability maps of `flexarm stability --map` (class of each replay over
 //! `K_f × f_d` or `K_f × K_v`).
 
-use crate::svg::{escape, fmt_num, linear_ticks};
+use crate::svg::{escape, fmt_num, linear_ticks, open_svg};
 use std::fmt::Write as _;
 
 /// One panel: a label and the category index of every cell, row-major (`y` outer, `x` inner).
@@ -69,26 +69,7 @@ impl HeatMap {
         let w = left + np * panel_w + (np - 1.0) * gap + right;
         let h = top + panel_h + bottom;
         let mut s = String::new();
-        let _ = writeln!(
-            s,
-            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" \
-             viewBox=\"0 0 {w} {h}\" font-family=\"Helvetica, Arial, sans-serif\" font-size=\"12\">"
-        );
-        let _ = writeln!(s, "<rect width=\"{w}\" height=\"{h}\" fill=\"white\"/>");
-        let _ = writeln!(
-            s,
-            "<text x=\"{:.1}\" y=\"20\" text-anchor=\"middle\" font-size=\"15\" font-weight=\"bold\">{}</text>",
-            w / 2.0,
-            escape(&self.title)
-        );
-        if let Some(sub) = &self.subtitle {
-            let _ = writeln!(
-                s,
-                "<text x=\"{:.1}\" y=\"38\" text-anchor=\"middle\" font-size=\"11\" fill=\"#444\">{}</text>",
-                w / 2.0,
-                escape(sub)
-            );
-        }
+        open_svg(&mut s, w, h, &self.title, self.subtitle.as_deref());
         let (ex, ey) = (edges(&self.xs), edges(&self.ys));
         let (x0, x1) = (
             ex.first().copied().unwrap_or(0.0),

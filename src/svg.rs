@@ -262,6 +262,31 @@ const MARGIN_RIGHT: f64 = 20.0;
 const GAP: f64 = 18.0;
 const FONT: &str = "font-family=\"Helvetica, Arial, sans-serif\"";
 
+/// Opens an SVG document of `w × h` px on `s`: the root element, a white background, the
+/// centred title and, if given, the subtitle under it (every figure of the binary starts so).
+pub fn open_svg(s: &mut String, w: f64, h: f64, title: &str, subtitle: Option<&str>) {
+    let _ = writeln!(
+        s,
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" \
+         viewBox=\"0 0 {w} {h}\" {FONT} font-size=\"12\">"
+    );
+    let _ = writeln!(s, "<rect width=\"{w}\" height=\"{h}\" fill=\"white\"/>");
+    let _ = writeln!(
+        s,
+        "<text x=\"{:.1}\" y=\"20\" text-anchor=\"middle\" font-size=\"15\" font-weight=\"bold\">{}</text>",
+        w / 2.0,
+        escape(title)
+    );
+    if let Some(sub) = subtitle {
+        let _ = writeln!(
+            s,
+            "<text x=\"{:.1}\" y=\"38\" text-anchor=\"middle\" font-size=\"11\" fill=\"#444\">{}</text>",
+            w / 2.0,
+            escape(sub)
+        );
+    }
+}
+
 impl Figure {
     /// The figure as a standalone SVG document.
     pub fn to_svg(&self) -> String {
@@ -272,26 +297,7 @@ impl Figure {
         let plot_w = w - MARGIN_LEFT - MARGIN_RIGHT;
         let total_weight: f64 = self.panels.iter().map(|p| p.weight).sum::<f64>().max(1e-9);
         let plot_h_all = h - top - bottom - GAP * (self.panels.len().saturating_sub(1)) as f64;
-        let _ = writeln!(
-            s,
-            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" \
-             viewBox=\"0 0 {w} {h}\" {FONT} font-size=\"12\">"
-        );
-        let _ = writeln!(s, "<rect width=\"{w}\" height=\"{h}\" fill=\"white\"/>");
-        let _ = writeln!(
-            s,
-            "<text x=\"{:.1}\" y=\"20\" text-anchor=\"middle\" font-size=\"15\" font-weight=\"bold\">{}</text>",
-            w / 2.0,
-            escape(&self.title)
-        );
-        if let Some(sub) = &self.subtitle {
-            let _ = writeln!(
-                s,
-                "<text x=\"{:.1}\" y=\"38\" text-anchor=\"middle\" font-size=\"11\" fill=\"#444\">{}</text>",
-                w / 2.0,
-                escape(sub)
-            );
-        }
+        open_svg(&mut s, w, h, &self.title, self.subtitle.as_deref());
         let mut y0 = top;
         let n = self.panels.len();
         for (pi, panel) in self.panels.iter().enumerate() {

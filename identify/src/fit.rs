@@ -156,6 +156,44 @@ pub struct FitResult {
     pub notes: Vec<String>,
 }
 
+/// Fit quality of every residual block of `problem` at parameters `p`: fit %, NRMSE, and the
+/// residual whiteness and input (`tau_cmd`)–residual independence tests (lags ≥ 0, 99 %).
+/// A block whose simulation failed gets fit % −∞ and fails both tests.
+pub fn block_fits(problem: &OeProblem<'_>, p: &ParamSet) -> Vec<BlockFit> {
+    let sims = problem.simulate_blocks(p);
+    problem
+        .blocks()
+        .iter()
+        .zip(&sims)
+        .map(|(b, s)| {
+            let run = &problem.runs()[b.run];
+            let y = problem.measured(b);
+            let mut fit = BlockFit {
+                run_id: run.run_id.clone(),
+                signal: b.signal.as_str().into(),
+                sigma: b.sigma,
+                fit_percent: f64::NEG_INFINITY,
+                nrmse: f64::INFINITY,
+                white: false,
+                independent_of_input: false,
+            };
+            if let Some(s) = s {
+                let e: Vec<f64> = s.iter().zip(y).map(|(s, y)| (y - s) / b.sigma).collect();
+                let lag = 25.min(e.len() / 4).max(1);
+                fit.fit_percent = stats::fit_percent(y, s).unwrap_or(f64::NEG_INFINITY);
+                fit.nrmse = stats::nrmse(y, s).unwrap_or(f64::INFINITY);
+                fit.white = stats::autocorrelation_test(&e, lag)
+                    .map(|t| t.passes)
+                    .unwrap_or(false);
+                fit.independent_of_input = stats::cross_correlation_test(&run.tau_cmd, &e, lag)
+                    .map(|t| t.positive.passes)
+                    .unwrap_or(false);
+            }
+            fit
+        })
+        .collect()
+}
+
 /// Data-driven starting values, written into `p` (only for names in `free`).
 pub fn initial_estimates(
     model: &ArmModel,
@@ -450,41 +488,7 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
         });
     }
     // Quality per block.
-    let sims = problem.simulate_blocks(&fitted);
-    let mut blocks = Vec::new();
-    for (b, s) in problem.blocks().iter().zip(&sims) {
-        let run = &data.runs[b.run];
-        let y = problem.measured(b);
-        let Some(s) = s else {
-            blocks.push(BlockFit {
-                run_id: run.run_id.clone(),
-                signal: b.signal.as_str().into(),
-                sigma: b.sigma,
-                fit_percent: f64::NEG_INFINITY,
-                nrmse: f64::INFINITY,
-                white: false,
-                independent_of_input: false,
-            });
-            continue;
-        };
-        let e: Vec<f64> = s.iter().zip(y).map(|(s, y)| (y - s) / b.sigma).collect();
-        let lag = 25.min(e.len() / 4).max(1);
-        let white = stats::autocorrelation_test(&e, lag)
-            .map(|t| t.passes)
-            .unwrap_or(false);
-        let indep = stats::cross_correlation_test(&run.tau_cmd, &e, lag)
-            .map(|t| t.positive.passes)
-            .unwrap_or(false);
-        blocks.push(BlockFit {
-            run_id: run.run_id.clone(),
-            signal: b.signal.as_str().into(),
-            sigma: b.sigma,
-            fit_percent: stats::fit_percent(y, s).unwrap_or(f64::NEG_INFINITY),
-            nrmse: stats::nrmse(y, s).unwrap_or(f64::INFINITY),
-            white,
-            independent_of_input: indep,
-        });
-    }
+    let blocks = block_fits(&problem, &fitted);
     let nb = blocks.len().max(1) as f64;
     let fit_percent = blocks.iter().map(|b| b.fit_percent).sum::<f64>() / nb;
     let nrmse = blocks.iter().map(|b| b.nrmse).sum::<f64>() / nb;

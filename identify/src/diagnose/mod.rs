@@ -364,40 +364,7 @@ fn any_param(model: &ArmModel) -> Result<String> {
 pub fn evaluate(model: &ArmModel, runs: &[FitRun], method: Method) -> Result<Vec<BlockFit>> {
     let p = model.params();
     let pr = OeProblem::new(model, &p, &[any_param(model)?], runs, method)?;
-    let sims = pr.simulate_blocks(&p);
-    let mut out = Vec::new();
-    for (b, s) in pr.blocks().iter().zip(&sims) {
-        let run = &runs[b.run];
-        let y = pr.measured(b);
-        let Some(s) = s else {
-            out.push(BlockFit {
-                run_id: run.run_id.clone(),
-                signal: b.signal.as_str().into(),
-                sigma: b.sigma,
-                fit_percent: f64::NEG_INFINITY,
-                nrmse: f64::INFINITY,
-                white: false,
-                independent_of_input: false,
-            });
-            continue;
-        };
-        let e: Vec<f64> = s.iter().zip(y).map(|(s, y)| (y - s) / b.sigma).collect();
-        let lag = 25.min(e.len() / 4).max(1);
-        out.push(BlockFit {
-            run_id: run.run_id.clone(),
-            signal: b.signal.as_str().into(),
-            sigma: b.sigma,
-            fit_percent: stats::fit_percent(y, s).unwrap_or(f64::NEG_INFINITY),
-            nrmse: stats::nrmse(y, s).unwrap_or(f64::INFINITY),
-            white: stats::autocorrelation_test(&e, lag)
-                .map(|t| t.passes)
-                .unwrap_or(false),
-            independent_of_input: stats::cross_correlation_test(&run.tau_cmd, &e, lag)
-                .map(|t| t.positive.passes)
-                .unwrap_or(false),
-        });
-    }
-    Ok(out)
+    Ok(crate::fit::block_fits(&pr, &p))
 }
 
 /// Weighted residuals of `model` on `runs` and their BIC with `k` free parameters.
