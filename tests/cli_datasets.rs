@@ -1,13 +1,7 @@
 //! Process-boundary tests of `flexarm datasets generate`.
 
-use std::process::Command;
-
-fn flexarm(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_flexarm"))
-        .args(args)
-        .output()
-        .expect("run flexarm")
-}
+mod common;
+use common::run;
 
 #[test]
 fn campaign_is_deterministic_with_a_separate_truth_file() {
@@ -15,7 +9,7 @@ fn campaign_is_deterministic_with_a_separate_truth_file() {
     std::fs::create_dir_all(&base).unwrap();
     let gen = |name: &str, seed: &str| {
         let out = base.join(name);
-        let o = flexarm(&[
+        let o = run(&[
             "datasets",
             "generate",
             "--rig",
@@ -76,7 +70,7 @@ fn campaign_is_deterministic_with_a_separate_truth_file() {
                 .any(|l| l.starts_with("t,") && l.contains("force"))
     );
     // An existing non-empty folder is refused.
-    let o = flexarm(&["datasets", "generate", "--out", a.to_str().unwrap()]);
+    let o = run(&["datasets", "generate", "--out", a.to_str().unwrap()]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("not empty"));
     // MCAP campaigns: ROS 2 and JSON, deterministic, every run readable by ingest alone.
     for fmt in ["mcap-ros2", "mcap-json"] {
@@ -84,7 +78,7 @@ fn campaign_is_deterministic_with_a_separate_truth_file() {
             .iter()
             .map(|d| {
                 let out = base.join(format!("{d}-{fmt}"));
-                let o = flexarm(&[
+                let o = run(&[
                     "datasets",
                     "generate",
                     "--seed",
@@ -108,7 +102,7 @@ fn campaign_is_deterministic_with_a_separate_truth_file() {
             .collect();
         assert!(runs[0] == runs[1], "{fmt}: same seed, different bytes");
     }
-    let o = flexarm(&[
+    let o = run(&[
         "datasets",
         "generate",
         "--out",
@@ -128,7 +122,7 @@ fn simulate_out_writes_every_form_through_ingest() {
     let mut forms = Vec::new();
     for ext in ["csv", "parquet", "arrow", "mcap"] {
         let out = base.join(format!("step.{ext}"));
-        let o = flexarm(&[
+        let o = run(&[
             "simulate",
             "--law",
             "step",
@@ -160,7 +154,7 @@ fn simulate_out_writes_every_form_through_ingest() {
             assert_eq!(r.column(c), forms[0].column(c), "{c}");
         }
     }
-    let o = flexarm(&[
+    let o = run(&[
         "simulate",
         "--law",
         "step",

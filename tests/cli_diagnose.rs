@@ -2,13 +2,13 @@
 //! bad input, and that it never opens anything but run files (a FIFO named like a truth
 //! file sits in the campaign folder: opening it for reading would block forever).
 
+mod common;
+use common::{flexarm, ok};
+
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-fn flexarm() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_flexarm"))
-}
-
+/// A generated campaign `DIR/camp` (truth in `DIR/truth.json`).
 fn generate(
     dir: &std::path::Path,
     effects: Option<&str>,
@@ -16,23 +16,8 @@ fn generate(
     runs: &str,
 ) -> std::path::PathBuf {
     let camp = dir.join("camp");
-    let mut c = flexarm();
-    c.args([
-        "datasets", "generate", "--rig", "paper", "--seed", seed, "--runs", runs,
-    ])
-    .arg("--out")
-    .arg(&camp)
-    .arg("--truth-out")
-    .arg(dir.join("truth.json"));
-    if let Some(e) = effects {
-        c.args(["--effects", e]);
-    }
-    let out = c.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let seed = seed.parse().expect("a numeric seed");
+    common::generate(&camp, &dir.join("truth.json"), seed, runs, effects);
     camp
 }
 
@@ -75,11 +60,7 @@ fn diagnose_prints_cli_keys_writes_params_and_report_and_never_opens_the_truth()
         std::thread::sleep(Duration::from_millis(100));
     }
     let out = child.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    ok(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     for k in ["fit_percent", "nrmse"] {
         assert!(v["baseline"][k].is_number(), "baseline.{k}: {v}");
@@ -126,11 +107,7 @@ fn diagnose_prints_cli_keys_writes_params_and_report_and_never_opens_the_truth()
         .arg(&fit)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    ok(&out);
     // The report: Markdown and HTML with the finding, tables and figures.
     let md = std::fs::read_to_string(report.join("report.md")).unwrap();
     assert!(md.contains(v["finding"].as_str().unwrap()));

@@ -1,31 +1,15 @@
 //! `flexarm identify` end to end on a generated campaign: cli.md keys, the parameter file,
 //! and `stability --params` / `simulate --params` reading it.
 
-use std::process::Command;
-
-fn flexarm() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_flexarm"))
-}
+mod common;
+use common::{flexarm, ok};
 
 #[test]
 fn identify_writes_cli_keys_and_a_usable_param_file() {
     let dir = tempfile::tempdir().unwrap();
     let camp = dir.path().join("camp");
     let truth = dir.path().join("truth.json");
-    let out = flexarm()
-        .args(["datasets", "generate", "--rig", "paper", "--seed", "3"])
-        .args(["--runs", "free_random:1,step:1"])
-        .arg("--out")
-        .arg(&camp)
-        .arg("--truth-out")
-        .arg(&truth)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::generate(&camp, &truth, 3, "free_random:1,step:1", None);
     let fit = dir.path().join("fit.json");
     let out = flexarm()
         .arg("identify")
@@ -41,11 +25,7 @@ fn identify_writes_cli_keys_and_a_usable_param_file() {
         .arg(&fit)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    ok(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     for k in ["status", "fit_percent", "params", "intervals_95"] {
         assert!(v.get(k).is_some(), "missing {k}: {v}");
@@ -75,11 +55,7 @@ fn identify_writes_cli_keys_and_a_usable_param_file() {
         .arg(&fit)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    ok(&out);
     let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(s["critical_kf"].get("fitted").is_some(), "{s}");
     assert!(s["critical_kf"]["locked_linear"].as_f64().unwrap() > 0.0);
@@ -98,11 +74,7 @@ fn identify_writes_cli_keys_and_a_usable_param_file() {
         .arg(&fit)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    ok(&out);
     // A broken file is refused, naming the file.
     std::fs::write(&fit, "{").unwrap();
     let out = flexarm()

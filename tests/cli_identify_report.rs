@@ -3,12 +3,10 @@
 //! against the modal frequencies printed by `--json`), and a bad folder is refused before the
 //! fit with a message naming it.
 
-use std::path::Path;
-use std::process::Command;
+mod common;
+use common::{flexarm, ok};
 
-fn flexarm() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_flexarm"))
-}
+use std::path::Path;
 
 /// Tags open and close in order (a small XML well-formedness check: no text `<` or `&`
 /// unescaped, every element closed, one root).
@@ -54,22 +52,11 @@ fn assert_well_formed_xml(name: &str, text: &str) {
     assert_eq!(roots, 1, "{name}: one root element");
 }
 
+/// The report's campaign `DIR/camp` (truth in `DIR/truth.json`).
 fn generate(dir: &Path) -> std::path::PathBuf {
     let camp = dir.join("camp");
-    let out = flexarm()
-        .args(["datasets", "generate", "--rig", "paper", "--seed", "11"])
-        .args(["--runs", "free_random:1,closed_loop:1"])
-        .arg("--out")
-        .arg(&camp)
-        .arg("--truth-out")
-        .arg(dir.join("truth.json"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let truth = dir.join("truth.json");
+    common::generate(&camp, &truth, 11, "free_random:1,closed_loop:1", None);
     camp
 }
 
@@ -86,11 +73,7 @@ fn report_holds_figures_index_and_the_fitted_modes() {
         .arg(&rep)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    ok(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let files: Vec<String> = v["report"]["files"]
         .as_array()
@@ -173,11 +156,7 @@ fn report_holds_figures_index_and_the_fitted_modes() {
         .arg(&rep)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    ok(&out);
     let md2 = std::fs::read_to_string(rep.join("index.md")).unwrap();
     assert_eq!(table_row(&md2, "mode1_hz").unwrap().len(), 7);
     // mode2_hz is now fixed: a row of the three-column table of fixed parameters.

@@ -1,30 +1,8 @@
 //! Process-boundary tests of `flexarm model`, `stability` and `simulate` (cli.md), against the
 //! paper's numbers.
 
-use std::process::Command;
-
-fn flexarm(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_flexarm"))
-        .args(args)
-        .output()
-        .expect("run flexarm")
-}
-
-fn json(args: &[&str]) -> serde_json::Value {
-    let out = flexarm(args);
-    assert!(
-        out.status.success(),
-        "flexarm {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("one JSON object on stdout")
-}
-
-fn tmpdir(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("flexarm-test-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::{json, ok, run, tmpdir};
 
 #[test]
 fn model_solve_reproduces_table2() {
@@ -173,7 +151,7 @@ fn bad_rig_file_names_file_and_key() {
     let p = d.join("bad.toml");
     let text = flexarm_simulate::rig::PAPER_TOML.replace("mass_kg = 0.0484", "mass_kg = -1.0");
     std::fs::write(&p, text).unwrap();
-    let out = flexarm(&["model", "--rig", p.to_str().unwrap(), "--json"]);
+    let out = run(&["model", "--rig", p.to_str().unwrap(), "--json"]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
@@ -182,7 +160,7 @@ fn bad_rig_file_names_file_and_key() {
     );
     assert!(!err.contains("panicked"));
     std::fs::write(&p, "name = \"x\"\nhub_inertia_kg_m2 = [1\n").unwrap();
-    let out = flexarm(&["model", "--rig", p.to_str().unwrap()]);
+    let out = run(&["model", "--rig", p.to_str().unwrap()]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("bad.toml") && err.contains("line"), "{err}");
@@ -194,7 +172,7 @@ fn unsupported_out_extension_is_a_clear_error_and_writes_nothing() {
     let d = tmpdir("ext");
     // .parquet/.arrow/.mcap are written now (tests/cli_datasets.rs); .h5 is not a run form.
     let p = d.join("run.h5");
-    let out = flexarm(&[
+    let out = run(&[
         "simulate",
         "--law",
         "step",
@@ -217,7 +195,7 @@ fn unsupported_out_extension_is_a_clear_error_and_writes_nothing() {
 fn free_step_has_no_force_column() {
     let d = tmpdir("free");
     let p = d.join("free.csv");
-    let out = flexarm(&[
+    let out = run(&[
         "simulate",
         "--law",
         "step",
@@ -227,11 +205,7 @@ fn free_step_has_no_force_column() {
         "--out",
         p.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    ok(&out);
     let text = std::fs::read_to_string(&p).unwrap();
     assert!(text.contains("# contact: false"));
     assert!(text
@@ -272,7 +246,7 @@ fn simulate_with_effects_uses_the_hybrid_model() {
         "--json",
     ]);
     assert_eq!(v["model"], "hybrid");
-    let out = flexarm(&[
+    let out = run(&[
         "simulate",
         "--effects",
         "joint_friction:stiction=1",

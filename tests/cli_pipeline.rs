@@ -3,50 +3,20 @@
 //! file failing only its campaign, shards covering every campaign once, the replay MCAP as
 //! the mcap crate reads it, bad configs named by file and key.
 
+mod common;
+use common::{flexarm, json_file, ok};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn flexarm() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_flexarm"))
-}
-
-fn ok(o: &Output) {
-    assert!(
-        o.status.success(),
-        "failed: {}\n{}",
-        String::from_utf8_lossy(&o.stderr),
-        String::from_utf8_lossy(&o.stdout)
-    );
-}
 
 /// A small campaign: one step run, one closed-loop run (seeded, no hidden effects).
 fn generate(dir: &Path, seed: u64) {
-    let o = flexarm()
-        .args([
-            "datasets",
-            "generate",
-            "--rig",
-            "paper",
-            "--runs",
-            "step:1,closed_loop:1",
-        ])
-        .args(["--seed", &seed.to_string(), "--out"])
-        .arg(dir)
-        .arg("--truth-out")
-        .arg(dir.with_extension("truth.json"))
-        .output()
-        .unwrap();
-    ok(&o);
+    let truth = dir.with_extension("truth.json");
+    common::generate(dir, &truth, seed, "step:1,closed_loop:1", None);
 }
 
 const FAST: &str =
     "[identify]\nfree = [\"mode1_hz\", \"mode2_hz\"]\nnelder_mead_iters = 0\nlm_iters = 4\n\n\
                     [stability]\nkv = 0.05\nkf_max = 0.3\n";
-
-fn json_file(p: &Path) -> serde_json::Value {
-    serde_json::from_slice(&std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())))
-        .unwrap()
-}
 
 fn csv_rows(p: &Path) -> Vec<Vec<String>> {
     let text = std::fs::read_to_string(p).unwrap();

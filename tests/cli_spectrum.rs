@@ -3,35 +3,12 @@
 //! H1, closed loop with the instrumental-variable estimate), the real Krauss swept-sine logs,
 //! the figure and CSV outputs, and bad input.
 
+mod common;
+use common::{json, ok, run, tmpdir};
+
 use flexarm_identify::rng::SplitMix64;
 use std::f64::consts::TAU;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn flexarm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_flexarm"))
-        .args(args)
-        .output()
-        .expect("run flexarm")
-}
-
-fn json(args: &[&str]) -> serde_json::Value {
-    let out = flexarm(args);
-    assert!(
-        out.status.success(),
-        "flexarm {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8(out.stdout).unwrap();
-    assert_eq!(text.trim().lines().count(), 1, "one JSON object: {text}");
-    serde_json::from_str(&text).expect("one JSON object on stdout")
-}
-
-fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("flexarm-spectrum-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
@@ -384,13 +361,13 @@ fn krauss_swept_sines_show_the_first_flexible_mode() {
 #[test]
 fn writes_the_figure_and_the_frf_csv_whole() {
     let dir = tmpdir("outputs");
-    let run = dir.join("run.csv");
-    open_loop_run(&run, 3, 20_000);
+    let log = dir.join("run.csv");
+    open_loop_run(&log, 3, 20_000);
     let (fig, csv) = (dir.join("frf.svg"), dir.join("frf.csv"));
     for axis in ["log", "linear"] {
-        let out = flexarm(&[
+        let out = run(&[
             "spectrum",
-            s(&run),
+            s(&log),
             "--input",
             "tau_cmd",
             "--output",
@@ -402,11 +379,7 @@ fn writes_the_figure_and_the_frf_csv_whole() {
             "--freq-axis",
             axis,
         ]);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        ok(&out);
         let table = String::from_utf8(out.stdout).unwrap();
         assert!(table.contains("f [Hz]") && table.contains("H1"), "{table}");
         let svg = std::fs::read_to_string(&fig).unwrap();
@@ -447,12 +420,8 @@ fn reads_every_run_table_form_alike() {
     for ext in ["csv", "parquet", "arrow"] {
         let path = dir.join(format!("run.{ext}"));
         if ext != "csv" {
-            let out = flexarm(&["ingest", s(&csv), "--out", s(&path)]);
-            assert!(
-                out.status.success(),
-                "{}",
-                String::from_utf8_lossy(&out.stderr)
-            );
+            let out = run(&["ingest", s(&csv), "--out", s(&path)]);
+            ok(&out);
         }
         let v = json(&[
             "spectrum",
@@ -472,7 +441,7 @@ fn reads_every_run_table_form_alike() {
 }
 
 fn assert_refused(args: &[&str], needles: &[&str]) {
-    let out = flexarm(args);
+    let out = run(args);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "{args:?} succeeded");
     assert_ne!(out.status.code(), Some(101), "panicked: {err}");
@@ -481,6 +450,21 @@ fn assert_refused(args: &[&str], needles: &[&str]) {
         assert!(err.contains(n), "{args:?}: `{n}` not in: {err}");
     }
     assert!(out.stdout.is_empty(), "nothing on stdout on error");
+}
+
+/// `spectrum FILES --input tau_cmd --output theta EXTRA` is refused, naming every needle.
+fn refused_tau_to_theta(files: &[&str], extra: &[&str], needles: &[&str]) {
+    let mut args = vec!["spectrum"];
+    args.extend_from_slice(files);
+    args.extend_from_slice(&["--input", "tau_cmd", "--output", "theta"]);
+    args.extend_from_slice(extra);
+    assert_refused(&args, needles);
+}
+
+/// A run CSV of `n` samples at `dt` seconds with `tau_cmd` and `theta` columns.
+fn write_tau_theta(path: &Path, n: usize, dt: impl Fn(usize) -> f64, tau: &[f64], theta: &[f64]) {
+    let t: Vec<f64> = (0..n).map(dt).collect();
+    write_run(path, &[], &[("t", &t), ("tau_cmd", tau), ("theta", theta)]);
 }
 
 #[test]
@@ -500,129 +484,48 @@ fn bad_input_is_refused_with_file_and_column_named() {
         &["spectrum", g, "--input", "torque", "--output", "theta"],
         &["good.csv", "`torque`", "--input"],
     );
-    assert_refused(
-        &[
-            "spectrum",
-            g,
-            "--input",
-            "tau_cmd",
-            "--output",
-            "theta",
-            "--reference",
-            "r",
-        ],
+    refused_tau_to_theta(
+        &[g],
+        &["--reference", "r"],
         &["good.csv", "`r`", "--reference"],
     );
     // too few samples
     let short = dir.join("short.csv");
-    let t: Vec<f64> = (0..20).map(|k| k as f64 * 1e-3).collect();
     let x: Vec<f64> = (0..20).map(|k| (k as f64).sin()).collect();
-    write_run(&short, &[], &[("t", &t), ("tau_cmd", &x), ("theta", &x)]);
-    assert_refused(
-        &[
-            "spectrum",
-            s(&short),
-            "--input",
-            "tau_cmd",
-            "--output",
-            "theta",
-        ],
+    write_tau_theta(&short, 20, |k| k as f64 * 1e-3, &x, &x);
+    refused_tau_to_theta(
+        &[s(&short)],
+        &[],
         &["short.csv", "too few samples", "`tau_cmd`", "20"],
     );
-    assert_refused(
-        &[
-            "spectrum",
-            g,
-            "--input",
-            "tau_cmd",
-            "--output",
-            "theta",
-            "--segment-len",
-            "8192",
-        ],
+    refused_tau_to_theta(
+        &[g],
+        &["--segment-len", "8192"],
         &["good.csv", "too few samples", "4000"],
     );
     // non-uniform sampling: a dropped sample at row 500
     let gap = dir.join("gap.csv");
-    let t: Vec<f64> = (0..2000)
-        .map(|k| (if k >= 500 { k + 1 } else { k }) as f64 * 1e-3)
-        .collect();
     let x: Vec<f64> = (0..2000).map(|k| (0.3 * k as f64).sin()).collect();
-    write_run(&gap, &[], &[("t", &t), ("tau_cmd", &x), ("theta", &x)]);
-    assert_refused(
-        &[
-            "spectrum",
-            s(&gap),
-            "--input",
-            "tau_cmd",
-            "--output",
-            "theta",
-        ],
+    let skip_500 = |k: usize| (if k >= 500 { k + 1 } else { k }) as f64 * 1e-3;
+    write_tau_theta(&gap, 2000, skip_500, &x, &x);
+    refused_tau_to_theta(
+        &[s(&gap)],
+        &[],
         &["gap.csv", "non-uniform sampling", "t[500]"],
     );
     // runs at different rates cannot be averaged
     let slow = dir.join("slow.csv");
-    let t: Vec<f64> = (0..4000).map(|k| k as f64 * 2e-3).collect();
     let x: Vec<f64> = (0..4000).map(|k| (0.3 * k as f64).sin()).collect();
-    write_run(&slow, &[], &[("t", &t), ("tau_cmd", &x), ("theta", &x)]);
-    assert_refused(
-        &[
-            "spectrum",
-            g,
-            s(&slow),
-            "--input",
-            "tau_cmd",
-            "--output",
-            "theta",
-        ],
-        &["slow.csv", "500 Hz", "1000 Hz"],
-    );
+    write_tau_theta(&slow, 4000, |k| k as f64 * 2e-3, &x, &x);
+    refused_tau_to_theta(&[g, s(&slow)], &[], &["slow.csv", "500 Hz", "1000 Hz"]);
     // a constant input carries no information
     let flat = dir.join("flat.csv");
-    let t: Vec<f64> = (0..2000).map(|k| k as f64 * 1e-3).collect();
-    let z = vec![0.5; 2000];
-    write_run(
-        &flat,
-        &[],
-        &[("t", &t), ("tau_cmd", &z), ("theta", &x[..2000])],
-    );
-    assert_refused(
-        &[
-            "spectrum",
-            s(&flat),
-            "--input",
-            "tau_cmd",
-            "--output",
-            "theta",
-        ],
-        &["flat.csv", "`tau_cmd`", "constant"],
-    );
+    write_tau_theta(&flat, 2000, |k| k as f64 * 1e-3, &[0.5; 2000], &x[..2000]);
+    refused_tau_to_theta(&[s(&flat)], &[], &["flat.csv", "`tau_cmd`", "constant"]);
     // missing file, and a figure that cannot be written leaves nothing behind
-    assert_refused(
-        &[
-            "spectrum",
-            s(&dir.join("nope.csv")),
-            "--input",
-            "tau_cmd",
-            "--output",
-            "theta",
-        ],
-        &["nope.csv"],
-    );
+    refused_tau_to_theta(&[s(&dir.join("nope.csv"))], &[], &["nope.csv"]);
     let fig = dir.join("no-such-dir").join("f.svg");
-    assert_refused(
-        &[
-            "spectrum",
-            g,
-            "--input",
-            "tau_cmd",
-            "--output",
-            "theta",
-            "--svg",
-            s(&fig),
-        ],
-        &["f.svg"],
-    );
+    refused_tau_to_theta(&[g], &["--svg", s(&fig)], &["f.svg"]);
     assert!(!fig.exists());
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,30 +1,8 @@
 //! Process-boundary tests of `flexarm stability` replays: maps (CSV / Parquet + SVG heat map),
 //! bad `--map` specs, the campaign comparison, and `simulate`'s class details.
 
-use std::process::Command;
-
-fn flexarm(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_flexarm"))
-        .args(args)
-        .output()
-        .expect("run flexarm")
-}
-
-fn json(args: &[&str]) -> serde_json::Value {
-    let out = flexarm(args);
-    assert!(
-        out.status.success(),
-        "flexarm {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("one JSON object on stdout")
-}
-
-fn tmpdir(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("flexarm-stab-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::{json, ok, run, tmpdir};
 
 const CLASSES: [&str; 4] = ["stable", "limit_cycle", "contact_loss", "divergent"];
 
@@ -115,7 +93,7 @@ fn bad_map_specs_are_clear_errors_and_write_nothing() {
         ("kf=0:0.1:-0.01,fd=1:2:1", "STEP > 0"),
         ("kf0:0.1:0.01,fd=1:2:1", "no `=`"),
     ] {
-        let out = flexarm(&[
+        let out = run(&[
             "stability",
             "--as-measured",
             "--map",
@@ -130,7 +108,7 @@ fn bad_map_specs_are_clear_errors_and_write_nothing() {
             "{spec}: {err}"
         );
     }
-    let out = flexarm(&[
+    let out = run(&[
         "stability",
         "--as-measured",
         "--map",
@@ -153,7 +131,7 @@ fn campaign_runs_observed_against_predicted() {
     let camp = d.join("camp");
     let effects = "contact_separation:gap=0,restitution=0.3,zeta=0.02,\
                    joint_friction:static=0.09,coulomb=0.07,viscous=0.002";
-    let out = flexarm(&[
+    let out = run(&[
         "datasets",
         "generate",
         "--effects",
@@ -165,11 +143,7 @@ fn campaign_runs_observed_against_predicted() {
         "--out",
         camp.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    ok(&out);
     let v = json(&[
         "stability",
         "--effects",
@@ -196,7 +170,7 @@ fn campaign_runs_observed_against_predicted() {
     assert!(runs.iter().any(|r| r["preload_nm"].as_f64() == Some(0.5)));
     // The same physics as the campaign (gains of 0.01–0.06, far below 0.545): all stable.
     assert_eq!(c["agree"], 3, "{c}");
-    let out = flexarm(&[
+    let out = run(&[
         "stability",
         "--as-measured",
         "--campaign",
