@@ -443,7 +443,17 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
         &x,
         &rep.jacobian,
         &rep.residuals,
-        &stats::CovarianceConfig::default(),
+        // HAC sandwich per run (docs/intervals.md): the residuals are correlated in time.
+        &stats::CovarianceConfig::hac(
+            problem
+                .blocks()
+                .iter()
+                .map(|b| stats::ResidualBlock {
+                    len: problem.runs()[b.run].len() - b.skip,
+                    group: b.run,
+                })
+                .collect(),
+        ),
     )?;
     let tq = dist::student_t_quantile(0.975, unc.dof.max(1) as f64);
     let names = problem.free_names();

@@ -6,7 +6,10 @@
 //! FPE (§16.4), residual analysis (§16.6), the model-error model (Ljung 2000, "Model error
 //! modeling and control design", SYSID); Box & Pierce (1970) / Ljung & Box (1978) for the
 //! portmanteau statistic; Seber & Wild, *Nonlinear Regression* (1989), §2.3 and §5.1, for the
-//! asymptotic covariance `σ² (JᵀJ)⁻¹` at a least-squares optimum.
+//! asymptotic covariance `σ² (JᵀJ)⁻¹` at a least-squares optimum; Newey & West (1987,
+//! *Econometrica* 55, 703–708) and Andrews (1991, *Econometrica* 59, 817–858) for the
+//! heteroskedasticity- and autocorrelation-consistent (HAC) sandwich covariance with the
+//! Bartlett kernel and the AR(1) plug-in bandwidth.
 
 use rustfft::num_complex::Complex64;
 use serde::{Deserialize, Serialize};
@@ -115,6 +118,15 @@ pub struct CovarianceConfig {
     /// A parameter is non-identifiable when the squared norm of its row in the null-space
     /// basis exceeds this (0 = fully determined, 1 = fully free). Default 0.01.
     pub null_share: f64,
+    /// The covariance estimator. Default [`CovarianceKind::Iid`] (the classical
+    /// `σ² (JᵀJ)⁻¹`); [`crate::fit::fit_campaign`] uses [`CovarianceKind::Hac`].
+    #[serde(default)]
+    pub kind: CovarianceKind,
+    /// How the residual vector splits into time series, in order (their lengths must add up
+    /// to the residual count). Empty: one series. Only [`CovarianceKind::Hac`] uses it: no
+    /// autocovariance is taken across a series boundary.
+    #[serde(default)]
+    pub blocks: Vec<ResidualBlock>,
 }
 
 impl Default for CovarianceConfig {
@@ -123,8 +135,66 @@ impl Default for CovarianceConfig {
             level: 0.95,
             rcond: 1e-8,
             null_share: 0.01,
+            kind: CovarianceKind::Iid,
+            blocks: Vec::new(),
         }
     }
+}
+
+impl CovarianceConfig {
+    /// The HAC estimator with the Andrews AR(1) plug-in bandwidth on the residual series
+    /// `blocks`, other settings at their defaults.
+    pub fn hac(blocks: Vec<ResidualBlock>) -> Self {
+        Self {
+            kind: CovarianceKind::Hac {
+                bandwidth: Bandwidth::Andrews,
+            },
+            blocks,
+            ..Self::default()
+        }
+    }
+}
+
+/// One time series of consecutive residuals (one signal of one run).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ResidualBlock {
+    /// Number of residuals.
+    pub len: usize,
+    /// Series observed at the same instants (several signals of one run) share a group:
+    /// their scores are added sample by sample, so the HAC estimate keeps their
+    /// cross-covariances at every lag. Blocks of one group are aligned at their last sample
+    /// (a signal that skips more samples at the start of the run is shorter).
+    pub group: usize,
+}
+
+/// Which covariance [`parameter_uncertainty`] reports.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub enum CovarianceKind {
+    /// `σ² (JᵀJ)⁻¹`, `σ² = RSS/(n − rank)`: exact for independent, equal-variance
+    /// residuals (Seber & Wild §2.3). Far too narrow when the residuals are correlated in
+    /// time.
+    #[default]
+    Iid,
+    /// Heteroskedasticity- and autocorrelation-consistent sandwich
+    /// `(JᵀJ)⁻¹ Ω (JᵀJ)⁻¹`, `Ω = Σ_series Σ_{|l|<S} k(l/S) Γ_l`, `Γ_l = Σ_t g_t g_{t−l}ᵀ`,
+    /// scores `g_t = J_tᵀ r_t`, Bartlett kernel `k(x) = 1 − |x|` (Newey & West 1987,
+    /// Andrews 1991).
+    Hac {
+        /// Bartlett bandwidth per series.
+        bandwidth: Bandwidth,
+    },
+}
+
+/// Bandwidth `S` of the Bartlett kernel (lags `l < S` get the weight `1 − l/S`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Bandwidth {
+    /// Andrews' (1991, §6) AR(1) plug-in, per series: each score component is fitted an
+    /// AR(1) `ρ_a, σ_a²`, `α = Σ 4ρ_a²σ_a⁴/((1−ρ_a)⁶(1+ρ_a)²) / Σ σ_a⁴/(1−ρ_a)⁴` and
+    /// `S = 1.1447 (α T)^{1/3}`, capped at a third of the series (`|ρ_a| ≤ 0.995`).
+    Andrews,
+    /// The same `S` for every series (`S ≤ 1`: no lags, the heteroskedasticity-consistent
+    /// White estimator).
+    Fixed(f64),
 }
 
 /// Parameter covariance and intervals at a least-squares optimum.
@@ -140,7 +210,8 @@ pub struct ParameterUncertainty {
     pub scaled_singular_values: Vec<f64>,
     /// `s_max / s_min` of the scaled Jacobian (infinite when rank-deficient).
     pub condition_number: f64,
-    /// Covariance `σ² (JᵀJ)⁺` (pseudo-inverse over the identifiable subspace).
+    /// Covariance over the identifiable subspace: `σ² (JᵀJ)⁺` ([`CovarianceKind::Iid`]) or
+    /// `(JᵀJ)⁺ Ω (JᵀJ)⁺` ([`CovarianceKind::Hac`]).
     pub covariance: Matrix,
     /// Standard errors; `None` for non-identifiable parameters.
     pub std_err: Vec<Option<f64>>,
@@ -154,10 +225,145 @@ pub struct ParameterUncertainty {
     pub identifiable: Vec<bool>,
     /// The interval level used.
     pub level: f64,
+    /// The estimator used.
+    #[serde(default)]
+    pub kind: CovarianceKind,
+    /// HAC: the Bartlett bandwidth used per residual group (in group order of first
+    /// appearance); empty for [`CovarianceKind::Iid`].
+    #[serde(default)]
+    pub bandwidths: Vec<f64>,
 }
 
-/// Covariance `σ² (JᵀJ)⁻¹` and Student-t intervals of the parameters `params` at a
-/// least-squares optimum with residuals `r` and Jacobian `jac` (`∂r/∂p`).
+/// Andrews' AR(1) plug-in bandwidth of the Bartlett kernel for the score series `g`
+/// (`T × k`), capped at `T/3`.
+fn andrews_bandwidth(g: &[Vec<f64>]) -> f64 {
+    let t = g.len();
+    if t < 3 {
+        return 1.0;
+    }
+    let k = g[0].len();
+    let (mut num, mut den) = (0.0, 0.0);
+    for a in 0..k {
+        let (mut sxy, mut sxx) = (0.0, 0.0);
+        for w in g.windows(2) {
+            sxy += w[1][a] * w[0][a];
+            sxx += w[0][a] * w[0][a];
+        }
+        if sxx <= 0.0 {
+            continue;
+        }
+        let rho = (sxy / sxx).clamp(-0.995, 0.995);
+        let s2 = g
+            .windows(2)
+            .map(|w| (w[1][a] - rho * w[0][a]).powi(2))
+            .sum::<f64>()
+            / (t - 1) as f64;
+        num += 4.0 * rho * rho * s2 * s2 / ((1.0 - rho).powi(6) * (1.0 + rho).powi(2));
+        den += s2 * s2 / (1.0 - rho).powi(4);
+    }
+    if den <= 0.0 {
+        return 1.0;
+    }
+    let s = 1.1447 * (num / den * t as f64).cbrt();
+    s.clamp(1.0, (t as f64 / 3.0).max(1.0))
+}
+
+/// The scores `g_t = (J D⁻¹)_tᵀ r_t` grouped into time series: blocks of one group are
+/// added sample by sample, aligned at their last sample. Returns the series in group order
+/// of first appearance.
+fn score_series(
+    scaled: &Matrix,
+    r: &[f64],
+    blocks: &[ResidualBlock],
+) -> Result<Vec<Vec<Vec<f64>>>> {
+    let n = r.len();
+    let k = scaled.first().map_or(0, |row| row.len());
+    let one = [ResidualBlock { len: n, group: 0 }];
+    let blocks = if blocks.is_empty() { &one[..] } else { blocks };
+    let total: usize = blocks.iter().map(|b| b.len).sum();
+    if total != n {
+        return Err(IdentifyError::Shape {
+            what: "residual block lengths (sum)",
+            expected: n,
+            got: total,
+        });
+    }
+    let mut groups: Vec<(usize, usize)> = Vec::new();
+    for b in blocks {
+        match groups.iter_mut().find(|g| g.0 == b.group) {
+            Some(g) => g.1 = g.1.max(b.len),
+            None => groups.push((b.group, b.len)),
+        }
+    }
+    let mut series: Vec<Vec<Vec<f64>>> = groups.iter().map(|g| vec![vec![0.0; k]; g.1]).collect();
+    let mut at = 0;
+    for b in blocks {
+        let gi = groups.iter().position(|g| g.0 == b.group).unwrap_or(0);
+        let offset = series[gi].len() - b.len;
+        for (t, acc) in series[gi][offset..].iter_mut().enumerate() {
+            let (row, rt) = (&scaled[at + t], r[at + t]);
+            for (x, j) in acc.iter_mut().zip(row) {
+                *x += j * rt;
+            }
+        }
+        at += b.len;
+    }
+    Ok(series)
+}
+
+/// `Ω = Σ_series Σ_{|l|<S} (1 − |l|/S) Γ_l` of the score series, with the bandwidths used.
+fn long_run_scores(series: &[Vec<Vec<f64>>], bandwidth: Bandwidth) -> (Matrix, Vec<f64>) {
+    let k = series
+        .iter()
+        .find_map(|s| s.first().map(|r| r.len()))
+        .unwrap_or(0);
+    let mut omega = vec![vec![0.0; k]; k];
+    let mut used = Vec::with_capacity(series.len());
+    for g in series {
+        let s = match bandwidth {
+            Bandwidth::Andrews => andrews_bandwidth(g),
+            Bandwidth::Fixed(s) => s.max(1.0),
+        };
+        used.push(s);
+        let t = g.len();
+        let max_lag = (s.ceil() as usize)
+            .saturating_sub(1)
+            .min(t.saturating_sub(1));
+        for l in 0..=max_lag {
+            let w = 1.0 - l as f64 / s;
+            if w <= 0.0 {
+                break;
+            }
+            let mut gam = vec![vec![0.0; k]; k];
+            for i in l..t {
+                let (a, b) = (&g[i], &g[i - l]);
+                for (p, row) in gam.iter_mut().enumerate() {
+                    let ap = a[p];
+                    if ap == 0.0 {
+                        continue;
+                    }
+                    for (q, v) in row.iter_mut().enumerate() {
+                        *v += ap * b[q];
+                    }
+                }
+            }
+            for p in 0..k {
+                for q in 0..k {
+                    omega[p][q] += if l == 0 {
+                        gam[p][q]
+                    } else {
+                        w * (gam[p][q] + gam[q][p])
+                    };
+                }
+            }
+        }
+    }
+    (omega, used)
+}
+
+/// Covariance and Student-t intervals of the parameters `params` at a least-squares
+/// optimum with residuals `r` and Jacobian `jac` (`∂r/∂p`): `σ² (JᵀJ)⁻¹` or the HAC
+/// sandwich, as `cfg.kind` says.
 ///
 /// Rank deficiency is decided on the SVD of the column-scaled Jacobian (unit-free), not by
 /// inverting blindly: parameters with a share of the null space are reported as
@@ -199,6 +405,28 @@ pub fn parameter_uncertainty(
             reason: "must be in (0, 1)",
         });
     }
+    if let CovarianceKind::Hac {
+        bandwidth: Bandwidth::Fixed(s),
+    } = cfg.kind
+    {
+        if !(s.is_finite() && s >= 0.0) {
+            return Err(IdentifyError::InvalidSetting {
+                name: "bandwidth",
+                value: s,
+                reason: "a fixed HAC bandwidth must be finite and non-negative",
+            });
+        }
+    }
+    if !cfg.blocks.is_empty() {
+        let total: usize = cfg.blocks.iter().map(|b| b.len).sum();
+        if total != n {
+            return Err(IdentifyError::Shape {
+                what: "residual block lengths (sum)",
+                expected: n,
+                got: total,
+            });
+        }
+    }
     check_finite("residuals", r)?;
     for (i, row) in jac.iter().enumerate() {
         if let Some(j) = row.iter().position(|v| !v.is_finite()) {
@@ -236,22 +464,62 @@ pub fn parameter_uncertainty(
     let rss: f64 = r.iter().map(|v| v * v).sum();
     let dof = n - rank;
     let sigma2 = rss / dof as f64;
-    // Cov = σ² D⁻¹ V_r S_r⁻² V_rᵀ D⁻¹.
+    // (JᵀJ)⁺ in scaled coordinates: V_r S_r⁻² V_rᵀ.
+    let ainv: Matrix = (0..k)
+        .map(|a| {
+            (0..k)
+                .map(|b| {
+                    (0..rank)
+                        .map(|i| s.v[a][i] * s.v[b][i] / (s.s[i] * s.s[i]))
+                        .sum()
+                })
+                .collect()
+        })
+        .collect();
+    // The middle of the sandwich (scaled coordinates) and the bandwidths used.
+    let (scaled_cov, bandwidths): (Matrix, Vec<f64>) = match cfg.kind {
+        CovarianceKind::Iid => (
+            ainv.iter()
+                .map(|row| row.iter().map(|v| sigma2 * v).collect())
+                .collect(),
+            Vec::new(),
+        ),
+        CovarianceKind::Hac { bandwidth } => {
+            let series = score_series(&scaled, r, &cfg.blocks)?;
+            let (omega, used) = long_run_scores(&series, bandwidth);
+            // Small-sample correction n/(n − rank), as the iid σ² has.
+            let c = n as f64 / dof as f64;
+            let mut m = vec![vec![0.0; k]; k];
+            for a in 0..k {
+                for b in 0..k {
+                    let mut v = 0.0;
+                    for p in 0..k {
+                        if ainv[a][p] == 0.0 {
+                            continue;
+                        }
+                        for q in 0..k {
+                            v += ainv[a][p] * omega[p][q] * ainv[q][b];
+                        }
+                    }
+                    m[a][b] = c * v;
+                }
+            }
+            (m, used)
+        }
+    };
+    // Back to the parameters' units: Cov = D⁻¹ C D⁻¹.
     let mut covariance = vec![vec![0.0; k]; k];
     for a in 0..k {
         for b in 0..k {
             if d[a] == 0.0 || d[b] == 0.0 {
                 continue;
             }
-            let c: f64 = (0..rank)
-                .map(|i| s.v[a][i] * s.v[b][i] / (s.s[i] * s.s[i]))
-                .sum();
-            covariance[a][b] = sigma2 * c / (d[a] * d[b]);
+            covariance[a][b] = scaled_cov[a][b] / (d[a] * d[b]);
         }
     }
     let tq = student_t_quantile(0.5 + 0.5 * cfg.level, dof as f64);
     let std_err: Vec<Option<f64>> = (0..k)
-        .map(|j| identifiable[j].then(|| covariance[j][j].sqrt()))
+        .map(|j| identifiable[j].then(|| covariance[j][j].max(0.0).sqrt()))
         .collect();
     let relative_std_err = (0..k)
         .map(|j| std_err[j].map(|se| se / params[j].abs()))
@@ -276,6 +544,8 @@ pub fn parameter_uncertainty(
         intervals,
         identifiable,
         level: cfg.level,
+        kind: cfg.kind,
+        bandwidths,
     })
 }
 
