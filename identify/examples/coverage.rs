@@ -38,7 +38,22 @@ struct Row {
     sd_hac: f64,
     /// `fit_campaign`'s own interval.
     fit_interval: Option<(f64, f64)>,
+    /// HAC standard deviation from central-difference Jacobians with larger steps
+    /// ([`STEPS`]; the fit's own Jacobian is forward, 1e-5).
+    #[serde(default)]
+    sd_hac_steps: Vec<f64>,
+    /// HAC standard deviation with the fit's Jacobian and the fixed Bartlett bandwidths
+    /// [`FIXED_BW`] (samples) instead of the plug-in.
+    #[serde(default)]
+    sd_hac_fixed: Vec<f64>,
 }
+
+/// Fixed Bartlett bandwidths of the bandwidth-sensitivity check.
+const FIXED_BW: [f64; 4] = [10.0, 30.0, 100.0, 300.0];
+
+/// Central-difference steps in the optimiser coordinates (relative for log parameters,
+/// times `max(|x|, 1e-3)` for linear ones) of the step-sensitivity check.
+const STEPS: [f64; 2] = [1e-3, 1e-2];
 
 /// One seed.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -52,6 +67,12 @@ struct Record {
     bandwidths: Vec<f64>,
     /// Lag-1 autocorrelation of each block's residual.
     rho1: Vec<(String, f64)>,
+    /// Per block: `½Σr²` at the truth minus at the fit (same weights), and the excess
+    /// kurtosis of the fit's residual.
+    #[serde(default)]
+    block_dcost: Vec<f64>,
+    #[serde(default)]
+    block_kurtosis: Vec<f64>,
     elapsed_s: f64,
     rows: Vec<Row>,
 }
@@ -65,6 +86,45 @@ fn lag1(e: &[f64]) -> f64 {
     } else {
         0.0
     }
+}
+
+fn kurtosis(e: &[f64]) -> f64 {
+    let n = e.len() as f64;
+    let m = e.iter().sum::<f64>() / n;
+    let v = e.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n;
+    let m4 = e.iter().map(|x| (x - m).powi(4)).sum::<f64>() / n;
+    if v > 0.0 {
+        m4 / (v * v) - 3.0
+    } else {
+        0.0
+    }
+}
+
+/// Central-difference Jacobian of the problem at `x` with step `h` (see [`STEPS`]).
+fn central_jacobian(prob: &OeProblem<'_>, x: &[f64], h: f64) -> Vec<Vec<f64>> {
+    let tr = prob.transforms();
+    let mut cols = Vec::new();
+    let mut xp = x.to_vec();
+    for j in 0..x.len() {
+        let hj = match tr[j] {
+            flexarm_identify::problem::Transform::Linear => h * x[j].abs().max(1e-3),
+            _ => h,
+        };
+        xp[j] = x[j] + hj;
+        let rp = prob.residuals(&xp);
+        xp[j] = x[j] - hj;
+        let rm = prob.residuals(&xp);
+        xp[j] = x[j];
+        cols.push(
+            rp.iter()
+                .zip(&rm)
+                .map(|(a, b)| (a - b) / (2.0 * hj))
+                .collect::<Vec<f64>>(),
+        );
+    }
+    (0..cols[0].len())
+        .map(|i| cols.iter().map(|c| c[i]).collect())
+        .collect()
 }
 
 fn run_seed(seed: u64, effects: &str) -> Result<Record, String> {
@@ -96,7 +156,8 @@ fn run_seed(seed: u64, effects: &str) -> Result<Record, String> {
     let jac = prob.jacobian(&x, &r);
     let cost_fit = 0.5 * r.iter().map(|v| v * v).sum::<f64>();
     let xt = prob.to_x(&p).map_err(|e| e.to_string())?;
-    let cost_truth = 0.5 * prob.residuals(&xt).iter().map(|v| v * v).sum::<f64>();
+    let rt = prob.residuals(&xt);
+    let cost_truth = 0.5 * rt.iter().map(|v| v * v).sum::<f64>();
     let blocks: Vec<ResidualBlock> = prob
         .blocks()
         .iter()
@@ -106,15 +167,41 @@ fn run_seed(seed: u64, effects: &str) -> Result<Record, String> {
         })
         .collect();
     let mut rho1 = Vec::new();
+    let (mut block_dcost, mut block_kurtosis) = (Vec::new(), Vec::new());
     let mut at = 0;
     for (b, rb) in prob.blocks().iter().zip(&blocks) {
+        let seg = &r[at..at + rb.len];
         rho1.push((
             format!("{}:{}", prob.runs()[b.run].run_id, b.signal.as_str()),
-            lag1(&r[at..at + rb.len]),
+            lag1(seg),
         ));
+        let half = |v: &[f64]| 0.5 * v.iter().map(|x| x * x).sum::<f64>();
+        block_dcost.push(half(&rt[at..at + rb.len]) - half(seg));
+        block_kurtosis.push(kurtosis(seg));
         at += rb.len;
     }
+    let hac_steps: Vec<_> = STEPS
+        .iter()
+        .map(|&h| {
+            let jh = central_jacobian(&prob, &x, h);
+            parameter_uncertainty(&x, &jh, &r, &CovarianceConfig::hac(blocks.clone()))
+        })
+        .collect::<Result<_, _>>()
+        .map_err(|e| e.to_string())?;
     let ui = parameter_uncertainty(&x, &jac, &r, &CovarianceConfig::default())
+        .map_err(|e| e.to_string())?;
+    let hac_fixed: Vec<_> = FIXED_BW
+        .iter()
+        .map(|&s| {
+            let cfg = CovarianceConfig {
+                kind: flexarm_identify::stats::CovarianceKind::Hac {
+                    bandwidth: flexarm_identify::stats::Bandwidth::Fixed(s),
+                },
+                ..CovarianceConfig::hac(blocks.clone())
+            };
+            parameter_uncertainty(&x, &jac, &r, &cfg)
+        })
+        .collect::<Result<_, _>>()
         .map_err(|e| e.to_string())?;
     let uh = parameter_uncertainty(&x, &jac, &r, &CovarianceConfig::hac(blocks))
         .map_err(|e| e.to_string())?;
@@ -142,6 +229,8 @@ fn run_seed(seed: u64, effects: &str) -> Result<Record, String> {
             is_log: *is_log,
             sd_iid: if ident { sd(&ui.covariance) } else { f64::NAN },
             sd_hac: if ident { sd(&uh.covariance) } else { f64::NAN },
+            sd_hac_steps: hac_steps.iter().map(|u| sd(&u.covariance)).collect(),
+            sd_hac_fixed: hac_fixed.iter().map(|u| sd(&u.covariance)).collect(),
             fit_interval: fit
                 .estimates
                 .iter()
@@ -158,6 +247,8 @@ fn run_seed(seed: u64, effects: &str) -> Result<Record, String> {
         tq,
         bandwidths: uh.bandwidths.clone(),
         rho1,
+        block_dcost,
+        block_kurtosis,
         elapsed_s: fit.elapsed_s,
         rows,
     })
@@ -209,6 +300,10 @@ struct Acc {
     w_iid: Vec<f64>,
     w_hac: Vec<f64>,
     z: Vec<f64>,
+    cov_steps: [usize; 2],
+    w_steps: [Vec<f64>; 2],
+    cov_fixed: [usize; 4],
+    w_fixed: [Vec<f64>; 4],
 }
 
 fn summary(records: &[Record], ts: f64) {
@@ -230,6 +325,16 @@ fn summary(records: &[Record], ts: f64) {
             a.w_iid.push(width(row, li, hi, ts));
             a.w_hac.push(width(row, lh, hh, ts));
             a.z.push((coord(row, row.value) - coord(row, row.truth)) / row.sd_hac);
+            for (i, sd) in row.sd_hac_steps.iter().enumerate().take(2) {
+                let (lo, hi) = interval(row, *sd, rec.tq);
+                a.cov_steps[i] += (lo <= row.truth && row.truth <= hi) as usize;
+                a.w_steps[i].push(width(row, lo, hi, ts));
+            }
+            for (i, sd) in row.sd_hac_fixed.iter().enumerate().take(4) {
+                let (lo, hi) = interval(row, *sd, rec.tq);
+                a.cov_fixed[i] += (lo <= row.truth && row.truth <= hi) as usize;
+                a.w_fixed[i].push(width(row, lo, hi, ts));
+            }
         }
     }
     let conv = records.iter().filter(|r| r.status == "Converged").count();
@@ -245,24 +350,74 @@ fn summary(records: &[Record], ts: f64) {
         bw.iter().cloned().fold(0.0, f64::max)
     );
     println!(
-        "{:<26} {:>9} {:>9} {:>12} {:>12} {:>8} {:>8} {:>9}",
+        "{:<26} {:>9} {:>9} {:>12} {:>12} {:>8} {:>8} {:>9} | HAC, central Jacobian, step 1e-3 / 1e-2",
         "parameter", "cov_iid", "cov_hac", "width_iid", "width_hac", "mean_z", "rms_z", "max|z|"
     );
+    // The likelihood-ratio check of the replay at the truth: 2(C_truth − C_fit) ~ χ²_k when
+    // the model with the true parameters describes the data up to white noise.
+    let k = records.first().map_or(0, |r| r.rows.len());
+    let crit = flexarm_identify::dist::chi2_quantile(0.95, k.max(1) as f64);
+    for (label, keep) in [
+        ("2(C_truth − C_fit) ≤ χ²_k(0.95)", true),
+        ("2(C_truth − C_fit) > χ²_k(0.95)", false),
+    ] {
+        let sel: Vec<&Record> = records
+            .iter()
+            .filter(|r| (2.0 * (r.cost_truth - r.cost_fit) <= crit) == keep)
+            .collect();
+        let (mut inside, mut tot) = (0, 0);
+        for rec in &sel {
+            for row in &rec.rows {
+                if row.sd_hac.is_finite() {
+                    let (lo, hi) = interval(row, row.sd_hac, rec.tq);
+                    inside += (lo <= row.truth && row.truth <= hi) as usize;
+                    tot += 1;
+                }
+            }
+        }
+        println!(
+            "{label} (= {crit:.1}): {} seeds, HAC coverage over all parameters {inside}/{tot}",
+            sel.len()
+        );
+    }
+    let mut fixed_lines = Vec::new();
     for (name, mut a) in per {
+        let delay = name == "actuation_delay_s";
+        let scale = if delay { 1.0 } else { 100.0 };
+        fixed_lines.push(format!(
+            "{name:<26} {}",
+            (0..4)
+                .map(|i| format!(
+                    "{:>3}/{:<3} {:>9.4}",
+                    a.cov_fixed[i],
+                    a.n,
+                    scale * median(&mut a.w_fixed[i])
+                ))
+                .collect::<Vec<_>>()
+                .join("   ")
+        ));
         let delay = name == "actuation_delay_s";
         let (unit, scale) = if delay { ("smp", 1.0) } else { ("%", 100.0) };
         let m = a.z.iter().sum::<f64>() / a.z.len().max(1) as f64;
         let rms = (a.z.iter().map(|v| v * v).sum::<f64>() / a.z.len().max(1) as f64).sqrt();
         let mx = a.z.iter().fold(0.0f64, |s, v| s.max(v.abs()));
         println!(
-            "{name:<26} {:>4}/{:<4} {:>4}/{:<4} {:>9.4}{unit:<3} {:>9.4}{unit:<3} {m:>+8.2} {rms:>8.2} {mx:>9.2}",
+            "{name:<26} {:>4}/{:<4} {:>4}/{:<4} {:>9.4}{unit:<3} {:>9.4}{unit:<3} {m:>+8.2} {rms:>8.2} {mx:>9.2} | {:>3} {:>9.4}{unit:<3} {:>3} {:>9.4}{unit}",
             a.cov_iid,
             a.n,
             a.cov_hac,
             a.n,
             scale * median(&mut a.w_iid),
             scale * median(&mut a.w_hac),
+            a.cov_steps[0],
+            scale * median(&mut a.w_steps[0]),
+            a.cov_steps[1],
+            scale * median(&mut a.w_steps[1]),
         );
+    }
+    println!("\nHAC with fixed Bartlett bandwidths {FIXED_BW:?} samples (coverage, median width):");
+    for l in fixed_lines {
+        println!("{l}");
     }
 }
 
@@ -334,7 +489,18 @@ fn main() {
             }
         }
         println!(
-            "\n    bandwidths {:?}; lag-1 autocorrelation {:?}; fit_campaign vs recomputed HAC width: max rel diff {max_fit_diff:.2e}",
+            "\n    block cost at truth − at fit {:?}; excess kurtosis {:?}",
+            rec.block_dcost
+                .iter()
+                .map(|v| (v * 10.0).round() / 10.0)
+                .collect::<Vec<_>>(),
+            rec.block_kurtosis
+                .iter()
+                .map(|v| (v * 100.0).round() / 100.0)
+                .collect::<Vec<_>>()
+        );
+        println!(
+            "    bandwidths {:?}; lag-1 autocorrelation {:?}; fit_campaign vs recomputed HAC width: max rel diff {max_fit_diff:.2e}",
             rec.bandwidths
                 .iter()
                 .map(|b| (b * 10.0).round() / 10.0)

@@ -280,6 +280,31 @@ fn blocks_stop_lags_at_boundaries_and_groups_add_scores() {
     let g = parameter_uncertainty(&[0.0], &jac, &r, &fixed(same)).unwrap();
     assert!(g.covariance[0][0].abs() < 1e-15);
     assert_eq!(g.bandwidths.len(), 1);
+    // A shorter block of a group is aligned at the end: the first block is +1 for 10
+    // samples then +2 for 30, the second −2 for 30; aligned at the end only the ten +1 stay
+    // and S = 1 leaves Ω = 10 (aligned at the start it would be 10·1 + 10·4 = 50).
+    let jac2: Matrix = vec![vec![1.0]; 70];
+    let r2: Vec<f64> = (0..70)
+        .map(|t| match t {
+            0..10 => 1.0,
+            10..40 => 2.0,
+            _ => -2.0,
+        })
+        .collect();
+    let mut cfg = fixed(vec![
+        ResidualBlock { len: 40, group: 3 },
+        ResidualBlock { len: 30, group: 3 },
+    ]);
+    cfg.kind = CovarianceKind::Hac {
+        bandwidth: Bandwidth::Fixed(1.0),
+    };
+    let a = parameter_uncertainty(&[0.0], &jac2, &r2, &cfg).unwrap();
+    let expect = 70.0 / 69.0 * 10.0 / (70.0f64 * 70.0);
+    assert!(
+        (a.covariance[0][0] - expect).abs() < 1e-15,
+        "{}",
+        a.covariance[0][0]
+    );
 }
 
 #[test]
