@@ -11,8 +11,8 @@
 //!
 //! Per parameter: coverage of the iid and HAC intervals, their median width (relative to
 //! the truth; the delay in samples), and the HAC z-scores `(ĝ − g)/sd` in the coordinate
-//! the interval is built in (log for positive parameters): their mean (bias) and RMS
-//! (≈ 1 when the standard error is right).
+//! the interval is built in (log for positive parameters): their median (bias), 90th
+//! percentile of |z| (1.64 when the standard error is right) and maximum.
 
 #[path = "../tests/oe_common/mod.rs"]
 mod common;
@@ -351,7 +351,7 @@ fn summary(records: &[Record], ts: f64) {
     );
     println!(
         "{:<26} {:>9} {:>9} {:>12} {:>12} {:>8} {:>8} {:>9} | HAC, central Jacobian, step 1e-3 / 1e-2",
-        "parameter", "cov_iid", "cov_hac", "width_iid", "width_hac", "mean_z", "rms_z", "max|z|"
+        "parameter", "cov_iid", "cov_hac", "width_iid", "width_hac", "median_z", "q90|z|", "max|z|"
     );
     // The likelihood-ratio check of the replay at the truth: 2(C_truth − C_fit) ~ χ²_k when
     // the model with the true parameters describes the data up to white noise.
@@ -398,11 +398,18 @@ fn summary(records: &[Record], ts: f64) {
         ));
         let delay = name == "actuation_delay_s";
         let (unit, scale) = if delay { ("smp", 1.0) } else { ("%", 100.0) };
-        let m = a.z.iter().sum::<f64>() / a.z.len().max(1) as f64;
-        let rms = (a.z.iter().map(|v| v * v).sum::<f64>() / a.z.len().max(1) as f64).sqrt();
-        let mx = a.z.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+        // Robust figures: the median z (bias) and the 90th percentile of |z| (the factor
+        // 90 % coverage would need is q90/1.96); the maximum shows collapsed standard errors.
+        let m = median(&mut a.z.clone());
+        let mut absz: Vec<f64> = a.z.iter().map(|v| v.abs()).collect();
+        absz.sort_by(f64::total_cmp);
+        let q90 = absz
+            .get(((0.9 * absz.len() as f64).ceil() as usize).saturating_sub(1))
+            .copied()
+            .unwrap_or(f64::NAN);
+        let mx = absz.last().copied().unwrap_or(f64::NAN);
         println!(
-            "{name:<26} {:>4}/{:<4} {:>4}/{:<4} {:>9.4}{unit:<3} {:>9.4}{unit:<3} {m:>+8.2} {rms:>8.2} {mx:>9.2} | {:>3} {:>9.4}{unit:<3} {:>3} {:>9.4}{unit}",
+            "{name:<26} {:>4}/{:<4} {:>4}/{:<4} {:>9.4}{unit:<3} {:>9.4}{unit:<3} {m:>+8.2} {q90:>8.2} {mx:>9.2} | {:>3} {:>9.4}{unit:<3} {:>3} {:>9.4}{unit}",
             a.cov_iid,
             a.n,
             a.cov_hac,
