@@ -6,7 +6,7 @@
 //! sandwich (what `fit_campaign` reports; its intervals are checked to agree).
 //!
 //! `cargo run -p flexarm-identify --example coverage -- --seeds 20 [--first 1]
-//!  [--jsonl FILE]` fits and prints per seed; `--summary FILE` prints the table of the
+//!  [--method direct] [--jsonl FILE]` fits and prints per seed; `--summary FILE` prints the table of the
 //! per-seed records appended to FILE (several chunks of seeds may be run one after another).
 //!
 //! Per parameter: coverage of the iid and HAC intervals, their median width (relative to
@@ -127,7 +127,7 @@ fn central_jacobian(prob: &OeProblem<'_>, x: &[f64], h: f64) -> Vec<Vec<f64>> {
         .collect()
 }
 
-fn run_seed(seed: u64, effects: &str) -> Result<Record, String> {
+fn run_seed(seed: u64, effects: &str, method: Method) -> Result<Record, String> {
     let rig = Rig::paper();
     let (data, truth) = common::campaign(&common::rig_of_seed(seed), effects, seed);
     let nominal = common::nominal(&rig, effects);
@@ -139,7 +139,7 @@ fn run_seed(seed: u64, effects: &str) -> Result<Record, String> {
     }
     let start = nominal.with_params(&p).map_err(|e| e.to_string())?;
     let settings = FitSettings {
-        method: Method::ClosedLoop,
+        method,
         initial_estimates: false,
         nelder_mead_iters: 0,
         ..Default::default()
@@ -147,7 +147,7 @@ fn run_seed(seed: u64, effects: &str) -> Result<Record, String> {
     let fit = fit_campaign(&start, &data, &settings).map_err(|e| e.to_string())?;
     // The optimum again, with the final noise weights: residuals, Jacobian, both covariances.
     let free = default_free(&p);
-    let mut prob = OeProblem::new(&start, &fit.params, &free, &data.runs, Method::ClosedLoop)
+    let mut prob = OeProblem::new(&start, &fit.params, &free, &data.runs, method)
         .map_err(|e| e.to_string())?;
     let sig: Vec<f64> = fit.blocks.iter().map(|b| b.sigma).collect();
     prob.set_sigmas(&sig).map_err(|e| e.to_string())?;
@@ -456,6 +456,10 @@ fn main() {
         summary(&recs, ts);
         return;
     }
+    let method = match get("--method").as_deref() {
+        Some("direct") => Method::Direct,
+        _ => Method::ClosedLoop,
+    };
     let seeds: u64 = get("--seeds").and_then(|s| s.parse().ok()).unwrap_or(20);
     let first: u64 = get("--first").and_then(|s| s.parse().ok()).unwrap_or(1);
     let mut out = get("--jsonl").map(|p| {
@@ -470,7 +474,7 @@ fn main() {
     });
     let mut records = Vec::new();
     for seed in first..first + seeds {
-        let rec = match run_seed(seed, &effects) {
+        let rec = match run_seed(seed, &effects, method) {
             Ok(r) => r,
             Err(e) => {
                 println!("seed {seed}: error {e}");
