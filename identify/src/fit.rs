@@ -443,7 +443,7 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
         &x,
         &rep.jacobian,
         &rep.residuals,
-        // HAC sandwich per run (docs/intervals.md): the residuals are correlated in time.
+        // HAC sandwich per run (docs/intervals.md): robust to residuals correlated in time.
         &stats::CovarianceConfig::hac(
             problem
                 .blocks()
