@@ -403,6 +403,7 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
     if settings.initial_estimates && settings.staged_start {
         p = staged_start(model, data, p, &free, settings, &lm_settings, &mut notes)?;
     }
+    let mut prof = Profile::start();
     let mut problem = OeProblem::new(model, &p, &free, &data.runs, settings.method)?;
     let x_start = problem.to_x(&start_p)?;
     let initial_p = problem.params_at(&x_start)?;
@@ -430,12 +431,17 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
         )
     };
     let mut lm_iterations = rep.iterations;
+    prof.lap(&format!("final LM ({} it)", rep.iterations), &mut notes);
     for _ in 0..settings.reweight_passes {
         let sig = reestimated_sigmas(&problem, &rep.residuals);
         problem.set_sigmas(&sig)?;
         let again = lm::levenberg_marquardt(&problem, rep.params.clone(), &lm_settings)?;
         lm_iterations += again.iterations;
         rep = again;
+        prof.lap(
+            &format!("reweighted LM ({} it)", rep.iterations),
+            &mut notes,
+        );
     }
     let x = rep.params.clone();
     let fitted = problem.params_at(&x)?;
@@ -567,6 +573,10 @@ fn rigid_start(
     stage_fit(model, &p, free, runs, method, lm_settings)
 }
 
+/// Length of the prefix of the broadband runs the coarse passes of the stage-1 grids
+/// compare (s).
+const COARSE_WINDOW_S: f64 = 2.0;
+
 /// Names only the free-motion runs inform (no sensor in front of the tip).
 fn free_motion_param(name: &str) -> bool {
     !(name.starts_with("sensor_") || name.starts_with("contact_"))
@@ -646,6 +656,7 @@ fn staged_start(
         return Ok(p);
     }
     let method = settings.method;
+    let mut prof = Profile::start();
     let stage1: Vec<String> = free
         .iter()
         .filter(|n| free_motion_param(n))
@@ -674,81 +685,108 @@ fn staged_start(
                 fr
             }
         };
-        let best = std::cell::Cell::new(cost_on(model, &p, &stage1, &grid_runs, method));
         let ts = model.sample_period_s;
-        let try_value = |p: &mut ParamSet, name: &str, v: f64| {
-            let mut q = p.clone();
-            if q.set(name, v).is_ok() {
-                let c = cost_on(model, &q, &stage1, &grid_runs, method);
-                if c < best.get() {
-                    best.set(c);
-                    *p = q;
+        // Coarse to fine: the first two passes compare only the first COARSE_WINDOW_S of
+        // the broadband runs (a fifth of the cost of a 10 s record). The basins in a modal
+        // frequency are about max(ζ, 1/(f T)) wide, and with T = 2 s that is ≥ 0.5 % for
+        // both modes of the rig, so the 0.5 % steps still land in the right one; the last
+        // pass refines on the whole records.
+        let grid_full = OeProblem::new(model, &p, &stage1, &grid_runs, method)?;
+        let grid_win = OeProblem::new(model, &p, &stage1, &grid_runs, method)?
+            .with_window((COARSE_WINDOW_S / ts).round() as usize);
+        let free_prob = OeProblem::new(model, &p, &stage1, &free_runs, method)?;
+        let cost = |prob: &OeProblem<'_>, q: &ParamSet| half_sq(&prob.residuals_at(q));
+        let try_value =
+            |prob: &OeProblem<'_>, p: &mut ParamSet, best: &mut f64, name: &str, v: f64| {
+                let mut q = p.clone();
+                if q.set(name, v).is_ok() {
+                    let c = cost(prob, &q);
+                    if c < *best {
+                        *best = c;
+                        *p = q;
+                    }
                 }
-            }
-        };
+            };
         for pass in 0..3 {
+            let prob = if pass < 2 { &grid_win } else { &grid_full };
+            let mut best = cost(prob, &p);
             if stage1.iter().any(|n| n == "actuation_delay_s") {
                 for i in 0..=16 {
-                    try_value(&mut p, "actuation_delay_s", 0.25 * ts * i as f64);
+                    try_value(
+                        prob,
+                        &mut p,
+                        &mut best,
+                        "actuation_delay_s",
+                        0.25 * ts * i as f64,
+                    );
                 }
             }
             // Coulomb level (as a share of the breakaway) and viscous level, on every
-            // free-motion run (the slides of the torque ramps carry them).
-            if let Some(st) = p.get("friction_static_nm") {
-                if stage1.iter().any(|n| n == "friction_coulomb_nm") {
-                    let mut best_c = cost_on(model, &p, &stage1, &free_runs, method);
-                    for ratio in [0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95] {
-                        let mut q = p.clone();
-                        if q.set("friction_coulomb_nm", st * ratio).is_ok() {
-                            let c = cost_on(model, &q, &stage1, &free_runs, method);
-                            if c < best_c {
-                                best_c = c;
-                                p = q;
+            // free-motion run (the slides of the torque ramps carry them): before the
+            // modes and after them.
+            if pass != 1 {
+                if let Some(st) = p.get("friction_static_nm") {
+                    if stage1.iter().any(|n| n == "friction_coulomb_nm") {
+                        let mut best_c = cost(&free_prob, &p);
+                        for ratio in [0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95] {
+                            try_value(
+                                &free_prob,
+                                &mut p,
+                                &mut best_c,
+                                "friction_coulomb_nm",
+                                st * ratio,
+                            );
+                        }
+                        if stage1.iter().any(|n| n == "friction_viscous_nms") {
+                            for b in [1e-4, 3e-4, 6e-4, 1e-3, 2e-3, 3e-3, 4.5e-3, 7e-3, 1e-2] {
+                                try_value(
+                                    &free_prob,
+                                    &mut p,
+                                    &mut best_c,
+                                    "friction_viscous_nms",
+                                    b,
+                                );
                             }
                         }
+                        best = cost(prob, &p);
                     }
-                    if stage1.iter().any(|n| n == "friction_viscous_nms") {
-                        for b in [1e-4, 3e-4, 6e-4, 1e-3, 2e-3, 3e-3, 4.5e-3, 7e-3, 1e-2] {
-                            let mut q = p.clone();
-                            if q.set("friction_viscous_nms", b).is_ok() {
-                                let c = cost_on(model, &q, &stage1, &free_runs, method);
-                                if c < best_c {
-                                    best_c = c;
-                                    p = q;
-                                }
-                            }
-                        }
-                    }
-                    best.set(cost_on(model, &p, &stage1, &grid_runs, method));
                 }
             }
             for name in &modes {
                 let v0 = p.get(name).unwrap_or(f64::NAN);
-                if pass == 0 {
+                match pass {
                     // ×0.5 … ×1.6 of the rig's value in 0.5 % (log) steps.
-                    for k in -139..=94 {
-                        if k != 0 {
-                            try_value(&mut p, name, v0 * (0.005 * k as f64).exp());
+                    0 => {
+                        for k in (-139..=94).filter(|k| *k != 0) {
+                            try_value(prob, &mut p, &mut best, name, v0 * (0.005 * k as f64).exp());
                         }
                     }
-                } else {
-                    for k in -20..=20 {
-                        if k != 0 {
-                            try_value(&mut p, name, v0 * (1.0 + 0.001 * k as f64));
+                    // ±2 % in 0.1 % steps.
+                    1 => {
+                        for k in (-20..=20).filter(|k| *k != 0) {
+                            try_value(prob, &mut p, &mut best, name, v0 * (1.0 + 0.001 * k as f64));
+                        }
+                    }
+                    // ±0.5 % in 0.1 % steps, on the whole records.
+                    _ => {
+                        for k in (-5..=5).filter(|k| *k != 0) {
+                            try_value(prob, &mut p, &mut best, name, v0 * (1.0 + 0.001 * k as f64));
                         }
                     }
                 }
                 let zname = format!("{}_zeta", name.trim_end_matches("_hz"));
                 if stage1.contains(&zname) {
                     for z in [0.003, 0.005, 0.007, 0.01, 0.014, 0.02, 0.028, 0.04] {
-                        try_value(&mut p, &zname, z);
+                        try_value(prob, &mut p, &mut best, &zname, z);
                     }
                 }
             }
         }
     }
+    prof.lap("stage 1 grids", notes);
     notes.push(format!("stage 1 start: {}", summary(&p, &stage1)));
     p = stage_fit(model, &p, &stage1, &free_runs, method, lm_settings)?;
+    prof.lap("stage 1 LM", notes);
     notes.push(format!(
         "stage 1 ({} free-motion runs): {}",
         free_runs.len(),
@@ -765,27 +803,51 @@ fn staged_start(
     if grid_free.is_empty() {
         return Ok(p);
     }
-    let mut best = cost_on(model, &p, &grid_free, &contact_runs, method);
-    let scan = |p: &mut ParamSet, name: &str, values: &[f64], best: &mut f64| {
-        if !free.iter().any(|f| f == name) {
-            return;
-        }
-        for &v in values {
-            let mut q = p.clone();
-            if q.set(name, v).is_err() {
-                continue;
+    let contact_full = OeProblem::new(model, &p, &grid_free, &contact_runs, method)?;
+    let contact_win = OeProblem::new(model, &p, &grid_free, &contact_runs, method)?
+        .with_window((COARSE_WINDOW_S / model.sample_period_s).round() as usize);
+    let cost = |prob: &OeProblem<'_>, q: &ParamSet| half_sq(&prob.residuals_at(q));
+    let scan =
+        |prob: &OeProblem<'_>, p: &mut ParamSet, name: &str, values: &[f64], best: &mut f64| {
+            if !free.iter().any(|f| f == name) {
+                return;
             }
-            let c = cost_on(model, &q, &grid_free, &contact_runs, method);
-            if c < *best {
-                *best = c;
-                *p = q;
+            for &v in values {
+                let mut q = p.clone();
+                if q.set(name, v).is_err() {
+                    continue;
+                }
+                let c = cost(prob, &q);
+                if c < *best {
+                    *best = c;
+                    *p = q;
+                }
             }
-        }
-    };
+        };
     if let Some(k0) = p.get("sensor_stiffness_n_per_m") {
-        // ×0.5 … ×1.6 in 1 % (log) steps.
+        // ×0.5 … ×1.6 in 1 % (log) steps, on the first COARSE_WINDOW_S of each contact run
+        // (the locked mode is damped by the sensor: its basin is wider than the step).
         let ks: Vec<f64> = (-70..=47).map(|i| k0 * (0.01 * i as f64).exp()).collect();
-        scan(&mut p, "sensor_stiffness_n_per_m", &ks, &mut best);
+        let mut best_w = cost(&contact_win, &p);
+        scan(
+            &contact_win,
+            &mut p,
+            "sensor_stiffness_n_per_m",
+            &ks,
+            &mut best_w,
+        );
+    }
+    let mut best = cost(&contact_full, &p);
+    if let Some(k0) = p.get("sensor_stiffness_n_per_m") {
+        // ±2 % in 0.5 % steps on the whole records.
+        let ks: Vec<f64> = (-4..=4).map(|i| k0 * (1.0 + 0.005 * i as f64)).collect();
+        scan(
+            &contact_full,
+            &mut p,
+            "sensor_stiffness_n_per_m",
+            &ks,
+            &mut best,
+        );
     }
     // Filter cut-off jointly with the delay around its stage-1 value: a second-order
     // filter at f_c lags the force by about √2 / (2π f_c) (0.1–0.3 ms here), the size of a
@@ -810,7 +872,7 @@ fn staged_start(
                 {
                     continue;
                 }
-                let c = cost_on(model, &r, &grid_free, &contact_runs, method);
+                let c = cost(&contact_full, &r);
                 if c < best {
                     best = c;
                     best_p = r;
@@ -821,14 +883,22 @@ fn staged_start(
     }
     if let Some(k0) = p.get("sensor_stiffness_n_per_m") {
         let ks: Vec<f64> = (-12..=12).map(|i| k0 * (1.0 + 0.0025 * i as f64)).collect();
-        scan(&mut p, "sensor_stiffness_n_per_m", &ks, &mut best);
+        scan(
+            &contact_full,
+            &mut p,
+            "sensor_stiffness_n_per_m",
+            &ks,
+            &mut best,
+        );
     }
+    prof.lap("stage 2 grids", notes);
     notes.push(format!("stage 2 grid: {}", summary(&p, &grid_free)));
     let mut stage2: Vec<String> = grid_free;
     if free.iter().any(|f| f == "actuation_delay_s") {
         stage2.push("actuation_delay_s".into());
     }
     p = stage_fit(model, &p, &stage2, &contact_runs, method, lm_settings)?;
+    prof.lap("stage 2 LM", notes);
     notes.push(format!(
         "stage 2 ({} contact runs): {}",
         contact_runs.len(),
@@ -845,13 +915,42 @@ fn reestimated_sigmas(problem: &OeProblem<'_>, r: &[f64]) -> Vec<f64> {
         .blocks()
         .iter()
         .map(|b| {
-            let n = problem.runs()[b.run].len() - b.skip;
+            let n = problem.block_len(b);
             let seg = &r[at..(at + n).min(r.len())];
             at += n;
             let ms = seg.iter().map(|v| v * v).sum::<f64>() / seg.len().max(1) as f64;
             (b.sigma * ms.sqrt()).max(0.05 * problem.sigma_floor(b))
         })
         .collect()
+}
+
+/// Wall time and run simulations of the stages of a fit, written to the notes as
+/// `profile <stage>: ...` lines.
+struct Profile {
+    t: std::time::Instant,
+    s: (u64, f64, u64, f64),
+}
+
+impl Profile {
+    fn start() -> Self {
+        Profile {
+            t: std::time::Instant::now(),
+            s: crate::problem::thread_sim_stats(),
+        }
+    }
+
+    fn lap(&mut self, stage: &str, notes: &mut Vec<String>) {
+        let now = crate::problem::thread_sim_stats();
+        let wall = self.t.elapsed().as_secs_f64();
+        notes.push(format!(
+            "profile {stage}: {wall:.2} s, {} run simulations ({:.2} s), {} of them in Jacobians ({:.2} s)",
+            now.0 - self.s.0,
+            now.1 - self.s.1,
+            now.2 - self.s.2,
+            now.3 - self.s.3
+        ));
+        *self = Profile::start();
+    }
 }
 
 fn half_sq(r: &[f64]) -> f64 {

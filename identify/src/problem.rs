@@ -28,7 +28,7 @@ use flexarm_simulate::hybrid::{HybridOptions, HybridSim};
 use flexarm_simulate::law::{Law, TorqueProfile};
 use flexarm_simulate::{ArmModel, Measurement, ParamSet, Trace};
 use serde::{Deserialize, Serialize};
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
 
 /// How closed-loop runs are simulated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -144,6 +144,41 @@ pub struct OeProblem<'a> {
     opts: HybridOptions,
     sims: Cell<u64>,
     sim_s: Cell<f64>,
+    /// Per run, the law built for it and the model constants it was built from (rod length,
+    /// D/A step, whether there is a sensor): regenerating a position loop's band-limited
+    /// excitation costs O(n · n_f), about as much as simulating the run.
+    laws: RefCell<Vec<Option<(LawKey, Law, bool)>>>,
+    /// Only the first `window` samples of each run are simulated and compared (`None`: all).
+    window: Option<usize>,
+}
+
+/// What a run's replay law depends on besides the run itself.
+type LawKey = (u64, u64, bool);
+
+fn law_key(m: &ArmModel) -> LawKey {
+    (
+        m.length_m.to_bits(),
+        m.chain
+            .as_ref()
+            .map(|c| c.torque_per_count_nm())
+            .unwrap_or(0.0)
+            .to_bits(),
+        m.sensor.is_some(),
+    )
+}
+
+thread_local! {
+    /// Campaign-run simulations on this thread: (count, seconds, of which in Jacobians:
+    /// count, seconds). For profiling the stages of a fit ([`thread_sim_stats`]).
+    static THREAD_SIMS: Cell<(u64, f64, u64, f64)> = const { Cell::new((0, 0.0, 0, 0.0)) };
+    static IN_JACOBIAN: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Run simulations done on this thread so far by every [`OeProblem`]: `(count, seconds,
+/// count inside finite-difference Jacobians, seconds inside them)`. Differences of two
+/// calls profile a stage.
+pub fn thread_sim_stats() -> (u64, f64, u64, f64) {
+    THREAD_SIMS.with(|c| c.get())
 }
 
 /// Residual value used for a run whose simulation failed (keeps the residual length fixed
@@ -279,7 +314,29 @@ impl<'a> OeProblem<'a> {
             opts: HybridOptions::default(),
             sims: Cell::new(0),
             sim_s: Cell::new(0.0),
+            laws: RefCell::new(vec![None; runs.len()]),
+            window: None,
         })
+    }
+
+    /// The same problem on the first `samples` samples of every run only (at least 8): the
+    /// simulations stop there and the residuals compare that prefix. The noise weights stay
+    /// those of the whole records. A short window makes the output-error cost's basins in
+    /// a frequency about `1/(f T)` wide, so coarse grids can run on it cheaply.
+    pub fn with_window(mut self, samples: usize) -> Self {
+        self.window = Some(samples.max(8));
+        self
+    }
+
+    /// Samples of run `k` simulated and compared (its length, or the window).
+    pub fn run_len(&self, k: usize) -> usize {
+        let n = self.runs[k].len();
+        self.window.map_or(n, |w| w.min(n))
+    }
+
+    /// Residuals of block `b` (its run's compared samples less the skipped start).
+    pub fn block_len(&self, b: &Block) -> usize {
+        self.run_len(b.run).saturating_sub(b.skip)
     }
 
     /// Names of the free parameters, in optimiser order.
@@ -492,17 +549,41 @@ impl<'a> OeProblem<'a> {
 
     fn simulate_model(&self, m: &ArmModel, k: usize) -> Result<Trace> {
         let t0 = std::time::Instant::now();
-        let (law, contact) = self.law_for(m, k);
-        let mut sim = HybridSim::new(m, contact, self.opts.clone())?;
-        let tr = sim.run(&law, self.runs[k].len(), None);
+        let key = law_key(m);
+        let cached = self.laws.borrow_mut()[k].take();
+        let (key, law, contact) = match cached {
+            Some(e) if e.0 == key => e,
+            _ => {
+                let (law, c) = self.law_for(m, k);
+                (key, law, c)
+            }
+        };
+        let sim = HybridSim::new(m, contact, self.opts.clone());
+        let tr = sim.map(|mut sim| sim.run(&law, self.run_len(k), None));
+        self.laws.borrow_mut()[k] = Some((key, law, contact));
+        let dt = t0.elapsed().as_secs_f64();
         self.sims.set(self.sims.get() + 1);
-        self.sim_s
-            .set(self.sim_s.get() + t0.elapsed().as_secs_f64());
-        Ok(tr?)
+        self.sim_s.set(self.sim_s.get() + dt);
+        let jac = IN_JACOBIAN.with(|c| c.get());
+        THREAD_SIMS.with(|c| {
+            let (n, s, nj, sj) = c.get();
+            c.set(if jac {
+                (n + 1, s + dt, nj + 1, sj + dt)
+            } else {
+                (n + 1, s + dt, nj, sj)
+            })
+        });
+        Ok(tr??)
     }
 
     /// Simulated signal of each block at parameters `p` (`None` where the simulation failed).
     pub fn simulate_blocks(&self, p: &ParamSet) -> Vec<Option<Vec<f64>>> {
+        self.simulate_blocks_skipping(p, &vec![false; self.runs.len()])
+    }
+
+    /// As [`OeProblem::simulate_blocks`], without simulating the runs marked in `skip`
+    /// (their blocks are `None`).
+    fn simulate_blocks_skipping(&self, p: &ParamSet, skip: &[bool]) -> Vec<Option<Vec<f64>>> {
         let m = match self.model.with_params(p) {
             Ok(m) => m,
             Err(_) => return vec![None; self.blocks.len()],
@@ -511,45 +592,63 @@ impl<'a> OeProblem<'a> {
         self.blocks
             .iter()
             .map(|b| {
+                if skip.get(b.run).copied().unwrap_or(false) {
+                    return None;
+                }
                 if traces[b.run].is_none() {
                     traces[b.run] = self.simulate_model(&m, b.run).ok();
                 }
                 let tr = traces[b.run].as_ref()?;
                 let s = match b.signal {
-                    Signal::Theta => tr.theta.clone(),
-                    Signal::Force => tr.force.clone(),
-                    Signal::ThetaDot => tr.theta_dot.clone(),
+                    Signal::Theta => &tr.theta,
+                    Signal::Force => &tr.force,
+                    Signal::ThetaDot => &tr.theta_dot,
                 };
-                (s.len() == self.runs[b.run].len()).then_some(s)
+                (s.len() == self.run_len(b.run)).then(|| s.clone())
             })
             .collect()
+    }
+
+    /// Whether run `k` is simulated without the sensor (free motion), so that the
+    /// sensor's and the contact's parameters cannot change its output.
+    fn free_motion_run(&self, k: usize) -> bool {
+        !self.runs[k].contact || self.model.sensor.is_none()
     }
 
     /// Measured signal of a block.
     pub fn measured(&self, b: &Block) -> &[f64] {
         let r = &self.runs[b.run];
-        match b.signal {
+        let y = match b.signal {
             Signal::Theta => r.theta.as_deref().unwrap_or(&[]),
             Signal::Force => r.force.as_deref().unwrap_or(&[]),
             Signal::ThetaDot => r.theta_dot.as_deref().unwrap_or(&[]),
-        }
+        };
+        &y[..self.run_len(b.run).min(y.len())]
     }
 
     /// Number of residuals.
     pub fn n_residuals(&self) -> usize {
-        self.blocks
-            .iter()
-            .map(|b| self.runs[b.run].len() - b.skip)
-            .sum()
+        self.blocks.iter().map(|b| self.block_len(b)).sum()
     }
 
     /// Weighted residuals `(simulated − measured)/σ` of every block at `p`.
     pub fn residuals_at(&self, p: &ParamSet) -> Vec<f64> {
-        let sims = self.simulate_blocks(p);
+        self.residuals_reusing(p, &vec![false; self.runs.len()], &[])
+    }
+
+    /// As [`OeProblem::residuals_at`], with the blocks of the runs marked in `keep` copied
+    /// from `base` (residuals at another point, same layout) instead of simulated.
+    fn residuals_reusing(&self, p: &ParamSet, keep: &[bool], base: &[f64]) -> Vec<f64> {
+        let sims = self.simulate_blocks_skipping(p, keep);
         let mut out = Vec::with_capacity(self.n_residuals());
         for (b, s) in self.blocks.iter().zip(sims) {
             let y = self.measured(b);
+            let n = y.len().saturating_sub(b.skip);
+            let at = out.len();
             match s {
+                _ if keep.get(b.run).copied().unwrap_or(false) && base.len() >= at + n => {
+                    out.extend_from_slice(&base[at..at + n])
+                }
                 Some(s) => out.extend(s.iter().zip(y).skip(b.skip).map(|(s, y)| {
                     let r = (s - y) / b.sigma;
                     if r.is_finite() {
@@ -558,7 +657,7 @@ impl<'a> OeProblem<'a> {
                         FAILED
                     }
                 })),
-                None => out.extend(std::iter::repeat_n(FAILED, y.len() - b.skip)),
+                None => out.extend(std::iter::repeat_n(FAILED, n)),
             }
         }
         out
@@ -576,23 +675,36 @@ impl LeastSquaresProblem for OeProblem<'_> {
     /// Forward differences with a step of 1e-5 in the optimiser coordinates (1e-5 relative
     /// for log parameters, `1e-5 · max(|x|, 1e-3)` for linear ones): large against the
     /// simulator's event-location error (one 1 ns tick), small against the curvature of the
-    /// residuals. One simulation of the campaign per free parameter.
+    /// residuals. One simulation of the campaign per free parameter, less the runs the
+    /// parameter cannot affect: a sensor or contact parameter leaves the free-motion runs
+    /// unchanged (their column entries are exactly zero, and they are not simulated).
     fn jacobian(&self, x: &[f64], r: &[f64]) -> Matrix {
         let m = r.len();
+        let was = IN_JACOBIAN.with(|c| c.replace(true));
         let mut jac = vec![vec![0.0; x.len()]; m];
         let mut xp = x.to_vec();
+        let free_motion: Vec<bool> = (0..self.runs.len())
+            .map(|k| self.free_motion_run(k))
+            .collect();
         for j in 0..x.len() {
             let h = match self.free[j].1 {
                 Transform::Linear => 1e-5 * x[j].abs().max(1e-3),
                 _ => 1e-5,
             };
+            let name = &self.base.params[self.free[j].0].name;
+            let contact_only = name.starts_with("sensor_") || name.starts_with("contact_");
             xp[j] = x[j] + h;
-            let rp = self.residuals(&xp);
+            let rp = match self.params_at(&xp) {
+                Ok(p) if contact_only => self.residuals_reusing(&p, &free_motion, r),
+                Ok(p) => self.residuals_at(&p),
+                Err(_) => vec![FAILED; self.n_residuals()],
+            };
             xp[j] = x[j];
-            for i in 0..m {
+            for i in 0..m.min(rp.len()) {
                 jac[i][j] = (rp[i] - r[i]) / h;
             }
         }
+        IN_JACOBIAN.with(|c| c.set(was));
         jac
     }
 }
