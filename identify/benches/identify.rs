@@ -209,7 +209,7 @@ fn export_reference(
             "params": REFERENCE_FREE.iter().map(|n| (n.to_string(), fit.params.get(n).unwrap())).collect::<std::collections::BTreeMap<_, _>>(),
             "cost": fit.cost[2],
             "elapsed_s": fit.elapsed_s,
-            "simulations": fit.simulations,
+            "run_simulations": fit.simulations,
             "simulate_s": fit.simulate_s,
             "lm_iterations": fit.lm_iterations,
             "status": fit.status,
@@ -222,15 +222,17 @@ fn export_reference(
     .unwrap();
 }
 
-fn report_fit(what: &str, fit: &flexarm_identify::fit::FitResult, samples: usize) {
+fn report_fit(what: &str, fit: &flexarm_identify::fit::FitResult, samples: usize, runs: usize) {
     eprintln!(
-        "{what}: status {:?}, {samples} samples, {} LM iterations, {} simulations in {:.3} s          ({:.0} simulations/s, {:.2} M samples/s), {:.0} % of the fit's {:.3} s simulating",
+        "{what}: status {:?}, {samples} samples in {runs} runs, {} LM iterations, {} run simulations \
+         ({:.1} campaign equivalents) in {:.3} s ({:.0} run simulations/s), {:.0} % of the fit's \
+         {:.3} s simulating (one thread)",
         fit.status,
         fit.lm_iterations,
         fit.simulations,
+        fit.simulations as f64 / runs.max(1) as f64,
         fit.simulate_s,
         fit.simulations as f64 / fit.simulate_s.max(1e-12),
-        fit.simulations as f64 * samples as f64 / fit.simulate_s.max(1e-12) / 1e6,
         100.0 * fit.simulate_s / fit.elapsed_s.max(1e-12),
         fit.elapsed_s
     );
@@ -250,9 +252,13 @@ fn bench_fit(c: &mut Criterion) {
         "fit_campaign, 5 runs / 20 s, joint_friction+modal_damping+actuation_delay",
         &once,
         samples,
+        data.runs.len(),
     );
+    for n in once.notes.iter().filter(|n| n.starts_with("profile")) {
+        eprintln!("    {n}");
+    }
     g.bench_function(
-        "fit_campaign, 5 runs / 20 s, 3 effects, Nelder-Mead 40 + LM 40",
+        "fit_campaign, 5 runs / 20 s, 3 effects, default settings (staged start + LM)",
         |b| b.iter(|| fit_campaign(black_box(&nominal), &data, &settings).unwrap()),
     );
     // One simulation of the campaign (all five runs) at the nominal parameters.
@@ -279,6 +285,7 @@ fn bench_fit(c: &mut Criterion) {
         "reference problem (locked + modal damping, 4 runs / 11 s, 5 free)",
         &rfit,
         rsamples,
+        rdata.runs.len(),
     );
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/reference_fit");
     export_reference(&dir, &rstart, &rdata, &rfit);

@@ -142,18 +142,19 @@ def main():
     print(f"cost ½‖r‖²: scipy {cost:.6g}, flexarm {rust['cost']:.6g}")
     print(
         f"scipy.optimize.least_squares (lm): {elapsed:.3f} s wall ({cpu:.3f} s CPU), "
-        f"{sims[0]} campaign simulations "
-        f"({sims[0] / sim_time[0]:.1f}/s), {100 * sim_time[0] / elapsed:.0f} % simulating, "
+        f"{sims[0]} campaign simulations ({sims[0] * len(runs)} run simulations, "
+        f"{sims[0] * len(runs) / sim_time[0]:.1f}/s), {100 * sim_time[0] / elapsed:.0f} % simulating, "
         f"status {res.status} ({res.message})"
     )
+    runs_sims = sims[0] * len(runs)
     print(
-        f"flexarm fit_campaign (LM):         {rust['elapsed_s']:.3f} s, {rust['simulations']} "
-        f"campaign simulations ({rust['simulations'] / rust['simulate_s']:.1f}/s), "
+        f"flexarm fit_campaign (LM):         {rust['elapsed_s']:.3f} s, {rust['run_simulations']} "
+        f"run simulations ({rust['run_simulations'] / rust['simulate_s']:.1f}/s), "
         f"{100 * rust['simulate_s'] / rust['elapsed_s']:.0f} % simulating, status {rust['status']}"
     )
     print(
         f"ratio (scipy time / flexarm time): whole fit {elapsed / rust['elapsed_s']:.1f}x, "
-        f"per simulation {(sim_time[0] / sims[0]) / (rust['simulate_s'] / rust['simulations']):.1f}x"
+        f"per run simulation {(sim_time[0] / runs_sims) / (rust['simulate_s'] / rust['run_simulations']):.1f}x"
     )
 
 

@@ -146,9 +146,9 @@ pub struct FitResult {
     pub cost: [f64; 3],
     /// LM iterations.
     pub lm_iterations: u64,
-    /// Campaign simulations run.
+    /// Simulations of one run each, over the whole fit (staged grids and every LM stage).
     pub simulations: u64,
-    /// Seconds spent simulating / in total.
+    /// Seconds spent in those simulations (model set-up and replay included).
     pub simulate_s: f64,
     /// Wall time of the whole fit in s.
     pub elapsed_s: f64,
@@ -365,6 +365,7 @@ pub fn initial_estimates(
 /// Fits `model` (its effects are those fitted; its values the fallback start) to `data`.
 pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Result<FitResult> {
     let t0 = std::time::Instant::now();
+    let sims0 = crate::problem::thread_sim_stats();
     let mut p = model.params();
     let free = settings.free.clone().unwrap_or_else(|| default_free(&p));
     for f in &free {
@@ -409,6 +410,17 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
     let initial_p = problem.params_at(&x_start)?;
     let cost0 = half_sq(&lm::LeastSquaresProblem::residuals(&problem, &x_start));
     let x0 = problem.to_x(&p)?;
+    if settings.initial_estimates && settings.staged_start && settings.reweight_passes > 0 {
+        // The staged start already fits every block: weight each by its residual RMS there
+        // (the re-estimation below would do it after a first LM; done first, that LM does
+        // not spend its iterations under the third-difference weights, which undervalue
+        // every block whose model error exceeds its sensor noise).
+        let r0 = lm::LeastSquaresProblem::residuals(&problem, &x0);
+        if r0.iter().all(|v| v.is_finite()) {
+            let sig = reestimated_sigmas(&problem, &r0);
+            problem.set_sigmas(&sig)?;
+        }
+    }
     let (cost_nm, mut rep) = if settings.nelder_mead_iters > 0 && !settings.initial_estimates {
         let mut nm = NelderMeadSettings::relative(&x0, 0.0);
         nm.simplex_step = problem
@@ -499,7 +511,8 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
     let fit_percent = blocks.iter().map(|b| b.fit_percent).sum::<f64>() / nb;
     let nrmse = blocks.iter().map(|b| b.nrmse).sum::<f64>() / nb;
     let criteria = stats::information_criteria(&rep.residuals, x.len())?;
-    let (simulations, simulate_s) = problem.sim_stats();
+    let sims1 = crate::problem::thread_sim_stats();
+    let (simulations, simulate_s) = (sims1.0 - sims0.0, sims1.1 - sims0.1);
     Ok(FitResult {
         status: rep.status,
         fit_percent,
@@ -573,9 +586,9 @@ fn rigid_start(
     stage_fit(model, &p, free, runs, method, lm_settings)
 }
 
-/// Length of the prefix of the broadband runs the coarse passes of the stage-1 grids
-/// compare (s).
-const COARSE_WINDOW_S: f64 = 2.0;
+/// Length of the prefix of the runs the coarse passes of the stage-1 grids (broadband
+/// runs) and the coarse sensor-stiffness grid (contact runs) compare (s).
+const COARSE_WINDOW_S: f64 = 4.0;
 
 /// Names only the free-motion runs inform (no sensor in front of the tip).
 fn free_motion_param(name: &str) -> bool {
@@ -687,10 +700,11 @@ fn staged_start(
         };
         let ts = model.sample_period_s;
         // Coarse to fine: the first two passes compare only the first COARSE_WINDOW_S of
-        // the broadband runs (a fifth of the cost of a 10 s record). The basins in a modal
-        // frequency are about max(ζ, 1/(f T)) wide, and with T = 2 s that is ≥ 0.5 % for
-        // both modes of the rig, so the 0.5 % steps still land in the right one; the last
-        // pass refines on the whole records.
+        // the broadband runs (0.4 of the cost of a 10 s record). The basins in a modal
+        // frequency are about max(ζ, 1/(f T)) wide, ≥ 0.5 % for both modes of the rig
+        // with T = 4 s, so the 0.5 % steps still land in the right one; the last pass
+        // refines on the whole records. (A 2 s window was cheaper but, on the seeds 1–5 and
+        // 11–15 of the recovery sweep, left mode 2's damping in a wrong basin on 2 of them.)
         let grid_full = OeProblem::new(model, &p, &stage1, &grid_runs, method)?;
         let grid_win = OeProblem::new(model, &p, &stage1, &grid_runs, method)?
             .with_window((COARSE_WINDOW_S / ts).round() as usize);
@@ -722,34 +736,25 @@ fn staged_start(
                 }
             }
             // Coulomb level (as a share of the breakaway) and viscous level, on every
-            // free-motion run (the slides of the torque ramps carry them): before the
-            // modes and after them.
-            if pass != 1 {
-                if let Some(st) = p.get("friction_static_nm") {
-                    if stage1.iter().any(|n| n == "friction_coulomb_nm") {
-                        let mut best_c = cost(&free_prob, &p);
-                        for ratio in [0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95] {
-                            try_value(
-                                &free_prob,
-                                &mut p,
-                                &mut best_c,
-                                "friction_coulomb_nm",
-                                st * ratio,
-                            );
-                        }
-                        if stage1.iter().any(|n| n == "friction_viscous_nms") {
-                            for b in [1e-4, 3e-4, 6e-4, 1e-3, 2e-3, 3e-3, 4.5e-3, 7e-3, 1e-2] {
-                                try_value(
-                                    &free_prob,
-                                    &mut p,
-                                    &mut best_c,
-                                    "friction_viscous_nms",
-                                    b,
-                                );
-                            }
-                        }
-                        best = cost(prob, &p);
+            // free-motion run (the slides of the torque ramps carry them).
+            if let Some(st) = p.get("friction_static_nm") {
+                if stage1.iter().any(|n| n == "friction_coulomb_nm") {
+                    let mut best_c = cost(&free_prob, &p);
+                    for ratio in [0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95] {
+                        try_value(
+                            &free_prob,
+                            &mut p,
+                            &mut best_c,
+                            "friction_coulomb_nm",
+                            st * ratio,
+                        );
                     }
+                    if stage1.iter().any(|n| n == "friction_viscous_nms") {
+                        for b in [1e-4, 3e-4, 6e-4, 1e-3, 2e-3, 3e-3, 4.5e-3, 7e-3, 1e-2] {
+                            try_value(&free_prob, &mut p, &mut best_c, "friction_viscous_nms", b);
+                        }
+                    }
+                    best = cost(prob, &p);
                 }
             }
             for name in &modes {
@@ -761,15 +766,9 @@ fn staged_start(
                             try_value(prob, &mut p, &mut best, name, v0 * (0.005 * k as f64).exp());
                         }
                     }
-                    // ±2 % in 0.1 % steps.
-                    1 => {
-                        for k in (-20..=20).filter(|k| *k != 0) {
-                            try_value(prob, &mut p, &mut best, name, v0 * (1.0 + 0.001 * k as f64));
-                        }
-                    }
-                    // ±0.5 % in 0.1 % steps, on the whole records.
+                    // ±2 % in 0.1 % steps (the last pass on the whole records).
                     _ => {
-                        for k in (-5..=5).filter(|k| *k != 0) {
+                        for k in (-20..=20).filter(|k| *k != 0) {
                             try_value(prob, &mut p, &mut best, name, v0 * (1.0 + 0.001 * k as f64));
                         }
                     }

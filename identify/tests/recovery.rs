@@ -30,7 +30,8 @@ fn within(name: &str, v: f64, t: f64, ts: f64) -> bool {
 }
 
 #[test]
-#[ignore = "seeds 1 and 3 still miss tolerances (staged start not yet robust); see identify/README.md"]
+#[ignore = "seed 1 still misses mode1_zeta (+65 %) and sensor_filter_hz (-79 %): the staged \
+            start lands in a wrong friction/damping basin; see identify/README.md"]
 fn three_seeds_recover_the_truth() {
     let rig = Rig::paper();
     let nominal = common::nominal(&rig, common::EFFECTS);
