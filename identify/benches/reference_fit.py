@@ -121,8 +121,12 @@ def main():
             t0 = time.perf_counter()
             th, f = model.simulate(r, hz, zeta, ks)
             sim_time[0] += time.perf_counter() - t0
-            out.append((th - r["theta"]) / r["sigma_theta"])
-            out.append((f - r["force"]) / r["sigma_force"])
+            # The same blocks as the Rust problem: a signal without a noise weight (an
+            # angle that spans too few encoder counts) is not fitted.
+            if r["sigma_theta"] is not None:
+                out.append((th - r["theta"]) / r["sigma_theta"])
+            if r["sigma_force"] is not None:
+                out.append((f - r["force"]) / r["sigma_force"])
         sims[0] += 1
         return np.concatenate(out)
 
