@@ -12,7 +12,7 @@ use flexarm_simulate::rng::Rng;
 use flexarm_simulate::Rig;
 
 #[test]
-#[ignore = "fails: seed 1 ends at J −11 %, Coulomb −34 % (the output-error cost of the \
+#[ignore = "fails: seed 1 ends at J −8 %, Coulomb −34 % (the output-error cost of the \
             stick-slip position loop is rough; see identify/README.md)"]
 fn rigid_rig_output_error_from_inverse_dynamics_recovers_inertia_and_friction() {
     let effects = "joint_friction";
