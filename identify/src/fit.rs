@@ -595,7 +595,8 @@ fn free_motion_param(name: &str) -> bool {
     !(name.starts_with("sensor_") || name.starts_with("contact_"))
 }
 
-/// One stage: LM (with one noise re-estimation) on a subset of runs and parameters.
+/// One stage: LM on a subset of runs and parameters, weighted by the residual RMS of each
+/// block at the start, then again after one noise re-estimation.
 fn stage_fit(
     model: &ArmModel,
     p: &ParamSet,
@@ -609,6 +610,16 @@ fn stage_fit(
     }
     let mut prob = OeProblem::new(model, p, free, runs, method)?;
     let x0 = prob.to_x(p)?;
+    // Weights from the residual RMS at the start (the grids' optimum fits every block
+    // already): the third-difference σ undervalues the blocks whose model error exceeds
+    // their sensor noise; the re-estimation below refines them after this LM.
+    {
+        let r0 = lm::LeastSquaresProblem::residuals(&prob, &x0);
+        if r0.iter().all(|v| v.is_finite()) {
+            let sig = reestimated_sigmas(&prob, &r0);
+            prob.set_sigmas(&sig)?;
+        }
+    }
     let mut rep = lm::levenberg_marquardt(&prob, x0, lm_settings)?;
     let sig = reestimated_sigmas(&prob, &rep.residuals);
     prob.set_sigmas(&sig)?;
