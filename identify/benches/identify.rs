@@ -9,21 +9,20 @@
 //!
 //! Last measured (`cargo bench --profile dev -p flexarm-identify --bench identify -- fit/
 //! --quick`, 2026-12-15; the dev profile optimises identify and simulate at opt-level 3;
-//! one thread; the 2-core machine was shared, load average 7–9, so read these as upper
+//! one thread; the 2-core machine was shared, load average 7–10, so read these as upper
 //! bounds):
-//! - whole fit, 5 runs / 20 s, 3 effects, default settings (staged start + LM): 9.4 s
-//!   (was 51 s); 2395 run simulations (479 per run of the campaign; the coarse grids
-//!   simulate only 4 s windows), 253 run simulations/s, 97 % of the time simulating. Per stage: stage-1
-//!   grids 1.9 s, stage-1 LM 2.7 s, stage-2 grids 1.7 s, stage-2 LM 0.3 s, final LM 1.7 s,
-//!   reweighted LM 1.4 s. The 2 s of issue 5 is not reached: the cost is the number of
-//!   simulations (a finite-difference Jacobian over up to 9 parameters at every iteration
-//!   of four LM stages, 1300 grid points), not the simulator.
-//! - one simulation of that campaign: 7.8 ms (was 46 ms: the position loop's band-limited
+//! - whole fit, 5 runs / 20 s, 3 effects, default settings (staged start + LM): 9.7 s
+//!   (criterion's range 7.8–17.6 s under the load; was 51 s); 2427 run simulations (485
+//!   per run of the campaign; the coarse grids simulate only 4 s windows), 97 % of the
+//!   time simulating. The 2 s of issue 5 is not reached: the cost is the number of
+//!   simulations (a finite-difference Jacobian over up to 9 parameters at every
+//!   iteration of four LM stages, 1300 grid points), not the simulator.
+//! - one simulation of that campaign: 5.8 ms (was 46 ms: the position loop's band-limited
 //!   excitation, O(n · n_f), was regenerated on every simulation; it is now cached).
-//! - reference problem: flexarm 0.29 s (384 run simulations, 1523/s); `reference_fit.py`
-//!   12.3 s wall, 6.2 s CPU (320 run simulations, 26/s), the same optimum to 2.4e-7
-//!   relative on the frequencies and the stiffness: 44× per fit (wall; 22× against scipy's
-//!   CPU time), 58× per run simulation.
+//! - reference problem: flexarm 0.20–0.28 s (384 run simulations); `reference_fit.py`
+//!   5.8–6.2 s of CPU (12–35 s wall, with the load), the same optimum to 2.4e-7 relative
+//!   on the frequencies and the stiffness: 22–27× per fit and 29–36× per run simulation
+//!   against scipy's CPU time.
 
 #[path = "../tests/oe_common/mod.rs"]
 mod oe_common;

@@ -160,6 +160,12 @@ def main():
         f"ratio (scipy time / flexarm time): whole fit {elapsed / rust['elapsed_s']:.1f}x, "
         f"per run simulation {(sim_time[0] / runs_sims) / (rust['simulate_s'] / rust['run_simulations']):.1f}x"
     )
+    # On a shared machine the wall time of this script grows with the load; its CPU time
+    # does not (the Rust figures are wall times of a single thread, close to CPU time).
+    print(
+        f"ratio on scipy's CPU time: whole fit {cpu / rust['elapsed_s']:.1f}x, per run simulation "
+        f"{(cpu * sim_time[0] / elapsed / runs_sims) / (rust['simulate_s'] / rust['run_simulations']):.1f}x"
+    )
 
 
 if __name__ == "__main__":

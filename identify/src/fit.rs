@@ -583,7 +583,7 @@ fn rigid_start(
         try_value(&mut p, "torque_offset_nm", 0.0);
     }
     notes.push(format!("rigid grid: {}", summary(&p, free)));
-    stage_fit(model, &p, free, runs, method, lm_settings)
+    stage_fit(model, &p, free, runs, method, lm_settings, false)
 }
 
 /// Length of the prefix of the runs the coarse passes of the stage-1 grids (broadband
@@ -595,8 +595,8 @@ fn free_motion_param(name: &str) -> bool {
     !(name.starts_with("sensor_") || name.starts_with("contact_"))
 }
 
-/// One stage: LM on a subset of runs and parameters, weighted by the residual RMS of each
-/// block at the start, then again after one noise re-estimation.
+/// One stage: LM on a subset of runs and parameters (with `start_weights`, each block
+/// weighted by its residual RMS at the start), then again after one noise re-estimation.
 fn stage_fit(
     model: &ArmModel,
     p: &ParamSet,
@@ -604,6 +604,7 @@ fn stage_fit(
     runs: &[crate::campaign::FitRun],
     method: Method,
     lm_settings: &LmSettings,
+    start_weights: bool,
 ) -> Result<ParamSet> {
     if free.is_empty() || runs.is_empty() {
         return Ok(p.clone());
@@ -612,8 +613,9 @@ fn stage_fit(
     let x0 = prob.to_x(p)?;
     // Weights from the residual RMS at the start (the grids' optimum fits every block
     // already): the third-difference σ undervalues the blocks whose model error exceeds
-    // their sensor noise; the re-estimation below refines them after this LM.
-    {
+    // their sensor noise; the re-estimation below refines them after this LM. (Not on the
+    // rigid rig: there it moved the inertia of tests/rigid_oe.rs seed 1 from −8 % to +19 %.)
+    if start_weights {
         let r0 = lm::LeastSquaresProblem::residuals(&prob, &x0);
         if r0.iter().all(|v| v.is_finite()) {
             let sig = reestimated_sigmas(&prob, &r0);
@@ -795,7 +797,7 @@ fn staged_start(
     }
     prof.lap("stage 1 grids", notes);
     notes.push(format!("stage 1 start: {}", summary(&p, &stage1)));
-    p = stage_fit(model, &p, &stage1, &free_runs, method, lm_settings)?;
+    p = stage_fit(model, &p, &stage1, &free_runs, method, lm_settings, true)?;
     prof.lap("stage 1 LM", notes);
     notes.push(format!(
         "stage 1 ({} free-motion runs): {}",
@@ -907,7 +909,7 @@ fn staged_start(
     if free.iter().any(|f| f == "actuation_delay_s") {
         stage2.push("actuation_delay_s".into());
     }
-    p = stage_fit(model, &p, &stage2, &contact_runs, method, lm_settings)?;
+    p = stage_fit(model, &p, &stage2, &contact_runs, method, lm_settings, true)?;
     prof.lap("stage 2 LM", notes);
     notes.push(format!(
         "stage 2 ({} contact runs): {}",
