@@ -7,17 +7,22 @@
 //! also exports its data to `target/reference_fit/` for `benches/reference_fit.py`
 //! (scipy.optimize.least_squares on the same model written in numpy), which prints the ratio.
 //!
-//! Last measured (`cargo bench --profile dev -p flexarm-identify --bench identify -- fit/`: the
-//! dev profile optimises identify and simulate at opt-level 3; the machine was shared with
-//! other builds, so read these as upper bounds):
-//! - whole fit, 5 runs / 20 s, 3 effects, default settings: 51 s (median of 10); 2385 campaign
-//!   simulations, 89 simulations/s (1.8 M samples/s), 90 % of the time simulating. The 2 s of
-//!   issue 5 is not reached: the number of simulations (Nelder–Mead + finite-difference LM over
-//!   ~10 parameters) is the cost, not the simulator.
-//! - one simulation of that campaign: 46 ms.
-//! - reference problem: flexarm 1.40 s (320 simulations, 407/s); `reference_fit.py` 29 s
-//!   (72 simulations, 2.6/s), the same optimum to 3e-7 relative: 24× per fit, 158× per
-//!   simulation.
+//! Last measured (`cargo bench --profile dev -p flexarm-identify --bench identify -- fit/
+//! --quick`, 2026-12-15; the dev profile optimises identify and simulate at opt-level 3;
+//! one thread; the 2-core machine was shared, load average 7–10, so read these as upper
+//! bounds):
+//! - whole fit, 5 runs / 20 s, 3 effects, default settings (staged start + LM): 9.7 s
+//!   (criterion's range 7.8–17.6 s under the load; was 51 s); 2427 run simulations (485
+//!   per run of the campaign; the coarse grids simulate only 4 s windows), 97 % of the
+//!   time simulating. The 2 s of issue 5 is not reached: the cost is the number of
+//!   simulations (a finite-difference Jacobian over up to 9 parameters at every
+//!   iteration of four LM stages, 1300 grid points), not the simulator.
+//! - one simulation of that campaign: 5.8 ms (was 46 ms: the position loop's band-limited
+//!   excitation, O(n · n_f), was regenerated on every simulation; it is now cached).
+//! - reference problem: flexarm 0.20–0.28 s (384 run simulations); `reference_fit.py`
+//!   5.8–6.2 s of CPU (12–35 s wall, with the load), the same optimum to 2.4e-7 relative
+//!   on the frequencies and the stiffness: 22–27× per fit and 29–36× per run simulation
+//!   against scipy's CPU time.
 
 #[path = "../tests/oe_common/mod.rs"]
 mod oe_common;
@@ -209,7 +214,7 @@ fn export_reference(
             "params": REFERENCE_FREE.iter().map(|n| (n.to_string(), fit.params.get(n).unwrap())).collect::<std::collections::BTreeMap<_, _>>(),
             "cost": fit.cost[2],
             "elapsed_s": fit.elapsed_s,
-            "simulations": fit.simulations,
+            "run_simulations": fit.simulations,
             "simulate_s": fit.simulate_s,
             "lm_iterations": fit.lm_iterations,
             "status": fit.status,
@@ -222,15 +227,17 @@ fn export_reference(
     .unwrap();
 }
 
-fn report_fit(what: &str, fit: &flexarm_identify::fit::FitResult, samples: usize) {
+fn report_fit(what: &str, fit: &flexarm_identify::fit::FitResult, samples: usize, runs: usize) {
     eprintln!(
-        "{what}: status {:?}, {samples} samples, {} LM iterations, {} simulations in {:.3} s          ({:.0} simulations/s, {:.2} M samples/s), {:.0} % of the fit's {:.3} s simulating",
+        "{what}: status {:?}, {samples} samples in {runs} runs, {} LM iterations, {} run simulations \
+         ({:.1} campaign equivalents) in {:.3} s ({:.0} run simulations/s), {:.0} % of the fit's \
+         {:.3} s simulating (one thread)",
         fit.status,
         fit.lm_iterations,
         fit.simulations,
+        fit.simulations as f64 / runs.max(1) as f64,
         fit.simulate_s,
         fit.simulations as f64 / fit.simulate_s.max(1e-12),
-        fit.simulations as f64 * samples as f64 / fit.simulate_s.max(1e-12) / 1e6,
         100.0 * fit.simulate_s / fit.elapsed_s.max(1e-12),
         fit.elapsed_s
     );
@@ -250,9 +257,13 @@ fn bench_fit(c: &mut Criterion) {
         "fit_campaign, 5 runs / 20 s, joint_friction+modal_damping+actuation_delay",
         &once,
         samples,
+        data.runs.len(),
     );
+    for n in once.notes.iter().filter(|n| n.starts_with("profile")) {
+        eprintln!("    {n}");
+    }
     g.bench_function(
-        "fit_campaign, 5 runs / 20 s, 3 effects, Nelder-Mead 40 + LM 40",
+        "fit_campaign, 5 runs / 20 s, 3 effects, default settings (staged start + LM)",
         |b| b.iter(|| fit_campaign(black_box(&nominal), &data, &settings).unwrap()),
     );
     // One simulation of the campaign (all five runs) at the nominal parameters.
@@ -279,6 +290,7 @@ fn bench_fit(c: &mut Criterion) {
         "reference problem (locked + modal damping, 4 runs / 11 s, 5 free)",
         &rfit,
         rsamples,
+        rdata.runs.len(),
     );
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/reference_fit");
     export_reference(&dir, &rstart, &rdata, &rfit);

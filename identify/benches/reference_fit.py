@@ -121,8 +121,12 @@ def main():
             t0 = time.perf_counter()
             th, f = model.simulate(r, hz, zeta, ks)
             sim_time[0] += time.perf_counter() - t0
-            out.append((th - r["theta"]) / r["sigma_theta"])
-            out.append((f - r["force"]) / r["sigma_force"])
+            # The same blocks as the Rust problem: a signal without a noise weight (an
+            # angle that spans too few encoder counts) is not fitted.
+            if r["sigma_theta"] is not None:
+                out.append((th - r["theta"]) / r["sigma_theta"])
+            if r["sigma_force"] is not None:
+                out.append((f - r["force"]) / r["sigma_force"])
         sims[0] += 1
         return np.concatenate(out)
 
@@ -142,18 +146,25 @@ def main():
     print(f"cost ½‖r‖²: scipy {cost:.6g}, flexarm {rust['cost']:.6g}")
     print(
         f"scipy.optimize.least_squares (lm): {elapsed:.3f} s wall ({cpu:.3f} s CPU), "
-        f"{sims[0]} campaign simulations "
-        f"({sims[0] / sim_time[0]:.1f}/s), {100 * sim_time[0] / elapsed:.0f} % simulating, "
+        f"{sims[0]} campaign simulations ({sims[0] * len(runs)} run simulations, "
+        f"{sims[0] * len(runs) / sim_time[0]:.1f}/s), {100 * sim_time[0] / elapsed:.0f} % simulating, "
         f"status {res.status} ({res.message})"
     )
+    runs_sims = sims[0] * len(runs)
     print(
-        f"flexarm fit_campaign (LM):         {rust['elapsed_s']:.3f} s, {rust['simulations']} "
-        f"campaign simulations ({rust['simulations'] / rust['simulate_s']:.1f}/s), "
+        f"flexarm fit_campaign (LM):         {rust['elapsed_s']:.3f} s, {rust['run_simulations']} "
+        f"run simulations ({rust['run_simulations'] / rust['simulate_s']:.1f}/s), "
         f"{100 * rust['simulate_s'] / rust['elapsed_s']:.0f} % simulating, status {rust['status']}"
     )
     print(
         f"ratio (scipy time / flexarm time): whole fit {elapsed / rust['elapsed_s']:.1f}x, "
-        f"per simulation {(sim_time[0] / sims[0]) / (rust['simulate_s'] / rust['simulations']):.1f}x"
+        f"per run simulation {(sim_time[0] / runs_sims) / (rust['simulate_s'] / rust['run_simulations']):.1f}x"
+    )
+    # On a shared machine the wall time of this script grows with the load; its CPU time
+    # does not (the Rust figures are wall times of a single thread, close to CPU time).
+    print(
+        f"ratio on scipy's CPU time: whole fit {cpu / rust['elapsed_s']:.1f}x, per run simulation "
+        f"{(cpu * sim_time[0] / elapsed / runs_sims) / (rust['simulate_s'] / rust['run_simulations']):.1f}x"
     )
 
 
