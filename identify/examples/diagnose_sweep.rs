@@ -4,7 +4,14 @@
 //! true and named effects, then the confusion table (true vs named), the detection rate per
 //! effect and the false-accept rate on clean campaigns.
 //!
-//! `cargo run -p flexarm-identify --example diagnose_sweep -- --seeds 50 [--first 1]`
+//! `cargo run -p flexarm-identify --example diagnose_sweep -- --seeds 50 [--first 1]
+//! [--verbose] [--as-measured]`
+//!
+//! `--first N` starts at seed N (run the sweep in parts); `--verbose` prints every signature,
+//! screening note, rejection and stage time; `--as-measured` replaces the random draw by the
+//! paper's "as measured" effects (`ArmModel::as_measured`: contact separation, joint
+//! friction, modal damping, the 1600 Hz filter, torque saturation, at their defaults) — the
+//! campaign of `flexarm demo --seed N`.
 
 #[path = "../tests/diagnose_common/mod.rs"]
 mod common;
@@ -37,7 +44,14 @@ fn main() {
     let mut wrong_names = 0usize;
     let mut total_s = 0.0;
     for seed in first..first + seeds {
-        let (names, spec) = common::draw(seed);
+        let (names, spec) = if args.iter().any(|a| a == "--as-measured") {
+            (
+                common::AS_MEASURED.to_vec(),
+                Some(common::AS_MEASURED.join(",")),
+            )
+        } else {
+            common::draw(seed)
+        };
         let data = common::campaign(seed, spec.clone());
         let t0 = Instant::now();
         let d = match diagnose(&base, &rig, &data, &settings) {
@@ -66,6 +80,25 @@ fn main() {
             for r in &d.rejected {
                 println!("    rejected {}: {}", r.name, r.why);
             }
+            for st in &d.stages {
+                println!("    stage {}: {:.2} s", st.stage, st.seconds);
+            }
+            for (label, st) in [("baseline", &d.baseline), ("final", &d.final_fit)] {
+                println!(
+                    "    {label} per experiment: {}",
+                    st.per_experiment
+                        .iter()
+                        .map(|x| format!(
+                            "{} {:.1} %{}",
+                            x.experiment,
+                            x.fit_percent,
+                            if x.held_out { "" } else { " (estimation runs)" }
+                        ))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
+            }
+            println!("    finding: {}", d.finding);
         }
         let named: Vec<String> = d.effects.iter().map(|e| e.name.clone()).collect();
         println!(

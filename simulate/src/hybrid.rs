@@ -20,7 +20,12 @@
 //! (up to round-off) on both sides of the event.
 //!
 //! Events: impact (gap closes) applies Newton's restitution law through the impulse
-//! `Δq̇ = M⁻¹ W Λ` (plastic below a small approach speed, so there is no Zeno chatter);
+//! `Δq̇ = M⁻¹ W Λ` (plastic below a small approach speed; and, because a tip *pushed* onto
+//! the sensor by the beam or the controller bounces ever faster at a restitution near 1 —
+//! the inelastic-collapse (Zeno) limit, measured: 29 million impacts in a 2 s closed-loop
+//! run at e = 0.95, 50 s of CPU — every impact after [`MAX_BOUNCES_PER_SAMPLE`] within one
+//! controller sample is plastic: the accumulation point of the bounce sequence, which is
+//! persistent contact, is taken at once);
 //! separation when the contact force would turn tensile; slip when the torque needed to hold
 //! the joint exceeds breakaway; stick when the slip velocity reaches zero and the holding
 //! torque is within breakaway.
@@ -33,6 +38,13 @@
 //! - The actuation delay is rounded to a tick.
 
 use crate::error::{Result, SimError};
+
+/// Bounces allowed within one controller sample before further impacts in that sample are
+/// made plastic (the Zeno limit, see the module docs). A free bounce sequence of
+/// restitution `e` from approach speed `v₀` down to the plastic threshold has
+/// `ln(v₀ / v_p) / ln(1/e)` bounces in all (≈ 15 for e = 0.6, 0.1 m/s, 10⁻⁴ m/s), spread
+/// over several samples: campaigns of the sensible range are unaffected.
+pub const MAX_BOUNCES_PER_SAMPLE: u32 = 64;
 use crate::law::Law;
 use crate::linalg;
 use crate::model::{ArmModel, Effects};
@@ -193,6 +205,10 @@ pub struct HybridSim {
     pub impacts: usize,
     /// Number of phase changes so far.
     pub events: usize,
+    /// Bounces in the current controller sample (see [`MAX_BOUNCES_PER_SAMPLE`]).
+    bounces_this_sample: u32,
+    /// Impacts made plastic by the Zeno limit so far.
+    pub zeno_plastic: usize,
 }
 
 impl HybridSim {
@@ -348,6 +364,8 @@ impl HybridSim {
             ticks_per_sample,
             delay_ticks,
             impacts: 0,
+            bounces_this_sample: 0,
+            zeno_plastic: 0,
             events: 0,
         })
     }
@@ -742,8 +760,16 @@ impl HybridSim {
         let vn = w.dot(&v);
         // A bounce needs a real approach speed: otherwise (grazing, or below the plastic
         // threshold) the tip stays on the sensor and the contact force decides what follows.
-        let bounce = self.restitution > 0.0
+        let mut bounce = self.restitution > 0.0
             && self.restitution * (-vn) > self.opts.plastic_below_m_s.max(1e-9);
+        if bounce {
+            if self.bounces_this_sample >= MAX_BOUNCES_PER_SAMPLE {
+                bounce = false;
+                self.zeno_plastic += 1;
+            } else {
+                self.bounces_this_sample += 1;
+            }
+        }
         let target_n = if bounce { -self.restitution * vn } else { 0.0 };
         let mut cols = vec![w.clone()];
         if st.fric == Fric::Stick {
@@ -834,6 +860,7 @@ impl HybridSim {
             self.delay_ticks % self.ticks_per_sample,
         );
         for k in 0..n_samples {
+            self.bounces_this_sample = 0;
             let t = k as f64 * ts;
             let mut noise = |sd: f64| if sd > 0.0 { sd * rng.normal() } else { 0.0 };
             let force = quant(

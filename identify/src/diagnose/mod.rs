@@ -25,8 +25,10 @@
 //! 4. **Greedy search**: every effect a fired signature points to is switched on and screened
 //!    by a short fit on the estimation runs (cut to `screen_duration_s`); it passes when the
 //!    held-out fit % rises by at least `min_gain_percent` **and** the BIC of the estimation
-//!    residuals falls. The best passing one is accepted and the model refitted fully; the
-//!    signatures are recomputed against the new model; repeat until none passes.
+//!    residuals falls. Of the passing ones, the one that improves the held-out contact
+//!    force most is accepted (the overall held-out gain decides when none improves the
+//!    force: see `pick_best` for why) and the model refitted fully; the signatures are
+//!    recomputed against the new model; repeat until none passes.
 //! 5. **Gain**: held-out fit % and BIC before and after each accepted effect, the final
 //!    model's held-out fit % per experiment, and the critical `K_f` of the baseline (locked
 //!    linear, Eq. 8) and of the final model (closed-loop replay, cli.md `stability`).
@@ -183,6 +185,18 @@ pub struct AcceptedEffect {
     pub gain: Gain,
     /// Its parameters as fitted.
     pub params: BTreeMap<String, f64>,
+    /// What removing it from the final model costs (when two or more were accepted).
+    pub drop_one: Option<DropOne>,
+}
+
+/// The held-out cost of removing one accepted effect from the final model (the others kept,
+/// the model refitted by a screening fit): how "strong" the effect is given the others.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DropOne {
+    /// Held-out contact-force fit % lost (NaN: no force block held out).
+    pub force_fit_loss: f64,
+    /// Held-out fit % lost (all blocks).
+    pub fit_loss: f64,
 }
 
 /// Before/after numbers of one effect.
@@ -268,7 +282,8 @@ pub struct Diagnosis {
     pub signatures: Vec<Signature>,
     /// Generic residual tests of the baseline's estimation residuals.
     pub residual_tests: Vec<ResidualTest>,
-    /// Accepted effects, in order of acceptance (the strongest first).
+    /// Accepted effects, strongest first (by their drop-one loss, see `rank_strongest_first`;
+    /// `gain` holds the numbers of the round in which each was accepted).
     pub effects: Vec<AcceptedEffect>,
     /// Effects not accepted, with why.
     pub rejected: Vec<RejectedEffect>,
@@ -520,8 +535,77 @@ struct Screen {
     name: String,
     model: ArmModel,
     gain: f64,
+    /// Held-out gain on the contact-force blocks (NaN: no force block held out).
+    force_gain: f64,
     bic_delta: f64,
     held_out: f64,
+}
+
+/// Orders accepted effects strongest first: by the held-out contact-force fit lost when
+/// each is dropped from the final model, when any loses at least `min_gain` points of it
+/// (the same reason as [`pick_best`]: the force is what the model is for), else by the
+/// held-out fit lost overall. Effects whose drop-one refit failed keep their place after
+/// those ranked. Stable: ties keep the acceptance order.
+fn rank_strongest_first(accepted: &mut [AcceptedEffect], min_gain: f64) {
+    let by_force = accepted.iter().any(|a| {
+        a.drop_one
+            .map(|d| d.force_fit_loss.is_finite() && d.force_fit_loss >= min_gain)
+            .unwrap_or(false)
+    });
+    let key = |a: &AcceptedEffect| -> f64 {
+        match a.drop_one {
+            Some(d) if by_force && d.force_fit_loss.is_finite() => d.force_fit_loss,
+            Some(d) if !by_force && d.fit_loss.is_finite() => d.fit_loss,
+            _ => f64::NEG_INFINITY,
+        }
+    };
+    accepted.sort_by(|a, b| key(b).total_cmp(&key(a)));
+}
+
+/// Mean fit % of the contact-force blocks of the held-out runs (NaN when there are none).
+fn force_fit(st: &StageFit, held: &[String]) -> f64 {
+    let b: Vec<&BlockFit> = st
+        .blocks
+        .iter()
+        .filter(|b| b.signal == "force" && held.contains(&b.run_id))
+        .collect();
+    mean_fit(&b).0
+}
+
+/// The candidate accepted among those that pass (held-out gain and BIC): the one that
+/// improves the held-out **contact force** most, when any passing candidate improves it by
+/// at least `min_gain` points; otherwise the one with the largest held-out gain overall.
+///
+/// Why the force first: the model under test is the paper's force-control model (Eq. 6–9),
+/// whose purpose is to predict the contact force that Eq. 9 feeds back; the question a
+/// researcher asks of a force-control campaign is "why is the predicted force wrong", and
+/// the first cause named should be the one that explains the force. The mean over all
+/// blocks is dominated by whichever block the baseline gets worst (a frictionless joint's
+/// free-motion and torque-ramp runs reach −100 … −1000 %), so it ranks by the size of the
+/// worst miss, not by what the force loop sees. The rule is the same for every campaign;
+/// acceptance itself (held-out gain ≥ `min_gain` and BIC falling) is unchanged, so the
+/// ranking only decides the order in which passing effects enter.
+fn pick_best(passing: Vec<Screen>, min_gain: f64) -> Option<Screen> {
+    let by_force = passing
+        .iter()
+        .any(|s| s.force_gain.is_finite() && s.force_gain >= min_gain);
+    passing.into_iter().max_by(|a, b| {
+        if by_force {
+            let fa = if a.force_gain.is_finite() {
+                a.force_gain
+            } else {
+                f64::MIN
+            };
+            let fb = if b.force_gain.is_finite() {
+                b.force_gain
+            } else {
+                f64::MIN
+            };
+            fa.total_cmp(&fb)
+        } else {
+            a.gain.total_cmp(&b.gain)
+        }
+    })
 }
 
 /// Diagnoses a campaign: see the module docs. `base` is the rig's model without effects
@@ -679,6 +763,9 @@ pub fn diagnose(
             let bic_after = bic_of(&m1, &screen.runs, method, k_after)?;
             let st = stage(&m1, data, &val_i, method, f64::NAN)?;
             let gain = st.fit_percent - cur_stage.fit_percent;
+            let cur_force = force_fit(&cur_stage, &split.held_out);
+            let new_force = force_fit(&st, &split.held_out);
+            let force_gain = new_force - cur_force;
             let bic_delta = bic_after - bic_before;
             let per_exp = st
                 .per_experiment
@@ -687,10 +774,13 @@ pub fn diagnose(
                 .collect::<Vec<_>>()
                 .join(", ");
             notes.push(format!(
-                "round {}: {name}: held-out {:.2} → {:.2} % ({per_exp}), BIC {:+.1}",
+                "round {}: {name}: held-out {:.2} → {:.2} % ({per_exp}; contact force {:.1} → \
+                 {:.1} %), BIC {:+.1}",
                 accepted.len() + 1,
                 cur_stage.fit_percent,
                 st.fit_percent,
+                cur_force,
+                new_force,
                 bic_delta
             ));
             let g = Gain {
@@ -703,6 +793,7 @@ pub fn diagnose(
                     name: name.clone(),
                     model: m1,
                     gain,
+                    force_gain,
                     bic_delta,
                     held_out: st.fit_percent,
                 });
@@ -735,7 +826,7 @@ pub fn diagnose(
                 );
             }
         }
-        let Some(best) = passing.into_iter().max_by(|a, b| a.gain.total_cmp(&b.gain)) else {
+        let Some(best) = pick_best(passing, settings.min_gain_percent) else {
             break;
         };
         // Full refit of the model with the accepted effect.
@@ -825,6 +916,7 @@ pub fn diagnose(
                 bic_delta: new_stage.bic - cur_stage.bic,
             },
             params,
+            drop_one: None,
         });
         lap(&mut stages, &format!("screen + accept {}", best.name));
         cur_k = new_fit.criteria.k;
@@ -835,6 +927,61 @@ pub fn diagnose(
     }
     if screened_any > 0 {
         lap(&mut stages, "last screening round");
+    }
+    // Strongest first (cli.md): the greedy order depends on what was in the model when each
+    // effect was screened (separation cannot help an undamped, frictionless model whose
+    // force rings and drifts), so the accepted effects are ranked by what removing each one
+    // from the final model costs on the held-out runs, the others kept and refitted.
+    if accepted.len() >= 2 {
+        let values = cur_model.params().to_map();
+        let force_now = force_fit(&cur_stage, &split.held_out);
+        for i in 0..accepted.len() {
+            let mut effects = Effects::default();
+            for (j, a) in accepted.iter().enumerate() {
+                if j != i {
+                    effects = candidates::with_effect(&base, &effects, &a.name);
+                }
+            }
+            let without = || -> Result<StageFit> {
+                let m0 = candidates::build(&base, rig, &effects, &values)?;
+                let fs = FitSettings {
+                    free: Some(candidates::full_free(&m0)),
+                    method,
+                    nelder_mead_iters: 0,
+                    lm_iters: settings.screen_lm_iters,
+                    initial_estimates: false,
+                    reweight_passes: 0,
+                    staged_start: false,
+                };
+                let f = fit_campaign(&m0, &screen, &fs)?;
+                let m1 = m0.with_params(&f.params)?;
+                stage(&m1, data, &val_i, method, f64::NAN)
+            };
+            match without() {
+                Ok(st) => {
+                    let d = DropOne {
+                        force_fit_loss: force_now - force_fit(&st, &split.held_out),
+                        fit_loss: cur_stage.fit_percent - st.fit_percent,
+                    };
+                    notes.push(format!(
+                        "drop-one: without {}: held-out {:.2} % (−{:.2}), contact force {:.1} % \
+                         (−{:.2})",
+                        accepted[i].name,
+                        st.fit_percent,
+                        d.fit_loss,
+                        force_now - d.force_fit_loss,
+                        d.force_fit_loss
+                    ));
+                    accepted[i].drop_one = Some(d);
+                }
+                Err(e) => notes.push(format!(
+                    "drop-one: without {}: the refit failed ({e}); ranked by its acceptance gain",
+                    accepted[i].name
+                )),
+            }
+        }
+        rank_strongest_first(&mut accepted, settings.min_gain_percent);
+        lap(&mut stages, "drop-one ranking");
     }
     // Rejected: screened and never accepted, or never proposed.
     let on = cur_model.effects.names();
@@ -950,32 +1097,52 @@ fn finding_text(
         s.push_str(&format!("{}. ", capitalise(&i.detail)));
     }
     let first = &accepted[0];
-    s.push_str(&format!(
-        "The first cause named is `{}` (held-out fit {:.1} → {:.1} %, BIC {:+.0})",
-        first.name,
-        first.gain.fit_percent_before,
-        first.gain.fit_percent_after,
-        first.gain.bic_delta
-    ));
+    s.push_str(&format!("The first cause named is `{}`", first.name));
     if first.name == "contact_separation" {
         s.push_str(
-            ": the tip separates from the sensor, which the locked-contact assumption forbids",
+            " (the tip separates from the sensor, which the locked-contact assumption forbids)",
         );
     }
-    s.push('.');
-    if accepted.len() > 1 {
+    if accepted.iter().any(|a| a.drop_one.is_some()) {
         s.push_str(&format!(
-            " Then {}.",
-            accepted[1..]
+            ". Causes, strongest first (held-out fit lost when each is removed from the final \
+             model and the rest refitted: contact force / all signals): {}",
+            accepted
                 .iter()
-                .map(|a| format!(
-                    "`{}` ({:.1} → {:.1} %)",
-                    a.name, a.gain.fit_percent_before, a.gain.fit_percent_after
-                ))
+                .map(|a| match a.drop_one {
+                    Some(d) => format!(
+                        "`{}` ({:.1} / {:.1} points)",
+                        a.name, d.force_fit_loss, d.fit_loss
+                    ),
+                    None => format!("`{}` (refit without it failed)", a.name),
+                })
                 .collect::<Vec<_>>()
                 .join(", ")
         ));
+        let mut order: Vec<&AcceptedEffect> = accepted.iter().collect();
+        order.sort_by(|a, b| {
+            a.gain
+                .fit_percent_before
+                .total_cmp(&b.gain.fit_percent_before)
+        });
+        s.push_str(&format!(
+            ". Accepted one at a time as {}",
+            order
+                .iter()
+                .map(|a| format!(
+                    "`{}` ({:.1} → {:.1} %, BIC {:+.0})",
+                    a.name, a.gain.fit_percent_before, a.gain.fit_percent_after, a.gain.bic_delta
+                ))
+                .collect::<Vec<_>>()
+                .join(", then ")
+        ));
+    } else {
+        s.push_str(&format!(
+            " (held-out fit {:.1} → {:.1} %, BIC {:+.0})",
+            first.gain.fit_percent_before, first.gain.fit_percent_after, first.gain.bic_delta
+        ));
     }
+    s.push('.');
     s.push_str(&format!(
         " The extended model fits the held-out runs to {:.1} %.",
         fin.fit_percent

@@ -321,6 +321,8 @@ fn shifted_sse(y: &[f64], yhat: &[f64], k0: usize, w: usize, d: f64) -> f64 {
 fn delay(views: &[RunView<'_>], qa: f64, qf: f64) -> Signature {
     let mut shifts = Vec::new();
     let mut force_lags = Vec::new();
+    // (measured, model) time to half the first 100 ms peak of the force rise, and the level.
+    let mut rises: Vec<(f64, f64, f64)> = Vec::new();
     let mut ts = 1e-3;
     for v in views {
         let (Some(th), Some(sim)) = (&v.run.theta, v.sim) else {
@@ -368,6 +370,19 @@ fn delay(views: &[RunView<'_>], qa: f64, qf: f64) -> Signature {
                 if let (Some(a), Some(b)) = (lm, lp) {
                     force_lags.push((a as f64 * ts, b as f64 * ts));
                 }
+                // The paper's delay: how long the force takes to build up after the step.
+                let end = (k0 + (0.1 / ts).round() as usize).min(f.len());
+                let half_rise = |x: &[f64], x0: f64| -> Option<(usize, f64)> {
+                    let pk = x[k0..end].iter().map(|v| v - x0).fold(f64::MIN, f64::max);
+                    (pk > lvl).then_some(())?;
+                    let i = x[k0..end].iter().position(|v| v - x0 >= 0.5 * pk)?;
+                    Some((i, 0.5 * pk))
+                };
+                if let (Some((a, level)), Some((b, _))) =
+                    (half_rise(f, f0), half_rise(&sim.force, p0))
+                {
+                    rises.push((a as f64 * ts, b as f64 * ts, level));
+                }
             }
         }
     }
@@ -392,6 +407,20 @@ fn delay(views: &[RunView<'_>], qa: f64, qf: f64) -> Signature {
              after {:.0} ms)",
             meas * 1e3,
             model * 1e3
+        ));
+    }
+    if !rises.is_empty() {
+        let n = rises.len() as f64;
+        let meas = rises.iter().map(|x| x.0).sum::<f64>() / n;
+        let model = rises.iter().map(|x| x.1).sum::<f64>() / n;
+        let level = rises.iter().map(|x| x.2).sum::<f64>() / n;
+        detail.push_str(&format!(
+            "; the measured force takes {:.1} ms to reach half its first peak ({:.2} N above \
+             its level before the step; model: {:.1} ms, mean of {} steps)",
+            meas * 1e3,
+            level,
+            model * 1e3,
+            rises.len()
         ));
     }
     // Half a sample: the shift grid resolves 0.05 samples, the noise test above decides

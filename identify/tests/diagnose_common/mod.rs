@@ -23,6 +23,15 @@ pub const EFFECTS: [&str; 7] = [
     "torque_saturation",
 ];
 
+/// The effects of the paper's "as measured" rig (`ArmModel::as_measured`), at their defaults.
+pub const AS_MEASURED: [&str; 5] = [
+    "contact_separation",
+    "joint_friction",
+    "modal_damping",
+    "sensor_filter",
+    "torque_saturation",
+];
+
 /// Magnitude ranges drawn per effect, all above the stated detectability floors:
 /// separation (gap 0–50 µm, restitution 0.1–0.6: always visible in contact runs), breakaway
 /// 0.05–0.15 N·m, damping ratio 0.005–0.03, delay 1–3 ms (floor 1 ms: one sample), filter
