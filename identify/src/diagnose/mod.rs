@@ -25,11 +25,14 @@
 //! 4. **Greedy search**: every effect a fired signature points to is switched on and screened
 //!    by a short fit on the estimation runs (cut to `screen_duration_s`); it passes when the
 //!    held-out fit % rises by at least `min_gain_percent` **and** the BIC of the estimation
-//!    residuals falls. Of the passing ones, the one that improves the held-out contact
-//!    force most is accepted (the overall held-out gain decides when none improves the
-//!    force: see `pick_best` for why) and the model refitted fully; the signatures are
-//!    recomputed against the new model; repeat until none passes.
-//! 5. **Gain**: held-out fit % and BIC before and after each accepted effect, the final
+//!    residuals falls. The passing one with the largest held-out gain is accepted and the
+//!    model refitted fully; the signatures are recomputed against the new model; repeat
+//!    until none passes.
+//! 5. **Strongest first**: with two or more accepted, each is removed from the final model in
+//!    turn (the others kept, a screening refit) and the effects are ordered by the held-out
+//!    contact-force fit % that removal costs (all signals when no removal costs the force
+//!    anything): see `rank_strongest_first` for why the force.
+//! 6. **Gain**: held-out fit % and BIC before and after each accepted effect, the final
 //!    model's held-out fit % per experiment, and the critical `K_f` of the baseline (locked
 //!    linear, Eq. 8) and of the final model (closed-loop replay, cli.md `stability`).
 //!
@@ -535,16 +538,22 @@ struct Screen {
     name: String,
     model: ArmModel,
     gain: f64,
-    /// Held-out gain on the contact-force blocks (NaN: no force block held out).
-    force_gain: f64,
     bic_delta: f64,
     held_out: f64,
 }
 
 /// Orders accepted effects strongest first: by the held-out contact-force fit lost when
 /// each is dropped from the final model, when any loses at least `min_gain` points of it
-/// (the same reason as [`pick_best`]: the force is what the model is for), else by the
-/// held-out fit lost overall. Effects whose drop-one refit failed keep their place after
+/// else by the held-out fit lost overall.
+///
+/// Why the force: the model under test is the paper's force-control model (Eq. 6–9), whose
+/// purpose is to predict the contact force that Eq. 9 feeds back; the question a researcher
+/// asks of a force-control campaign is "why is the predicted force wrong", and cli.md's
+/// "strongest first" should answer it. The mean over all blocks is dominated by whichever
+/// block the model gets worst without the effect (without friction a free-motion or
+/// torque-ramp run reaches −100 … −1000 %), so it ranks by the size of the worst miss, not
+/// by what the force loop sees. Applied the same way to every campaign; it only orders the
+/// effects named, it does not change which are named. Effects whose drop-one refit failed keep their place after
 /// those ranked. Stable: ties keep the acceptance order.
 fn rank_strongest_first(accepted: &mut [AcceptedEffect], min_gain: f64) {
     let by_force = accepted.iter().any(|a| {
@@ -572,40 +581,17 @@ fn force_fit(st: &StageFit, held: &[String]) -> f64 {
     mean_fit(&b).0
 }
 
-/// The candidate accepted among those that pass (held-out gain and BIC): the one that
-/// improves the held-out **contact force** most, when any passing candidate improves it by
-/// at least `min_gain` points; otherwise the one with the largest held-out gain overall.
+/// The candidate accepted among those that pass (held-out gain and BIC): the one with the
+/// largest held-out gain over all blocks (the greedy rule).
 ///
-/// Why the force first: the model under test is the paper's force-control model (Eq. 6–9),
-/// whose purpose is to predict the contact force that Eq. 9 feeds back; the question a
-/// researcher asks of a force-control campaign is "why is the predicted force wrong", and
-/// the first cause named should be the one that explains the force. The mean over all
-/// blocks is dominated by whichever block the baseline gets worst (a frictionless joint's
-/// free-motion and torque-ramp runs reach −100 … −1000 %), so it ranks by the size of the
-/// worst miss, not by what the force loop sees. The rule is the same for every campaign;
-/// acceptance itself (held-out gain ≥ `min_gain` and BIC falling) is unchanged, so the
-/// ranking only decides the order in which passing effects enter.
-fn pick_best(passing: Vec<Screen>, min_gain: f64) -> Option<Screen> {
-    let by_force = passing
-        .iter()
-        .any(|s| s.force_gain.is_finite() && s.force_gain >= min_gain);
-    passing.into_iter().max_by(|a, b| {
-        if by_force {
-            let fa = if a.force_gain.is_finite() {
-                a.force_gain
-            } else {
-                f64::MIN
-            };
-            let fb = if b.force_gain.is_finite() {
-                b.force_gain
-            } else {
-                f64::MIN
-            };
-            fa.total_cmp(&fb)
-        } else {
-            a.gain.total_cmp(&b.gain)
-        }
-    })
+/// Ranking the passing candidates by their gain on the contact force instead was tried
+/// (the force is what the paper's model is for) and made the hidden-truth sweep worse: on
+/// seeds 15 and 17 it took `modal_damping` first, after which friction or separation no
+/// longer passed and went unnamed. The greedy *path* therefore stays on the overall gain;
+/// which cause is the strongest is decided afterwards, on the final model, by
+/// [`rank_strongest_first`].
+fn pick_best(passing: Vec<Screen>) -> Option<Screen> {
+    passing.into_iter().max_by(|a, b| a.gain.total_cmp(&b.gain))
 }
 
 /// Diagnoses a campaign: see the module docs. `base` is the rig's model without effects
@@ -765,7 +751,6 @@ pub fn diagnose(
             let gain = st.fit_percent - cur_stage.fit_percent;
             let cur_force = force_fit(&cur_stage, &split.held_out);
             let new_force = force_fit(&st, &split.held_out);
-            let force_gain = new_force - cur_force;
             let bic_delta = bic_after - bic_before;
             let per_exp = st
                 .per_experiment
@@ -793,7 +778,6 @@ pub fn diagnose(
                     name: name.clone(),
                     model: m1,
                     gain,
-                    force_gain,
                     bic_delta,
                     held_out: st.fit_percent,
                 });
@@ -826,7 +810,7 @@ pub fn diagnose(
                 );
             }
         }
-        let Some(best) = pick_best(passing, settings.min_gain_percent) else {
+        let Some(best) = pick_best(passing) else {
             break;
         };
         // Full refit of the model with the accepted effect.
