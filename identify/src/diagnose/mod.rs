@@ -44,10 +44,22 @@
 //! - Screening fits are short (few Levenberg–Marquardt iterations, truncated runs): an effect
 //!   whose parameters start far from their values can be rejected although a full fit would
 //!   keep it. Starting values come from the signatures where they measure them.
-//! - Detectability floors (measured by `examples/diagnose_sweep.rs`, see the README): an
-//!   actuation delay below about half a sample, a sensor filter whose cut-off is above about
-//!   the sample rate and a torque limit above the largest commanded torque leave no trace in
-//!   the data and are not named.
+//! - Detectability (measured by `examples/diagnose_sweep.rs`, see `docs/diagnose.md`): the
+//!   sweep draws magnitudes above stated floors (breakaway 0.05–0.15 N·m, ζ 0.005–0.03,
+//!   delay 1–3 ms, filter 150–400 Hz, torque limit 0.3–0.45 N·m, gap 0–50 µm). An actuation
+//!   delay below about half a sample, a sensor filter whose cut-off is above about the
+//!   sample rate and a torque limit above the largest commanded torque leave no trace in
+//!   the data and are not named. Most misses of delay, extra mode and filter are campaigns
+//!   whose closed-loop runs diverged (the hidden effect destabilises the explicit force loop
+//!   of the generator, which has no force or torque limit: logged forces of 10⁴–10¹⁹ N):
+//!   no model that does not diverge the same way gains held-out fit % on them, so the
+//!   candidate fails the held-out test although its signature fired and it improves the
+//!   other runs.
+//! - `missing_mode` fires on clean campaigns too (a 20–40 dB resonance at 140–430 Hz of the
+//!   free-motion response that the two-mode model lacks); screening rejects the candidate
+//!   there, so it costs time, not false acceptances.
+//! - The strongest-first order of the paper campaign is decided by a small margin (see
+//!   `docs/diagnose.md`): the drop-one refits are short screening fits.
 
 pub mod candidates;
 pub mod load;
