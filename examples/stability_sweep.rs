@@ -1,30 +1,43 @@
-//! Critical gain of the fitted model against the truth, over synthetic campaigns (issue 7).
+//! Critical gain of the diagnosed model against the truth, over synthetic campaigns (issue 7).
 //!
 //! `cargo run --example stability_sweep -- [--seeds 20] [--first 1] [--effects E1,E2,..]
-//!  [--kv 0.05] [--fd 1.0]`
+//!  [--kv 0.05] [--fd 1.0] [--no-true-effects] [--dump DIR]`
 //!
 //! Per seed: a campaign of the paper rig with hidden effects drawn from the seed
-//! (`flexarm_datasets::generate`, default `contact_separation,joint_friction,modal_damping`),
-//! then two fits with `flexarm_identify::fit::fit_campaign` (default settings):
-//! - **final**: the model with the true effect set (magnitudes fitted; this stands in for
-//!   the `diagnose` command, which names the effects itself),
-//! - **baseline**: the paper's locked-contact model (no effects).
+//! (`flexarm_datasets::write_campaign_dir`, CSV files in a temporary folder; default
+//! `contact_separation,joint_friction,modal_damping`), loaded back from the files
+//! (`diagnose::load_campaign`) and diagnosed told nothing (`diagnose::diagnose`, default
+//! settings but its own stability step skipped). Models replayed:
+//! - **final**: the model `diagnose` ends with (effects it named, values it fitted;
+//!   `diagnose::final_param_set` on its final model),
+//! - **true-fx** (unless `--no-true-effects`): `fit_campaign` on every run with the true
+//!   effect set (magnitudes fitted): what the final model would be if diagnose named exactly
+//!   the hidden effects,
+//! - **baseline**: diagnose's locked-contact baseline (no effects, fitted values). Its cli.md
+//!   replay critical gain is reported, and its locked-linear (pole) critical gain, which is
+//!   the number `diagnose` reports for the baseline.
 //!
-//! Each model, and the truth (the campaign's own model), is replayed by cli.md's `fitted`
-//! test (`stability::replay_search`: 5 s of Eq. 9 from light contact, scan K_f 0..1 in steps
-//! of 0.005, transitions bisected to 1e-3, noise off, A/D quantisation on for all three).
-//! Printed: one line per seed (critical K_f of truth, final, baseline, relative errors, fit %,
-//! monotone flags, agreement of observed and predicted classes of the campaign's closed-loop
-//! runs) and a summary (share of seeds with the final model within 10 %, median errors).
-//! The truth is read only to score.
+//! Each model and the truth (the campaign's own model) is replayed by cli.md's `fitted` test
+//! (`stability::replay_search`: 5 s of Eq. 9 from light contact, scan K_f 0..1 in steps of
+//! 0.005, transitions bisected to 1e-3, noise off, the rig's A/D and D/A quantisation on for
+//! all). Printed per seed: critical K_f of each, relative errors, the effects diagnose named,
+//! parameter errors of the final model, every unstable interval of a non-monotone search,
+//! and the agreement of observed and predicted classes of the campaign's closed-loop runs;
+//! then a summary. The truth is read only to score. `--dump DIR` writes the four models of
+//! each seed as JSON (`seedN-truth.json`, ...); `--models DIR` replays those instead of
+//! diagnosing again (the campaign is regenerated in memory for the observed classes; fit %
+//! and times are then not known and printed as `-`).
 
-use flexarm_datasets::{generate, CampaignSpec, MemoryWriter};
+use flexarm_datasets::{generate, write_campaign_dir, CampaignSpec, Format, MemoryWriter};
 use flexarm_identify::campaign::FitData;
+use flexarm_identify::diagnose::{diagnose, final_param_set, load_campaign, DiagnoseSettings};
 use flexarm_identify::fit::{fit_campaign, FitSettings};
 use flexarm_ingest::{Metadata, RunTable};
 use flexarm_simulate::stability::{replay_search, CriticalSearch, KfGrid, ReplaySpec, Replayer};
-use flexarm_simulate::{ArmModel, Effects, ModeSource, Rig};
+use flexarm_simulate::{ArmModel, Configuration, Effects, ModeSource, Rig};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::time::Instant;
 
 fn arg<T: std::str::FromStr>(args: &[String], key: &str, default: T) -> T {
     args.iter()
@@ -34,6 +47,7 @@ fn arg<T: std::str::FromStr>(args: &[String], key: &str, default: T) -> T {
         .unwrap_or(default)
 }
 
+/// Run tables of a campaign generated in memory (for `--models`).
 fn tables(w: &MemoryWriter) -> Vec<(PathBuf, RunTable)> {
     w.runs
         .iter()
@@ -55,21 +69,82 @@ fn crit(s: &CriticalSearch) -> String {
     }
 }
 
-/// Onset of the unstable interval that reaches the end of the grid (the gain above which
-/// nothing is stable again), when there is one.
-fn upper(s: &CriticalSearch) -> Option<f64> {
-    s.unstable_intervals
-        .last()
-        .filter(|iv| iv[1] >= s.grid.kf_max)
-        .map(|iv| iv[0])
-}
-
-fn rel(a: &CriticalSearch, truth: &CriticalSearch) -> Option<f64> {
-    match (a.critical_kf, truth.critical_kf) {
+fn rel(a: Option<f64>, t: Option<f64>) -> Option<f64> {
+    match (a, t) {
         (Some(a), Some(t)) if t > 0.0 => Some(a / t - 1.0),
         _ => None,
     }
 }
+
+fn pct(e: Option<f64>) -> String {
+    e.map(|e| format!("{:+.1}", 100.0 * e))
+        .unwrap_or_else(|| "-".into())
+}
+
+/// Observed class of each closed-loop run of the campaign against the model's replay.
+fn agreement(m: &ArmModel, data: &FitData) -> (usize, usize) {
+    let r = Replayer::new(m);
+    let (mut agree, mut total) = (0, 0);
+    for run in data.runs.iter().filter(|r| r.closed_loop()) {
+        let Some(force) = &run.force else { continue };
+        if let Ok(Some(op)) = r.observed_vs_predicted(&run.metadata, &run.tau_cmd, force) {
+            total += 1;
+            agree += op.agree() as usize;
+        }
+    }
+    (agree, total)
+}
+
+#[derive(Default)]
+struct Tally {
+    within: usize,
+    counted: usize,
+    errors: Vec<f64>,
+}
+
+impl Tally {
+    fn add(&mut self, e: Option<f64>) {
+        if let Some(e) = e {
+            self.counted += 1;
+            self.within += (e.abs() <= 0.1) as usize;
+            self.errors.push(e.abs());
+        }
+    }
+
+    fn median(&self) -> f64 {
+        let mut v = self.errors.clone();
+        if v.is_empty() {
+            return f64::NAN;
+        }
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            0.5 * (v[n / 2 - 1] + v[n / 2])
+        }
+    }
+
+    fn line(&self, name: &str) -> String {
+        format!(
+            "{name}: within 10 % on {}/{} seeds, median |error| {:.1} %",
+            self.within,
+            self.counted,
+            100.0 * self.median()
+        )
+    }
+}
+
+/// Parameters compared between the final model and the truth, when both have them.
+const COMPARED: [&str; 7] = [
+    "friction_static_nm",
+    "friction_coulomb_nm",
+    "friction_viscous_nms",
+    "mode1_zeta",
+    "mode2_zeta",
+    "mode1_hz",
+    "sensor_stiffness_n_per_m",
+];
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -80,6 +155,18 @@ fn main() {
         "--effects",
         "contact_separation,joint_friction,modal_damping".to_string(),
     );
+    let with_true_fx = !args.iter().any(|a| a == "--no-true-effects");
+    let path_arg = |key: &str| {
+        args.iter()
+            .position(|a| a == key)
+            .and_then(|i| args.get(i + 1))
+            .map(PathBuf::from)
+    };
+    let dump = path_arg("--dump");
+    let models = path_arg("--models");
+    if let Some(d) = &dump {
+        std::fs::create_dir_all(d).expect("dump folder");
+    }
     let spec_replay = ReplaySpec::new(arg(&args, "--kv", 0.05), arg(&args, "--fd", 1.0));
     let grid = KfGrid::default();
     let rig = Rig::paper();
@@ -96,189 +183,231 @@ fn main() {
             .expect("effects"),
         )
         .expect("nominal");
+    let settings = DiagnoseSettings {
+        stability: None,
+        ..DiagnoseSettings::default()
+    };
     println!(
-        "effects {effects}; replay K_v = {}, f_d = {} N, K_f grid 0..{} step {} (bisection {})",
+        "hidden effects {effects}; replay K_v = {}, f_d = {} N, K_f grid 0..{} step {} \
+         (bisection {}); critical K_f = smallest K_f >= 0 not stable (cli.md)",
         spec_replay.kv, spec_replay.fd, grid.kf_max, grid.step, grid.tol
     );
     println!(
-        "{:>4} {:>8} {:>8} {:>8} {:>9} {:>8} {:>9} {:>7} {:>7} {:>6} {:>6} {:>7} {:>7}",
+        "{:>4} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>4} {:>6} {:>6} {:>5}  named",
         "seed",
         "truth",
         "final",
         "err%",
-        "baseline",
+        "true-fx",
         "err%",
-        "monotone",
-        "fit_fin",
-        "fit_bas",
-        "fit_s",
-        "gap_um",
-        "agree_f",
-        "agree_b"
+        "base-rp",
+        "err%",
+        "base-ll",
+        "err%",
+        "mono",
+        "fit_b",
+        "fit_f",
+        "diag_s"
     );
-    println!(
-        "     (critical K_f = smallest K_f >= 0 not stable, cli.md; `upper` = onset of the \
-         unstable interval reaching K_f = {})",
-        grid.kf_max
+    let (mut t_final, mut t_fx, mut t_base, mut t_base_ll) = (
+        Tally::default(),
+        Tally::default(),
+        Tally::default(),
+        Tally::default(),
     );
-    let (mut within, mut counted) = (0usize, 0usize);
-    let (mut within_upper, mut counted_upper) = (0usize, 0usize);
     let (mut agree_final, mut agree_base, mut compared) = (0usize, 0usize, 0usize);
-    let (mut err_final, mut err_base, mut err_base_upper) = (Vec::new(), Vec::new(), Vec::new());
+    let mut named_count: BTreeMap<String, usize> = BTreeMap::new();
+    let mut n_seeds = 0usize;
     for seed in first..first + seeds {
         let spec = CampaignSpec::new(rig.clone(), Some(effects.clone()), seed);
-        let mut w = MemoryWriter::default();
-        let camp = match generate(&spec, &mut w) {
-            Ok(c) => c,
-            Err(e) => {
-                println!("{seed:>4} campaign error: {e}");
-                continue;
-            }
+        let dumped = |name: &str| -> Option<ArmModel> {
+            let p = models.as_ref()?.join(format!("seed{seed}-{name}.json"));
+            let text = std::fs::read_to_string(p).ok()?;
+            Some(serde_json::from_str(&text).expect("dumped model"))
         };
-        let data = FitData::from_tables(&tables(&w)).expect("fit data");
-        let t0 = std::time::Instant::now();
-        let settings = FitSettings::default();
-        let fits = (
-            fit_campaign(&nominal, &data, &settings),
-            fit_campaign(&base, &data, &settings),
-        );
-        let (fin, bas) = match fits {
-            (Ok(f), Ok(b)) => (f, b),
-            (f, b) => {
-                println!(
-                    "{seed:>4} fit error: final {:?} baseline {:?}",
-                    f.err().map(|e| e.to_string()),
-                    b.err().map(|e| e.to_string())
-                );
-                continue;
-            }
-        };
-        let fit_s = t0.elapsed().as_secs_f64();
-        // Truth: the campaign's own model. The replays switch the noise off and quantise like
-        // the rig's A/D and D/A (the chain is the rig's, not a fitted quantity).
-        let mut truth = base
-            .with_effects(&rig, camp.truth.effects.clone())
-            .expect("truth model");
-        truth.measurement = camp.truth.measurement.clone();
-        let mut final_model = nominal.with_params(&fin.params).expect("final model");
-        let mut base_model = base.with_params(&bas.params).expect("baseline model");
-        final_model.measurement = truth.measurement.clone();
-        base_model.measurement = truth.measurement.clone();
-        // Observed class of each closed-loop run of the campaign against each model's replay.
-        let agreement = |m: &ArmModel| {
-            let r = Replayer::new(m);
-            let (mut agree, mut total) = (0, 0);
-            for run in data.runs.iter().filter(|r| r.closed_loop()) {
-                let Some(force) = &run.force else { continue };
-                if let Some(op) = r
-                    .observed_vs_predicted(&run.metadata, &run.tau_cmd, force)
-                    .expect("replay of a logged run")
-                {
-                    total += 1;
-                    agree += op.agree() as usize;
+        let (truth, final_model, base_model, fx_model, data, fits, diag_s, named, fp) =
+            if let (Some(t), Some(f), Some(b)) = (dumped("truth"), dumped("final"), dumped("base"))
+            {
+                // Rescoring earlier diagnoses: the same campaign, regenerated in memory for the
+                // observed classes.
+                let mut w = MemoryWriter::default();
+                if let Err(e) = generate(&spec, &mut w) {
+                    println!("{seed:>4} campaign error: {e}");
+                    continue;
                 }
-            }
-            (agree, total)
-        };
-        let (af, ab) = (agreement(&final_model), agreement(&base_model));
+                let named: Vec<String> = f.effects.names().iter().map(|s| s.to_string()).collect();
+                let fp = f.params().to_map();
+                let data = FitData::from_tables(&tables(&w)).expect("fit data");
+                (t, f, b, dumped("truefx"), data, None, None, named, fp)
+            } else {
+                let tmp = tempfile::tempdir().expect("temporary folder");
+                let dir = tmp.path().join("campaign");
+                let camp = match write_campaign_dir(&spec, &dir, Format::Csv) {
+                    Ok(c) => c,
+                    Err(e) => {
+                        println!("{seed:>4} campaign error: {e}");
+                        continue;
+                    }
+                };
+                let (data, _) = load_campaign(&[dir]).expect("campaign files");
+                let t0 = Instant::now();
+                let d = match diagnose(&base, &rig, &data, &settings) {
+                    Ok(d) => d,
+                    Err(e) => {
+                        println!("{seed:>4} diagnose error: {e}");
+                        continue;
+                    }
+                };
+                let diag_s = t0.elapsed().as_secs_f64();
+                let named: Vec<String> = d.effects.iter().map(|e| e.name.clone()).collect();
+                // Truth: the campaign's own model. The replays switch the noise off and
+                // quantise like the rig's A/D and D/A (the chain is the rig's, not a fitted
+                // quantity).
+                let mut truth = base
+                    .with_effects(&rig, camp.truth.effects.clone())
+                    .expect("truth model");
+                truth.measurement = camp.truth.measurement.clone();
+                let mut final_model = d
+                    .final_model
+                    .with_params(&final_param_set(&d))
+                    .expect("final model");
+                let mut base_model = d.baseline_model.clone();
+                final_model.measurement = truth.measurement.clone();
+                base_model.measurement = truth.measurement.clone();
+                let fx_model = if with_true_fx {
+                    match fit_campaign(&nominal, &data, &FitSettings::default()) {
+                        Ok(f) => {
+                            let mut m = nominal.with_params(&f.params).expect("true-effects model");
+                            m.measurement = truth.measurement.clone();
+                            Some(m)
+                        }
+                        Err(e) => {
+                            println!("{seed:>4} true-effects fit error: {e}");
+                            None
+                        }
+                    }
+                } else {
+                    None
+                };
+                if let Some(dir) = &dump {
+                    let put = |name: &str, m: &ArmModel| {
+                        let p = dir.join(format!("seed{seed}-{name}.json"));
+                        std::fs::write(&p, serde_json::to_string(m).expect("model json"))
+                            .expect("dump model");
+                    };
+                    put("truth", &truth);
+                    put("final", &final_model);
+                    put("base", &base_model);
+                    if let Some(m) = &fx_model {
+                        put("truefx", m);
+                    }
+                }
+                let fp = final_param_set(&d).to_map();
+                let fits = Some((d.baseline.fit_percent, d.final_fit.fit_percent));
+                (
+                    truth,
+                    final_model,
+                    base_model,
+                    fx_model,
+                    data,
+                    fits,
+                    Some(diag_s),
+                    named,
+                    fp,
+                )
+            };
+        n_seeds += 1;
+        for n in &named {
+            *named_count.entry(n.clone()).or_default() += 1;
+        }
+        let (af, ab) = (
+            agreement(&final_model, &data),
+            agreement(&base_model, &data),
+        );
         agree_final += af.0;
         agree_base += ab.0;
         compared += af.1;
         let st = replay_search(&truth, &spec_replay, &grid).expect("truth replay");
         let sf = replay_search(&final_model, &spec_replay, &grid).expect("final replay");
         let sb = replay_search(&base_model, &spec_replay, &grid).expect("baseline replay");
-        let (ef, eb) = (rel(&sf, &st), rel(&sb, &st));
-        let d = base_model
-            .discretize(
-                flexarm_simulate::Configuration::Locked,
-                base_model.sample_period_s,
-            )
-            .expect("discrete baseline");
-        let base_poles = flexarm_simulate::stability::critical_kf(&d, spec_replay.kv, 10.0, 1e-6);
-        if let Some(e) = ef {
-            counted += 1;
-            within += (e.abs() <= 0.1) as usize;
-            err_final.push(e.abs());
-        }
-        if let Some(e) = eb {
-            err_base.push(e.abs());
-        }
-        let eu = match (upper(&sb), upper(&st)) {
-            (Some(b), Some(t)) => Some(b / t - 1.0),
-            _ => None,
-        };
-        if let Some(e) = eu {
-            err_base_upper.push(e.abs());
-        }
-        if let (Some(f), Some(t)) = (upper(&sf), upper(&st)) {
-            counted_upper += 1;
-            within_upper += ((f / t - 1.0).abs() <= 0.1) as usize;
-        }
-        let pct = |e: Option<f64>| {
-            e.map(|e| format!("{:+.1}", 100.0 * e))
-                .unwrap_or("-".into())
-        };
-        let mono = |s: &CriticalSearch| if s.monotone { 'y' } else { 'N' };
-        let gap = camp
-            .truth
-            .effects
-            .contact_separation
+        let sx = fx_model
             .as_ref()
-            .map(|c| c.gap_m * 1e6)
-            .unwrap_or(0.0);
+            .map(|m| replay_search(m, &spec_replay, &grid).expect("true-effects replay"));
+        let ll = base_model
+            .discretize(Configuration::Locked, base_model.sample_period_s)
+            .ok()
+            .and_then(|dd| {
+                flexarm_simulate::stability::critical_kf(&dd, spec_replay.kv, 10.0, 1e-4)
+            });
+        let (ef, ex, eb, el) = (
+            rel(sf.critical_kf, st.critical_kf),
+            sx.as_ref().and_then(|s| rel(s.critical_kf, st.critical_kf)),
+            rel(sb.critical_kf, st.critical_kf),
+            rel(ll, st.critical_kf),
+        );
+        t_final.add(ef);
+        t_fx.add(ex);
+        t_base.add(eb);
+        t_base_ll.add(el);
+        let mono = |s: &CriticalSearch| if s.monotone { 'y' } else { 'N' };
         println!(
-            "{seed:>4} {:>8} {:>8} {:>8} {:>9} {:>8} {:>5}{}{}  {:>7.1} {:>7.1} {:>6.1} {:>6.1} {:>3}/{} {:>3}/{}",
+            "{seed:>4} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {}{}{}{} {:>6} {:>6} {:>5}  {}",
             crit(&st),
             crit(&sf),
             pct(ef),
+            sx.as_ref().map(crit).unwrap_or_else(|| "-".into()),
+            pct(ex),
             crit(&sb),
             pct(eb),
+            ll.map(|k| format!("{k:.4}")).unwrap_or_else(|| "none".into()),
+            pct(el),
             mono(&st),
             mono(&sf),
+            sx.as_ref().map(mono).unwrap_or('-'),
             mono(&sb),
-            fin.fit_percent,
-            bas.fit_percent,
-            fit_s,
-            gap,
-            af.0,
-            af.1,
-            ab.0,
-            ab.1
+            fits.map(|f| format!("{:.1}", f.0)).unwrap_or_else(|| "-".into()),
+            fits.map(|f| format!("{:.1}", f.1)).unwrap_or_else(|| "-".into()),
+            diag_s.map(|s| format!("{s:.0}")).unwrap_or_else(|| "-".into()),
+            named.join(",")
         );
-        {
-            for (name, s) in [("truth", &st), ("final", &sf), ("baseline", &sb)] {
-                if !s.monotone {
-                    if name == "baseline" {
-                        println!(
-                            "       baseline locked-linear poles: critical K_f {base_poles:?}"
-                        );
-                    }
-                    println!(
-                        "       {name} not monotone: unstable on {:?}",
-                        s.unstable_intervals
-                    );
+        let tp = truth.params().to_map();
+        let errs: Vec<String> = COMPARED
+            .iter()
+            .filter_map(|k| match (tp.get(*k), fp.get(*k)) {
+                (Some(t), Some(f)) if *t != 0.0 => {
+                    Some(format!("{k} {:+.1}%", 100.0 * (f / t - 1.0)))
                 }
+                (Some(_), None) => Some(format!("{k} absent")),
+                _ => None,
+            })
+            .collect();
+        println!("       final vs truth: {}", errs.join(", "));
+        let mut searches = vec![("truth", &st), ("final", &sf), ("baseline", &sb)];
+        if let Some(s) = &sx {
+            searches.push(("true-fx", s));
+        }
+        for (name, s) in searches {
+            if !s.monotone {
+                let iv: Vec<String> = s
+                    .unstable_intervals
+                    .iter()
+                    .map(|iv| format!("[{:.4}, {:.4}]", iv[0], iv[1]))
+                    .collect();
+                println!("       {name} not monotone: unstable on {}", iv.join(" "));
             }
         }
+        println!(
+            "       closed-loop runs observed = predicted: final {}/{}, baseline {}/{}",
+            af.0, af.1, ab.0, ab.1
+        );
     }
-    let median = |v: &mut Vec<f64>| {
-        if v.is_empty() {
-            return f64::NAN;
-        }
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
-    println!(
-        "\nfinal model within 10 % of the truth's critical K_f: {within}/{counted} seeds; \
-         median |error| final {:.1} %, baseline {:.1} % ({} seeds; baseline upper onset {:.1} %)",
-        100.0 * median(&mut err_final),
-        100.0 * median(&mut err_base),
-        err_base.len(),
-        100.0 * median(&mut err_base_upper)
-    );
-    println!(
-        "final model's upper onset within 10 % of the truth's: {within_upper}/{counted_upper} seeds"
-    );
+    println!("\n{n_seeds} seeds diagnosed; effects named: {named_count:?}");
+    println!("{}", t_final.line("final (diagnose)"));
+    if with_true_fx {
+        println!("{}", t_fx.line("true-effects fit"));
+    }
+    println!("{}", t_base.line("baseline, replay"));
+    println!("{}", t_base_ll.line("baseline, locked-linear poles"));
     println!(
         "closed-loop runs, observed class = predicted class: final {agree_final}/{compared}, \
          baseline {agree_base}/{compared}"
