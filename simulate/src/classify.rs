@@ -9,10 +9,13 @@
 //! Over the last window (1 s by default, at most half of the run) against the window before:
 //! 1. a non-finite or truncated run, or a peak-to-peak force above `10⁶ × reference`:
 //!    **divergent**;
-//! 2. the tip off the sensor at some sample of the last window: **contact_loss** (from the
-//!    simulator's contact flags when the trace has them, else from the force: below
-//!    `max(3 σ, 2 % of the reference)`, σ the noise level, episodes closer than
-//!    `merge_gap_s` merged);
+//! 2. the tip off the sensor at some sample of the last window: **contact_loss**. Off the
+//!    sensor means a force below `max(3 σ, 2 % of the reference)` (σ the noise level); when
+//!    the trace has the simulator's contact flags, also every sample flagged out of contact
+//!    (the released sensor beam rings through zero and above the threshold), else
+//!    out-of-contact episodes closer than `merge_gap_s` are merged. A tip that touches the
+//!    sensor without load (a joint held by friction at zero force) is off it, for a replay
+//!    as for a measured run;
 //! 3. the peak-to-peak force at or above the threshold and more than `growth_ratio` times
 //!    that of the window before, which itself oscillated (at least half the threshold):
 //!    **divergent** (still growing; a single event after a quiet window is not growth);
@@ -95,12 +98,13 @@ pub struct Oscillation {
     pub growth_ratio: f64,
 }
 
-/// Where and how long the tip was off the sensor.
+/// Where and how long the tip was off the sensor (or on it without load).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ContactStats {
-    /// `flags` (the simulator's contact state) or `force` (force below the threshold).
+    /// `flags` (the simulator's contact state, and the force at least the threshold) or
+    /// `force` (force below the threshold).
     pub source: String,
-    /// Force threshold used for `force` detection, N (0 for `flags`).
+    /// Force threshold below which the tip counts as off the sensor, N.
     pub threshold_n: f64,
     /// Number of separations over the whole run.
     pub losses: usize,
@@ -291,16 +295,20 @@ pub fn classify_force(
     // Contact.
     let dt = sample_period_s;
     let merge = (settings.merge_gap_s / dt).round() as usize;
-    let (source, thr, eps) = match in_contact {
-        Some(c) if c.len() == n => ("flags", 0.0, episodes(c.iter().map(|&c| !c), 1)),
-        _ => {
-            let thr = (3.0 * sigma).max(0.02 * reference);
-            (
-                "force",
-                thr,
-                episodes(force.iter().map(|&f| f < thr || f.is_nan()), merge.max(1)),
-            )
-        }
+    let thr = (3.0 * sigma).max(0.02 * reference);
+    let (source, eps) = match in_contact {
+        // Touching is not enough: a tip flagged on the sensor but carrying less than the
+        // force threshold is unloaded, as the force-based test (and so a measured run) sees
+        // it. Without this a run whose joint never breaks away from light contact (force 0
+        // for the whole run) was `stable` at gap 0 and `contact_loss` at a gap of 1 nm.
+        Some(c) if c.len() == n => (
+            "flags",
+            episodes(c.iter().zip(force).map(|(&c, &f)| !c || !(f >= thr)), 1),
+        ),
+        _ => (
+            "force",
+            episodes(force.iter().map(|&f| !(f >= thr)), merge.max(1)),
+        ),
     };
     let win_start = n - w;
     let in_win: Vec<&(usize, usize)> = eps.iter().filter(|e| e.1 > win_start).collect();
@@ -486,6 +494,38 @@ mod tests {
             "{}",
             c.contact.out_of_contact_s
         );
+    }
+
+    #[test]
+    fn a_tip_flagged_on_the_sensor_without_load_is_off_it() {
+        // A joint held by friction from light contact: the simulator flags the tip on the
+        // sensor for the whole run, the force stays 0. The force-based test (a measured run)
+        // calls this contact loss; the flags must not call it stable.
+        let n = 5001;
+        let zero = vec![0.0; n];
+        let on = vec![true; n];
+        let s = ClassifySettings::default();
+        let flags = classify_force(&zero, Some(&on), DT, 1.0, Some(n), &s);
+        let by_force = classify_force(&zero, None, DT, 1.0, Some(n), &s);
+        assert_eq!(flags.class, RunClass::ContactLoss, "{flags:?}");
+        assert_eq!(by_force.class, RunClass::ContactLoss);
+        assert_eq!(flags.contact.losses_in_window, 1);
+        assert!((flags.contact.out_of_contact_s - 5.001).abs() < 1e-9);
+        assert!((flags.contact.threshold_n - 0.02).abs() < 1e-15);
+        // The same with the force held just above the threshold is a steady offset: stable.
+        let light = vec![0.021; n];
+        let c = classify_force(&light, Some(&on), DT, 1.0, Some(n), &s);
+        assert_eq!(c.class, RunClass::Stable, "{c:?}");
+        // Unloaded samples at the start only (light contact, force rising) do not reach the
+        // judged window.
+        let mut rising = vec![1.0; n];
+        for (k, v) in rising.iter_mut().take(30).enumerate() {
+            *v = k as f64 / 30.0;
+        }
+        let c = classify_force(&rising, Some(&on), DT, 1.0, Some(n), &s);
+        assert_eq!(c.class, RunClass::Stable, "{c:?}");
+        assert_eq!(c.contact.losses, 1);
+        assert_eq!(c.contact.first_loss_s, Some(0.0));
     }
 
     #[test]
