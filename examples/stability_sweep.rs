@@ -26,7 +26,10 @@
 //! then a summary. The truth is read only to score. `--dump DIR` writes the four models of
 //! each seed as JSON (`seedN-truth.json`, ...); `--models DIR` replays those instead of
 //! diagnosing again (the campaign is regenerated in memory for the observed classes; fit %
-//! and times are then not known and printed as `-`).
+//! and times are then not known and printed as `-`). `--attribute`: truth and final searched
+//! again on a grid of half the step, and for a seed whose final
+//! model misses by more than 10 %, the truth's critical gain with one parameter at a time set
+//! to the final model's value (which parameter error moves it).
 
 use flexarm_datasets::{generate, write_campaign_dir, CampaignSpec, Format, MemoryWriter};
 use flexarm_identify::campaign::FitData;
@@ -156,6 +159,7 @@ fn main() {
         "contact_separation,joint_friction,modal_damping".to_string(),
     );
     let with_true_fx = !args.iter().any(|a| a == "--no-true-effects");
+    let attribute = args.iter().any(|a| a == "--attribute");
     let path_arg = |key: &str| {
         args.iter()
             .position(|a| a == key)
@@ -382,6 +386,117 @@ fn main() {
             })
             .collect();
         println!("       final vs truth: {}", errs.join(", "));
+        if attribute {
+            // Scan-step check: the same searches on a grid of half the step.
+            let fine = KfGrid {
+                step: 0.5 * grid.step,
+                ..grid
+            };
+            let ft = replay_search(&truth, &spec_replay, &fine).expect("truth replay");
+            let ff = replay_search(&final_model, &spec_replay, &fine).expect("final replay");
+            println!(
+                "       half-step grid: truth {}, final {} ({})",
+                crit(&ft),
+                crit(&ff),
+                pct(rel(ff.critical_kf, ft.critical_kf))
+            );
+        }
+        if attribute && ef.is_some_and(|e| e.abs() > 0.1) {
+            // Which parameter error moves the critical gain: the truth with one parameter at a
+            // time set to the final model's value (parameters both models have).
+            let mut moved = Vec::new();
+            for (k, &v) in &fp {
+                let mut p = truth.params();
+                if p.get(k).is_none_or(|t| t == v) || p.set(k, v).is_err() {
+                    continue;
+                }
+                let Ok(m) = truth.with_params(&p) else {
+                    continue;
+                };
+                let s = replay_search(&m, &spec_replay, &grid).expect("attribution replay");
+                moved.push(format!(
+                    "{k} -> {} ({})",
+                    crit(&s),
+                    pct(rel(s.critical_kf, st.critical_kf))
+                ));
+            }
+            // Effects one model has and the other lacks: the truth without it, or with the
+            // final model's.
+            let (te, fe) = (&truth.effects, &final_model.effects);
+            let swaps: [(&str, Effects); 7] = [
+                (
+                    "contact_separation",
+                    Effects {
+                        contact_separation: fe.contact_separation.clone(),
+                        ..te.clone()
+                    },
+                ),
+                (
+                    "joint_friction",
+                    Effects {
+                        joint_friction: fe.joint_friction.clone(),
+                        ..te.clone()
+                    },
+                ),
+                (
+                    "modal_damping",
+                    Effects {
+                        modal_damping: fe.modal_damping.clone(),
+                        ..te.clone()
+                    },
+                ),
+                (
+                    "actuation_delay",
+                    Effects {
+                        actuation_delay_s: fe.actuation_delay_s,
+                        ..te.clone()
+                    },
+                ),
+                (
+                    "sensor_filter",
+                    Effects {
+                        sensor_filter: fe.sensor_filter.clone(),
+                        ..te.clone()
+                    },
+                ),
+                (
+                    "unmodeled_mode",
+                    Effects {
+                        unmodeled_modes: fe.unmodeled_modes,
+                        ..te.clone()
+                    },
+                ),
+                (
+                    "torque_saturation",
+                    Effects {
+                        torque_saturation_nm: fe.torque_saturation_nm,
+                        ..te.clone()
+                    },
+                ),
+            ];
+            let (tn, fnm) = (te.names(), fe.names());
+            for (name, e) in swaps {
+                if tn.contains(&name) == fnm.contains(&name) {
+                    continue;
+                }
+                let what = if tn.contains(&name) {
+                    "without"
+                } else {
+                    "with"
+                };
+                let Ok(mut m) = base.with_effects(&rig, e) else {
+                    continue;
+                };
+                m.measurement = truth.measurement.clone();
+                let s = replay_search(&m, &spec_replay, &grid).expect("attribution replay");
+                moved.push(format!(
+                    "{what} {name} -> {} ({})",
+                    crit(&s),
+                    pct(rel(s.critical_kf, st.critical_kf))
+                ));
+            }
+            println!("       truth with one final value: {}", moved.join(", "));
+        }
         let mut searches = vec![("truth", &st), ("final", &sf), ("baseline", &sb)];
         if let Some(s) = &sx {
             searches.push(("true-fx", s));
