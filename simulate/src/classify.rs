@@ -303,11 +303,16 @@ pub fn classify_force(
         // for the whole run) was `stable` at gap 0 and `contact_loss` at a gap of 1 nm.
         Some(c) if c.len() == n => (
             "flags",
-            episodes(c.iter().zip(force).map(|(&c, &f)| !c || !(f >= thr)), 1),
+            episodes(
+                c.iter()
+                    .zip(force)
+                    .map(|(&c, &f)| !c || f < thr || f.is_nan()),
+                1,
+            ),
         ),
         _ => (
             "force",
-            episodes(force.iter().map(|&f| !(f >= thr)), merge.max(1)),
+            episodes(force.iter().map(|&f| f < thr || f.is_nan()), merge.max(1)),
         ),
     };
     let win_start = n - w;
