@@ -1,7 +1,7 @@
 //! Critical gain of the diagnosed model against the truth, over synthetic campaigns (issue 7).
 //!
 //! `cargo run --example stability_sweep -- [--seeds 20] [--first 1] [--effects E1,E2,..]
-//!  [--kv 0.05] [--fd 1.0] [--no-true-effects] [--dump DIR]`
+//!  [--kv 0.05] [--fd 1.0] [--no-true-effects] [--dump DIR] [--models DIR] [--attribute]`
 //!
 //! Per seed: a campaign of the paper rig with hidden effects drawn from the seed
 //! (`flexarm_datasets::write_campaign_dir`, CSV files in a temporary folder; default
@@ -25,11 +25,12 @@
 //! and the agreement of observed and predicted classes of the campaign's closed-loop runs;
 //! then a summary. The truth is read only to score. `--dump DIR` writes the four models of
 //! each seed as JSON (`seedN-truth.json`, ...); `--models DIR` replays those instead of
-//! diagnosing again (the campaign is regenerated in memory for the observed classes; fit %
-//! and times are then not known and printed as `-`). `--attribute`: truth and final searched
-//! again on a grid of half the step, and for a seed whose final
-//! model misses by more than 10 %, the truth's critical gain with one parameter at a time set
-//! to the final model's value (which parameter error moves it).
+//! diagnosing again (seeds without them are skipped; the campaign is regenerated in memory
+//! for the observed classes; fit % and times are then not known and printed as `-`).
+//! `--attribute`: truth and final searched again on a grid of half the step, and for a seed
+//! whose final model misses by more than 10 %, the truth's critical gain with one parameter
+//! at a time set to the final model's value, and without (or with) each effect one of the
+//! two models lacks: which parameter error moves it.
 
 use flexarm_datasets::{generate, write_campaign_dir, CampaignSpec, Format, MemoryWriter};
 use flexarm_identify::campaign::FitData;
@@ -244,6 +245,10 @@ fn main() {
                 let data = FitData::from_tables(&tables(&w)).expect("fit data");
                 (t, f, b, dumped("truefx"), data, None, None, named, fp)
             } else {
+                if models.is_some() {
+                    println!("{seed:>4} no dumped models: skipped");
+                    continue;
+                }
                 let tmp = tempfile::tempdir().expect("temporary folder");
                 let dir = tmp.path().join("campaign");
                 let camp = match write_campaign_dir(&spec, &dir, Format::Csv) {
