@@ -41,7 +41,7 @@ fn map_writes_csv_parquet_and_svg_deterministically() {
         let class = l.split(',').nth(4).unwrap();
         assert!(CLASSES.contains(&class), "{l}");
     }
-    // K_f = 0.6 is above the as-measured replay critical gain (0.545 at f_d = 1 N): not stable.
+    // K_f = 0.6 is above the as-measured replay critical gain (0.364 at f_d = 1 N): not stable.
     let row_fd1_kf06 = lines[8].split(',').collect::<Vec<_>>();
     assert_eq!(&row_fd1_kf06[..3], &["0.6", "0.05", "1"]);
     assert_ne!(row_fd1_kf06[4], "stable", "{}", lines[8]);
@@ -168,7 +168,7 @@ fn campaign_runs_observed_against_predicted() {
         assert!(r["observed_detail"]["noise_n"].as_f64().unwrap() > 0.0);
     }
     assert!(runs.iter().any(|r| r["preload_nm"].as_f64() == Some(0.5)));
-    // The same physics as the campaign (gains of 0.01–0.06, far below 0.545): all stable.
+    // The same physics as the campaign (gains of 0.01–0.06, far below 0.364): all stable.
     assert_eq!(c["agree"], 3, "{c}");
     let out = run(&[
         "stability",
