@@ -16,7 +16,7 @@
 mod common;
 
 use flexarm_identify::fit::{fit_campaign, FitSettings};
-use flexarm_identify::problem::Method;
+use flexarm_identify::problem::{Method, OeProblem};
 use flexarm_simulate::rng::Rng;
 use flexarm_simulate::Rig;
 
@@ -231,20 +231,70 @@ fn robustness(rig: &Rig, effects: &str, seed: u64, starts: usize, settings: &Fit
             }
         }
     }
-    let best = results
+    // Each fit's own cost carries its re-estimated noise weights (½‖r‖² ≈ n/2 for every
+    // one): compare the optima on one weighting instead, the third-difference noise levels
+    // of the data, the same for every start.
+    let common_cost = |f: &flexarm_identify::fit::FitResult| -> f64 {
+        let Ok(m) = nominal.with_params(&f.params) else {
+            return f64::INFINITY;
+        };
+        match OeProblem::new(&m, &f.params, &free, &data.runs, settings.method) {
+            Ok(pr) => {
+                0.5 * pr
+                    .residuals_at(&f.params)
+                    .iter()
+                    .map(|v| v * v)
+                    .sum::<f64>()
+            }
+            Err(_) => f64::INFINITY,
+        }
+    };
+    let costs: Vec<Option<f64>> = results
+        .iter()
+        .map(|r| r.as_ref().map(common_cost))
+        .collect();
+    let best = costs
         .iter()
         .flatten()
-        .map(|f| f.cost[2])
+        .copied()
         .fold(f64::INFINITY, f64::min);
+    let ts = data.runs.first().map(|r| r.sample_period_s).unwrap_or(1e-3);
+    let mut all_within = 0;
+    for (i, (r, c)) in results.iter().zip(&costs).enumerate() {
+        if let (Some(f), Some(c)) = (r, c) {
+            let off: Vec<String> = free
+                .iter()
+                .filter_map(|n| {
+                    let e = error(n, f.params.get(n)?, truth.params[n], ts);
+                    (e.abs() > tolerance(n)).then(|| format!("{n} {e:+.3}"))
+                })
+                .collect();
+            all_within += off.is_empty() as usize;
+            println!(
+                "start {i:>2}: common-weight cost {c:.1} ({:+.2} % of the best){}",
+                100.0 * (c / best - 1.0),
+                if off.is_empty() {
+                    String::new()
+                } else {
+                    format!("; outside tolerance: {}", off.join(", "))
+                }
+            );
+        }
+    }
     let same: Vec<_> = results
         .iter()
-        .flatten()
-        .filter(|f| f.cost[2] <= best * 1.01)
+        .zip(&costs)
+        .filter_map(|(r, c)| match (r, c) {
+            (Some(f), Some(c)) if *c <= best * 1.01 => Some(f),
+            _ => None,
+        })
         .collect();
     let failed = results.iter().filter(|r| r.is_none()).count();
     let elsewhere = results.iter().flatten().count() - same.len();
     println!(
-        "\nseed {seed}, {starts} starts: {} at the best optimum (cost {best:.1}), {elsewhere} stopped elsewhere, {failed} diverged/failed",
+        "\nseed {seed}, {starts} starts: {} at the best optimum (common-weight cost {best:.1}, within 1 %), \
+         {elsewhere} stopped elsewhere, {failed} diverged/failed; {all_within} with every estimate \
+         within the issue-5 tolerance",
         same.len()
     );
     println!(
