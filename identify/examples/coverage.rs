@@ -14,6 +14,8 @@
 //! the interval is built in (log for positive parameters): their median (bias), 90th
 //! percentile of |z| (1.64 when the standard error is right) and maximum.
 
+#[path = "cli_args/mod.rs"]
+mod cli_args;
 #[path = "../tests/oe_common/mod.rs"]
 mod common;
 
@@ -430,12 +432,7 @@ fn summary(records: &[Record], ts: f64) {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let get = |k: &str| {
-        args.iter()
-            .position(|a| a == k)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
+    let get = |k: &str| cli_args::flag(&args, k);
     let effects = get("--effects").unwrap_or_else(|| common::EFFECTS.to_string());
     let ts = common::nominal(&Rig::paper(), &effects).sample_period_s;
     if let Some(path) = get("--summary") {

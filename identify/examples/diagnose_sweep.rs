@@ -13,6 +13,8 @@
 //! friction, modal damping, the 1600 Hz filter, torque saturation, at their defaults) — the
 //! campaign of `flexarm demo --seed N`.
 
+#[path = "cli_args/mod.rs"]
+mod cli_args;
 #[path = "../tests/diagnose_common/mod.rs"]
 mod common;
 
@@ -23,12 +25,7 @@ use std::time::Instant;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let get = |k: &str| {
-        args.iter()
-            .position(|a| a == k)
-            .and_then(|i| args.get(i + 1))
-            .and_then(|s| s.parse::<u64>().ok())
-    };
+    let get = |k: &str| cli_args::flag(&args, k).and_then(|s| s.parse::<u64>().ok());
     let seeds = get("--seeds").unwrap_or(50);
     let first = get("--first").unwrap_or(1);
     let rig = Rig::paper();

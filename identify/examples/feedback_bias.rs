@@ -32,6 +32,8 @@
 //! is the transient from rest). The closed-loop fit's small ζ₁ excess under measurement noise
 //! (+1 %, +4 %) is within its spread per seed and the 20 % tolerance of issue 5.
 
+#[path = "cli_args/mod.rs"]
+mod cli_args;
 #[path = "../tests/feedback_common/mod.rs"]
 mod common;
 
@@ -46,12 +48,7 @@ fn mean_sd(v: &[f64]) -> (f64, f64) {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let get = |k: &str| {
-        args.iter()
-            .position(|a| a == k)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
+    let get = |k: &str| cli_args::flag(&args, k);
     let seeds: u64 = get("--seeds").and_then(|s| s.parse().ok()).unwrap_or(20);
     let runs: usize = get("--runs").and_then(|s| s.parse().ok()).unwrap_or(3);
     let duration_s: f64 = get("--duration-s")

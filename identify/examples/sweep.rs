@@ -12,6 +12,8 @@
 //! factor in [0.5, 1.5] per free parameter (full procedure), the share that diverged or
 //! stopped elsewhere (cost above the best by more than 1 %) and the spread of the estimates.
 
+#[path = "cli_args/mod.rs"]
+mod cli_args;
 #[path = "../tests/oe_common/mod.rs"]
 mod common;
 
@@ -67,12 +69,7 @@ struct Stats {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let get = |k: &str| {
-        args.iter()
-            .position(|a| a == k)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
+    let get = |k: &str| cli_args::flag(&args, k);
     let seeds: u64 = get("--seeds").and_then(|s| s.parse().ok()).unwrap_or(20);
     let first: u64 = get("--first").and_then(|s| s.parse().ok()).unwrap_or(1);
     let starts: usize = get("--starts").and_then(|s| s.parse().ok()).unwrap_or(0);

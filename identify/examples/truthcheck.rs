@@ -4,6 +4,8 @@
 //!
 //! `cargo run -p flexarm-identify --example truthcheck -- --seed 3 [--method direct]`
 
+#[path = "cli_args/mod.rs"]
+mod cli_args;
 #[path = "../tests/oe_common/mod.rs"]
 mod common;
 
@@ -13,12 +15,7 @@ use flexarm_simulate::Rig;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let get = |k: &str| {
-        args.iter()
-            .position(|a| a == k)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
+    let get = |k: &str| cli_args::flag(&args, k);
     let seed: u64 = get("--seed").and_then(|s| s.parse().ok()).unwrap_or(1);
     let method = match get("--method").as_deref() {
         Some("direct") => Method::Direct,

@@ -390,6 +390,26 @@ fn any_param(model: &ArmModel) -> Result<String> {
         })
 }
 
+/// Settings of every fit diagnose runs: LM only (no Nelder–Mead, no staged grids), and fixed
+/// noise weights — BIC is compared between models, so every model's residuals must carry the
+/// same weights (re-estimated weights would make RSS/n ≈ 1 for all).
+fn fixed_weight_settings(
+    free: Option<Vec<String>>,
+    method: Method,
+    lm_iters: u64,
+    initial_estimates: bool,
+) -> FitSettings {
+    FitSettings {
+        free,
+        method,
+        nelder_mead_iters: 0,
+        lm_iters,
+        initial_estimates,
+        reweight_passes: 0,
+        staged_start: false,
+    }
+}
+
 /// Fit quality of `model` (its values as they are) on `runs`, per block.
 pub fn evaluate(model: &ArmModel, runs: &[FitRun], method: Method) -> Result<Vec<BlockFit>> {
     let p = model.params();
@@ -656,17 +676,7 @@ pub fn diagnose(
     };
 
     // Baseline.
-    let fs0 = FitSettings {
-        free: None,
-        method,
-        nelder_mead_iters: 0,
-        lm_iters: settings.baseline_lm_iters,
-        initial_estimates: true,
-        // Fixed noise weights: BIC is compared between models, so every model's residuals
-        // must carry the same weights (re-estimated weights would make RSS/n ≈ 1 for all).
-        reweight_passes: 0,
-        staged_start: false,
-    };
+    let fs0 = fixed_weight_settings(None, method, settings.baseline_lm_iters, true);
     let baseline_fit = fit_campaign(&base, &est, &fs0)?;
     let baseline_model = base.with_params(&baseline_fit.params)?;
     let baseline_bic = bic_of(&baseline_model, &est.runs, method, baseline_fit.criteria.k)?;
@@ -731,17 +741,7 @@ pub fn diagnose(
                 f.extend(extra.iter().cloned());
                 f
             };
-            let fs = FitSettings {
-                free: Some(free),
-                method,
-                nelder_mead_iters: 0,
-                lm_iters: settings.screen_lm_iters,
-                initial_estimates: false,
-                // Fixed noise weights: BIC is compared between models, so every model's residuals
-                // must carry the same weights (re-estimated weights would make RSS/n ≈ 1 for all).
-                reweight_passes: 0,
-                staged_start: false,
-            };
+            let fs = fixed_weight_settings(Some(free), method, settings.screen_lm_iters, false);
             let fit = match fit_campaign(&m0, &screen, &fs) {
                 Ok(f) => f,
                 Err(e) => {
@@ -827,17 +827,7 @@ pub fn diagnose(
         };
         // Full refit of the model with the accepted effect.
         let free = candidates::full_free(&best.model);
-        let fs = FitSettings {
-            free: Some(free.clone()),
-            method,
-            nelder_mead_iters: 0,
-            lm_iters: settings.refit_lm_iters,
-            initial_estimates: false,
-            // Fixed noise weights: BIC is compared between models, so every model's residuals
-            // must carry the same weights (re-estimated weights would make RSS/n ≈ 1 for all).
-            reweight_passes: 0,
-            staged_start: false,
-        };
+        let fs = fixed_weight_settings(Some(free.clone()), method, settings.refit_lm_iters, false);
         let refit = || -> Result<(ArmModel, FitResult, StageFit)> {
             let f = fit_campaign(&best.model, &est, &fs)?;
             let m = best.model.with_params(&f.params)?;
@@ -940,15 +930,12 @@ pub fn diagnose(
             }
             let without = || -> Result<StageFit> {
                 let m0 = candidates::build(&base, rig, &effects, &values)?;
-                let fs = FitSettings {
-                    free: Some(candidates::full_free(&m0)),
+                let fs = fixed_weight_settings(
+                    Some(candidates::full_free(&m0)),
                     method,
-                    nelder_mead_iters: 0,
-                    lm_iters: settings.screen_lm_iters,
-                    initial_estimates: false,
-                    reweight_passes: 0,
-                    staged_start: false,
-                };
+                    settings.screen_lm_iters,
+                    false,
+                );
                 let f = fit_campaign(&m0, &screen, &fs)?;
                 let m1 = m0.with_params(&f.params)?;
                 stage(&m1, data, &val_i, method, f64::NAN)
