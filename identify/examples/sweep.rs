@@ -183,7 +183,7 @@ fn main() {
         );
     }
     println!(
-        "\n{sims} campaign simulations in {sim_s:.1} s ({:.1}/s), {:.0} % of {total_s:.1} s fitting",
+        "\n{sims} run simulations in {sim_s:.1} s ({:.1}/s), {:.0} % of {total_s:.1} s fitting",
         sims as f64 / sim_s.max(1e-9),
         100.0 * sim_s / total_s.max(1e-9)
     );

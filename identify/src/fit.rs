@@ -415,11 +415,7 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
         // (the re-estimation below would do it after a first LM; done first, that LM does
         // not spend its iterations under the third-difference weights, which undervalue
         // every block whose model error exceeds its sensor noise).
-        let r0 = lm::LeastSquaresProblem::residuals(&problem, &x0);
-        if r0.iter().all(|v| v.is_finite()) {
-            let sig = reestimated_sigmas(&problem, &r0);
-            problem.set_sigmas(&sig)?;
-        }
+        weight_by_residuals_at(&mut problem, &x0)?;
     }
     let (cost_nm, mut rep) = if settings.nelder_mead_iters > 0 && !settings.initial_estimates {
         let mut nm = NelderMeadSettings::relative(&x0, 0.0);
@@ -467,7 +463,7 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
                 .blocks()
                 .iter()
                 .map(|b| stats::ResidualBlock {
-                    len: problem.runs()[b.run].len() - b.skip,
+                    len: problem.block_len(b),
                     group: b.run,
                 })
                 .collect(),
@@ -602,7 +598,7 @@ const COARSE_WINDOW_S: f64 = 4.0;
 
 /// Names only the free-motion runs inform (no sensor in front of the tip).
 fn free_motion_param(name: &str) -> bool {
-    !(name.starts_with("sensor_") || name.starts_with("contact_"))
+    !crate::problem::contact_only_param(name)
 }
 
 /// One stage: LM on a subset of runs and parameters (with `start_weights`, each block
@@ -626,11 +622,7 @@ fn stage_fit(
     // their sensor noise; the re-estimation below refines them after this LM. (Not on the
     // rigid rig: there it moved the inertia of tests/rigid_oe.rs seed 1 from −8 % to +19 %.)
     if start_weights {
-        let r0 = lm::LeastSquaresProblem::residuals(&prob, &x0);
-        if r0.iter().all(|v| v.is_finite()) {
-            let sig = reestimated_sigmas(&prob, &r0);
-            prob.set_sigmas(&sig)?;
-        }
+        weight_by_residuals_at(&mut prob, &x0)?;
     }
     let mut rep = lm::levenberg_marquardt(&prob, x0, lm_settings)?;
     let sig = reestimated_sigmas(&prob, &rep.residuals);
@@ -973,6 +965,17 @@ impl Profile {
         ));
         *self = Profile::start();
     }
+}
+
+/// Weights every block of `problem` by its residual RMS at `x` ([`reestimated_sigmas`]);
+/// left as they are when a simulation there failed.
+fn weight_by_residuals_at(problem: &mut OeProblem<'_>, x: &[f64]) -> Result<()> {
+    let r = lm::LeastSquaresProblem::residuals(problem, x);
+    if r.iter().all(|v| v.is_finite()) {
+        let sig = reestimated_sigmas(problem, &r);
+        problem.set_sigmas(&sig)?;
+    }
+    Ok(())
 }
 
 fn half_sq(r: &[f64]) -> f64 {

@@ -142,8 +142,6 @@ pub struct OeProblem<'a> {
     blocks: Vec<Block>,
     method: Method,
     opts: HybridOptions,
-    sims: Cell<u64>,
-    sim_s: Cell<f64>,
     /// Per run, the law built for it and the model constants it was built from (rod length,
     /// D/A step, whether there is a sensor): regenerating a position loop's band-limited
     /// excitation costs O(n · n_f), about as much as simulating the run.
@@ -179,6 +177,12 @@ thread_local! {
 /// calls profile a stage.
 pub fn thread_sim_stats() -> (u64, f64, u64, f64) {
     THREAD_SIMS.with(|c| c.get())
+}
+
+/// Whether a parameter belongs to the sensor or the contact (`sensor_*`, `contact_*`): it
+/// cannot change a free-motion run, where no sensor is in front of the tip.
+pub(crate) fn contact_only_param(name: &str) -> bool {
+    name.starts_with("sensor_") || name.starts_with("contact_")
 }
 
 /// Residual value used for a run whose simulation failed (keeps the residual length fixed
@@ -312,8 +316,6 @@ impl<'a> OeProblem<'a> {
             blocks,
             method,
             opts: HybridOptions::default(),
-            sims: Cell::new(0),
-            sim_s: Cell::new(0.0),
             laws: RefCell::new(vec![None; runs.len()]),
             window: None,
         })
@@ -398,11 +400,6 @@ impl<'a> OeProblem<'a> {
     /// The method.
     pub fn method(&self) -> Method {
         self.method
-    }
-
-    /// Simulations run so far and the time spent in them (s).
-    pub fn sim_stats(&self) -> (u64, f64) {
-        (self.sims.get(), self.sim_s.get())
     }
 
     /// Optimiser coordinates of a parameter set.
@@ -562,8 +559,6 @@ impl<'a> OeProblem<'a> {
         let tr = sim.map(|mut sim| sim.run(&law, self.run_len(k), None));
         self.laws.borrow_mut()[k] = Some((key, law, contact));
         let dt = t0.elapsed().as_secs_f64();
-        self.sims.set(self.sims.get() + 1);
-        self.sim_s.set(self.sim_s.get() + dt);
         let jac = IN_JACOBIAN.with(|c| c.get());
         THREAD_SIMS.with(|c| {
             let (n, s, nj, sj) = c.get();
@@ -691,8 +686,7 @@ impl LeastSquaresProblem for OeProblem<'_> {
                 Transform::Linear => 1e-5 * x[j].abs().max(1e-3),
                 _ => 1e-5,
             };
-            let name = &self.base.params[self.free[j].0].name;
-            let contact_only = name.starts_with("sensor_") || name.starts_with("contact_");
+            let contact_only = contact_only_param(&self.base.params[self.free[j].0].name);
             xp[j] = x[j] + h;
             let rp = match self.params_at(&xp) {
                 Ok(p) if contact_only => self.residuals_reusing(&p, &free_motion, r),

@@ -271,23 +271,12 @@ fn andrews_bandwidth(g: &[Vec<f64>]) -> f64 {
 /// The scores `g_t = (J D⁻¹)_tᵀ r_t` grouped into time series: blocks of one group are
 /// added sample by sample, aligned at their last sample. Returns the series in group order
 /// of first appearance.
-fn score_series(
-    scaled: &Matrix,
-    r: &[f64],
-    blocks: &[ResidualBlock],
-) -> Result<Vec<Vec<Vec<f64>>>> {
+/// The block lengths must add up to `r.len()` (checked by [`parameter_uncertainty`]).
+fn score_series(scaled: &Matrix, r: &[f64], blocks: &[ResidualBlock]) -> Vec<Vec<Vec<f64>>> {
     let n = r.len();
     let k = scaled.first().map_or(0, |row| row.len());
     let one = [ResidualBlock { len: n, group: 0 }];
     let blocks = if blocks.is_empty() { &one[..] } else { blocks };
-    let total: usize = blocks.iter().map(|b| b.len).sum();
-    if total != n {
-        return Err(IdentifyError::Shape {
-            what: "residual block lengths (sum)",
-            expected: n,
-            got: total,
-        });
-    }
     let mut groups: Vec<(usize, usize)> = Vec::new();
     for b in blocks {
         match groups.iter_mut().find(|g| g.0 == b.group) {
@@ -308,7 +297,7 @@ fn score_series(
         }
         at += b.len;
     }
-    Ok(series)
+    series
 }
 
 /// `Ω = Σ_series Σ_{|l|<S} (1 − |l|/S) Γ_l` of the score series, with the bandwidths used.
@@ -485,7 +474,7 @@ pub fn parameter_uncertainty(
             Vec::new(),
         ),
         CovarianceKind::Hac { bandwidth } => {
-            let series = score_series(&scaled, r, &cfg.blocks)?;
+            let series = score_series(&scaled, r, &cfg.blocks);
             let (omega, used) = long_run_scores(&series, bandwidth);
             // Small-sample correction n/(n − rank), as the iid σ² has.
             let c = n as f64 / dof as f64;

@@ -38,6 +38,12 @@
 //! - The actuation delay is rounded to a tick.
 
 use crate::error::{Result, SimError};
+use crate::law::Law;
+use crate::linalg;
+use crate::model::{ArmModel, Effects};
+use crate::rng::Rng;
+use crate::trace::Trace;
+use nalgebra::{DMatrix, DVector};
 
 /// Bounces allowed within one controller sample before further impacts in that sample are
 /// made plastic (the Zeno limit, see the module docs). A free bounce sequence of
@@ -45,12 +51,6 @@ use crate::error::{Result, SimError};
 /// `ln(v₀ / v_p) / ln(1/e)` bounces in all (≈ 15 for e = 0.6, 0.1 m/s, 10⁻⁴ m/s), spread
 /// over several samples: campaigns of the sensible range are unaffected.
 pub const MAX_BOUNCES_PER_SAMPLE: u32 = 64;
-use crate::law::Law;
-use crate::linalg;
-use crate::model::{ArmModel, Effects};
-use crate::rng::Rng;
-use crate::trace::Trace;
-use nalgebra::{DMatrix, DVector};
 
 /// Numerical settings of the hybrid simulator.
 #[derive(Debug, Clone, PartialEq)]
