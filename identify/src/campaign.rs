@@ -197,4 +197,221 @@ impl FitData {
     pub fn files(&self) -> Vec<&Path> {
         self.runs.iter().map(|r| r.path.as_path()).collect()
     }
+
+    /// The campaign with every force-controlled run whose loop diverged cut at the onset
+    /// ([`FitRun::divergence_onset`]), and a note per cut run. A diverged run's growth is
+    /// chaotic: after the force has left every plausible range no model that does not diverge
+    /// the same way scores above 0 % on it, and a candidate that reproduces the onset can
+    /// still lose tens of points on the blow-up. Cutting keeps the onset, which is what
+    /// carries the information (how fast the loop went unstable). A run that diverged within
+    /// its first samples is left out.
+    pub fn cut_divergent(&self) -> (FitData, Vec<String>) {
+        let mut notes = Vec::new();
+        let runs = self
+            .runs
+            .iter()
+            .filter_map(|r| match r.divergence_onset() {
+                Some(d) if d.index < MIN_CUT_SAMPLES => {
+                    notes.push(format!(
+                        "run {}: the measured force reached {:.3e} N (limit {:.1} N = {} × \
+                         max(1 N, |f_d|)) at t = {:.3} s, within its first {} samples: the \
+                         force loop diverged at once; left out",
+                        r.run_id,
+                        d.peak_n,
+                        d.limit_n,
+                        DIVERGENCE_FACTOR,
+                        d.index as f64 * r.sample_period_s,
+                        MIN_CUT_SAMPLES
+                    ));
+                    None
+                }
+                Some(d) => {
+                    let n = d.index;
+                    notes.push(format!(
+                        "run {}: the measured force reached {:.3e} N (limit {:.1} N = {} × \
+                         max(1 N, |f_d|)) at t = {:.3} s: the force loop diverged; used up to \
+                         t = {:.3} s only",
+                        r.run_id,
+                        d.peak_n,
+                        d.limit_n,
+                        DIVERGENCE_FACTOR,
+                        d.index as f64 * r.sample_period_s,
+                        n as f64 * r.sample_period_s
+                    ));
+                    Some(r.head(n))
+                }
+                None => Some(r.clone()),
+            })
+            .collect();
+        (
+            FitData {
+                runs,
+                notes: self.notes.clone(),
+            },
+            notes,
+        )
+    }
+}
+
+/// A force-controlled run is taken as diverged once its measured force exceeds this many
+/// times its force command (at least 1 N): impacts of a bouncing tip on the paper's rig reach
+/// 4–5 N at f_d = 1 N, a settling or limit-cycling loop stays well inside 20×.
+pub const DIVERGENCE_FACTOR: f64 = 20.0;
+
+/// A run that diverged before this many samples is left out rather than cut.
+const MIN_CUT_SAMPLES: usize = 64;
+
+/// Where a force-controlled run's loop diverged (see [`FitRun::divergence_onset`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Divergence {
+    /// First sample whose |force| exceeds the limit.
+    pub index: usize,
+    /// The limit, N.
+    pub limit_n: f64,
+    /// The largest |force| of the run, N (non-finite values count as infinite).
+    pub peak_n: f64,
+}
+
+impl FitRun {
+    /// The first n samples of every signal.
+    pub fn head(&self, n: usize) -> FitRun {
+        let n = n.min(self.len());
+        let cut = |v: &Option<Vec<f64>>| v.as_ref().map(|x| x[..n.min(x.len())].to_vec());
+        FitRun {
+            tau_cmd: self.tau_cmd[..n].to_vec(),
+            theta: cut(&self.theta),
+            theta_dot: cut(&self.theta_dot),
+            force: cut(&self.force),
+            ..self.clone()
+        }
+    }
+
+    /// For a run under force control (`controller = explicit_force`) with a logged force:
+    /// the first sample where |force| exceeds [`DIVERGENCE_FACTOR`] × max(1 N, |f_d|) (or is
+    /// not finite), `f_d` from the metadata. `None` for other runs and runs that stay inside.
+    pub fn divergence_onset(&self) -> Option<Divergence> {
+        if !self.closed_loop() {
+            return None;
+        }
+        let f = self.force.as_ref()?;
+        let fd = self
+            .meta("f_d")
+            .and_then(|v| v.trim().parse::<f64>().ok())
+            .filter(|v| v.is_finite())
+            .map_or(0.0, f64::abs);
+        let limit_n = DIVERGENCE_FACTOR * fd.max(1.0);
+        let over = |x: &f64| !x.is_finite() || x.abs() > limit_n;
+        let index = f.iter().position(over)?;
+        let peak_n = f
+            .iter()
+            .map(|x| {
+                if x.is_finite() {
+                    x.abs()
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .fold(0.0, f64::max);
+        Some(Divergence {
+            index,
+            limit_n,
+            peak_n,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(controller: &str, fd: Option<f64>, force: Vec<f64>) -> FitRun {
+        let n = force.len();
+        let mut metadata = vec![("controller".to_string(), controller.to_string())];
+        if let Some(f) = fd {
+            metadata.push(("f_d".to_string(), f.to_string()));
+        }
+        FitRun {
+            run_id: "r".into(),
+            path: PathBuf::from("r.csv"),
+            experiment: "closed_loop".into(),
+            metadata,
+            sample_period_s: 1e-3,
+            tau_cmd: vec![0.0; n],
+            theta: Some((0..n).map(|i| i as f64).collect()),
+            theta_dot: None,
+            force: Some(force),
+            contact: true,
+        }
+    }
+
+    /// A growing oscillation: 1.6^k per 10 samples from 0.5 N.
+    fn growing(n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|k| 0.5 * 1.6f64.powf(k as f64 / 10.0) * (k as f64 * 0.7).sin())
+            .collect()
+    }
+
+    #[test]
+    fn a_diverged_force_loop_is_cut_at_the_first_sample_over_the_limit() {
+        let f = growing(400);
+        let limit = 20.0 * 1.5;
+        let first = f.iter().position(|x| x.abs() > limit).unwrap();
+        assert!(first > MIN_CUT_SAMPLES && first < 300, "{first}");
+        let r = run("explicit_force", Some(1.5), f);
+        let d = r.divergence_onset().expect("diverged");
+        assert_eq!(d.index, first);
+        assert!((d.limit_n - limit).abs() < 1e-12);
+        let data = FitData {
+            runs: vec![r],
+            notes: vec![],
+        };
+        let (cut, notes) = data.cut_divergent();
+        assert_eq!(notes.len(), 1, "{notes:?}");
+        assert!(notes[0].contains("diverged"), "{}", notes[0]);
+        let c = &cut.runs[0];
+        assert_eq!(c.len(), first);
+        assert_eq!(c.force.as_ref().unwrap().len(), first);
+        assert_eq!(
+            c.theta.as_ref().unwrap()[..],
+            data.runs[0].theta.as_ref().unwrap()[..first]
+        );
+    }
+
+    #[test]
+    fn runs_inside_the_range_and_runs_without_force_control_are_left_whole() {
+        // 15 N peaks at f_d = 1 N: below 20 × 1 N.
+        let f: Vec<f64> = (0..300).map(|k| 15.0 * (k as f64 * 0.3).sin()).collect();
+        assert!(run("explicit_force", Some(1.0), f.clone())
+            .divergence_onset()
+            .is_none());
+        // Without f_d the limit is 20 × 1 N as well.
+        assert!(run("explicit_force", None, f).divergence_onset().is_none());
+        // An open-loop run is never cut, however large its force.
+        let big = growing(400);
+        let data = FitData {
+            runs: vec![run("open_loop", Some(1.0), big)],
+            notes: vec![],
+        };
+        let (cut, notes) = data.cut_divergent();
+        assert!(notes.is_empty());
+        assert_eq!(cut, data);
+    }
+
+    #[test]
+    fn a_non_finite_force_counts_as_diverged_and_an_early_onset_leaves_the_run_out() {
+        let mut f = vec![0.5; 200];
+        f[10] = f64::NAN;
+        let r = run("explicit_force", Some(1.0), f);
+        let d = r.divergence_onset().unwrap();
+        assert_eq!(d.index, 10);
+        assert!(d.peak_n.is_infinite());
+        let keep = run("explicit_force", Some(1.0), vec![0.5; 200]);
+        let (cut, notes) = FitData {
+            runs: vec![r, keep.clone()],
+            notes: vec![],
+        }
+        .cut_divergent();
+        assert_eq!(cut.runs, vec![keep]);
+        assert!(notes[0].contains("left out"), "{notes:?}");
+    }
 }

@@ -364,17 +364,7 @@ fn truncate(r: &FitRun, max_s: f64) -> FitRun {
     if r.experiment == "torque_ramp" {
         return r.clone();
     }
-    let n = ((max_s / r.sample_period_s).round() as usize)
-        .max(64)
-        .min(r.len());
-    let cut = |v: &Option<Vec<f64>>| v.as_ref().map(|x| x[..n].to_vec());
-    FitRun {
-        tau_cmd: r.tau_cmd[..n].to_vec(),
-        theta: cut(&r.theta),
-        theta_dot: cut(&r.theta_dot),
-        force: cut(&r.force),
-        ..r.clone()
-    }
+    r.head(((max_s / r.sample_period_s).round() as usize).max(64))
 }
 
 /// Any one parameter name (the problem needs a free parameter to exist; only simulated).
@@ -644,6 +634,16 @@ pub fn diagnose(
     let method = settings.method;
     let mut stages = Vec::new();
     let mut notes = data.notes.clone();
+    // Force loops that diverged are used up to the onset only (see `FitData::cut_divergent`).
+    let (cut, cut_notes) = data.cut_divergent();
+    notes.extend(cut_notes);
+    let data = &cut;
+    if data.runs.is_empty() {
+        return Err(IdentifyError::Input {
+            path: "campaign".into(),
+            message: "every run's force loop diverged at once: nothing to fit".into(),
+        });
+    }
     let mut clock = Instant::now();
     let mut lap = |stages: &mut Vec<StageTime>, name: &str| {
         stages.push(StageTime {
@@ -732,18 +732,54 @@ pub fn diagnose(
                     values.insert(k.clone(), *v);
                 }
             }
-            let m0 = candidates::build(&base, rig, &effects, &values)?;
-            let extra = candidates::effect_params(&m0, name, n_base_modes);
-            let free = if settings.screen_full {
-                candidates::full_free(&m0)
-            } else {
-                let mut f = candidates::core_free(&m0, n_base_modes);
-                f.extend(extra.iter().cloned());
-                f
+            let from_signature = values != cur_values;
+            let screen_from = |values: &BTreeMap<String, f64>| -> Result<(ArmModel, FitResult)> {
+                let m0 = candidates::build(&base, rig, &effects, values)?;
+                let extra = candidates::effect_params(&m0, name, n_base_modes);
+                let free = if settings.screen_full {
+                    candidates::full_free(&m0)
+                } else {
+                    let mut f = candidates::core_free(&m0, n_base_modes);
+                    f.extend(extra.iter().cloned());
+                    f
+                };
+                let fs = fixed_weight_settings(Some(free), method, settings.screen_lm_iters, false);
+                let fit = fit_campaign(&m0, &screen, &fs)?;
+                Ok((m0, fit))
             };
-            let fs = fixed_weight_settings(Some(free), method, settings.screen_lm_iters, false);
-            let fit = match fit_campaign(&m0, &screen, &fs) {
-                Ok(f) => f,
+            // A screening fit that ends above the cost of the current model (which the
+            // candidate contains at the effect's neutral value) has stalled in the few LM
+            // iterations it gets: when it started from a signature's estimate, it is run again
+            // from the effect's default magnitude and the better of the two is kept.
+            let mut screened = screen_from(&values);
+            if from_signature {
+                let stalled = match &screened {
+                    Ok((m0, f)) => m0
+                        .with_params(&f.params)
+                        .ok()
+                        .and_then(|m| bic_of(&m, &screen.runs, method, cur_k).ok())
+                        .is_none_or(|b| b > bic_before),
+                    Err(_) => true,
+                };
+                if stalled {
+                    if let Ok((m0b, fb)) = screen_from(&cur_values) {
+                        let better = match &screened {
+                            Ok((_, f)) => fb.criteria.rss < f.criteria.rss,
+                            Err(_) => true,
+                        };
+                        if better {
+                            notes.push(format!(
+                                "round {}: {name}: the screening fit from the signature's \
+                                 estimate stalled; kept the one from the default magnitude",
+                                accepted.len() + 1
+                            ));
+                            screened = Ok((m0b, fb));
+                        }
+                    }
+                }
+            }
+            let (m0, fit) = match screened {
+                Ok(x) => x,
                 Err(e) => {
                     last_why.insert(
                         name.clone(),
@@ -757,6 +793,7 @@ pub fn diagnose(
                 }
             };
             let m1 = m0.with_params(&fit.params)?;
+            let extra = candidates::effect_params(&m0, name, n_base_modes);
             let k_after = cur_k + extra.len();
             let bic_after = bic_of(&m1, &screen.runs, method, k_after)?;
             let st = stage(&m1, data, &val_i, method, f64::NAN)?;
@@ -913,6 +950,83 @@ pub fn diagnose(
     }
     if screened_any > 0 {
         lap(&mut stages, "last screening round");
+    }
+    // Re-seeded refit: each accepted effect was refitted from where the model stood when it
+    // was accepted, so a parameter an earlier, incomplete model pushed to the edge of its
+    // range stays there (a breakaway pushed onto the Coulomb level has no gradient back: the
+    // stiction gap is log-parameterised). The data's own estimates of the accepted effects'
+    // parameters (the baseline signatures' starting values: the torque-ramp breakaway, the
+    // free-motion damping ratios, the measured delay) are put back and the whole model is
+    // refitted; the result is kept when it lowers the estimation BIC without losing held-out
+    // fit.
+    if !accepted.is_empty() {
+        let mut values = cur_model.params().to_map();
+        let mut reseeded: Vec<String> = Vec::new();
+        for a in &accepted {
+            let owned = candidates::effect_params(&cur_model, &a.name, n_base_modes);
+            for s in baseline_signatures
+                .iter()
+                .filter(|s| s.points_to.contains(&a.name))
+            {
+                for (k, v) in &s.initial {
+                    if owned.contains(k) && values.contains_key(k) && !reseeded.contains(k) {
+                        values.insert(k.clone(), *v);
+                        reseeded.push(k.clone());
+                    }
+                }
+            }
+        }
+        if !reseeded.is_empty() {
+            let polish = || -> Result<(ArmModel, FitResult, StageFit)> {
+                let m0 = candidates::build(&base, rig, &cur_model.effects, &values)?;
+                let fs = fixed_weight_settings(
+                    Some(candidates::full_free(&m0)),
+                    method,
+                    settings.refit_lm_iters,
+                    false,
+                );
+                let f = fit_campaign(&m0, &est, &fs)?;
+                let m = m0.with_params(&f.params)?;
+                let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
+                let st = stage(&m, data, &val_i, method, b)?;
+                Ok((m, f, st))
+            };
+            match polish() {
+                Ok((m, f, st))
+                    if st.bic < cur_stage.bic
+                        && st.fit_percent >= cur_stage.fit_percent - settings.min_gain_percent =>
+                {
+                    notes.push(format!(
+                        "re-seeded refit ({}): kept: held-out {:.2} → {:.2} %, estimation BIC \
+                         {:+.1}",
+                        reseeded.join(", "),
+                        cur_stage.fit_percent,
+                        st.fit_percent,
+                        st.bic - cur_stage.bic
+                    ));
+                    for a in accepted.iter_mut() {
+                        for (n, v) in a.params.iter_mut() {
+                            if let Some(x) = f.params.get(n) {
+                                *v = x;
+                            }
+                        }
+                    }
+                    cur_model = m;
+                    cur_fit = f;
+                    cur_stage = st;
+                }
+                Ok((_, _, st)) => notes.push(format!(
+                    "re-seeded refit ({}): not kept: held-out {:.2} → {:.2} %, estimation BIC \
+                     {:+.1}",
+                    reseeded.join(", "),
+                    cur_stage.fit_percent,
+                    st.fit_percent,
+                    st.bic - cur_stage.bic
+                )),
+                Err(e) => notes.push(format!("re-seeded refit: failed ({e})")),
+            }
+            lap(&mut stages, "re-seeded refit");
+        }
     }
     // Strongest first (cli.md): the greedy order depends on what was in the model when each
     // effect was screened (separation cannot help an undamped, frictionless model whose

@@ -606,14 +606,33 @@ fn damping(model: &ArmModel, views: &[RunView<'_>], qf: f64) -> Signature {
         )
     };
     let mut zeta_excess: f64 = 0.0;
-    let mut initial = Vec::new();
-    for (i, (hz, zm, zp)) in zetas.iter().enumerate() {
+    for (hz, zm, zp) in &zetas {
         detail.push_str(&format!(
             "; free-motion resonance at {hz:.1} Hz: damping ratio {zm:.4} measured, {zp:.4} model"
         ));
         zeta_excess = zeta_excess.max(zm - zp);
-        if i < model.n_modes() && *zm > *zp {
-            initial.push((format!("mode{}_zeta", i + 1), (zm - zp).max(1e-3)));
+    }
+    // Starting damping per mode: the median excess of the resonances within 10 % of that
+    // mode's frequency (the list holds every matched peak of every free run, in no mode
+    // order; peaks of no mode only raise the signature's value).
+    let mut initial = Vec::new();
+    let params = model.params();
+    for i in 1..=model.n_modes() {
+        let Some(f) = params.get(&format!("mode{i}_hz")) else {
+            continue;
+        };
+        let mut ex: Vec<f64> = zetas
+            .iter()
+            .filter(|(hz, _, _)| (hz / f - 1.0).abs() < 0.1)
+            .map(|(_, zm, zp)| zm - zp)
+            .collect();
+        if ex.is_empty() {
+            continue;
+        }
+        ex.sort_by(f64::total_cmp);
+        let med = ex[ex.len() / 2];
+        if med > 0.0 {
+            initial.push((format!("mode{i}_zeta"), med.max(1e-3)));
         }
     }
     // Value: the larger of the decay excess and (scaled) damping-ratio excess; the decay
