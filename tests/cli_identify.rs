@@ -85,3 +85,47 @@ fn identify_writes_cli_keys_and_a_usable_param_file() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("fit.json"));
 }
+
+/// A hidden 3 ms delay makes the campaign's explicit force loop (K_f = 0.04, above the
+/// delayed loop's critical gain) diverge to 10⁹ N and beyond. identify says so per run, fits
+/// each diverged run up to the onset, and still finds the delay within half a sample.
+#[test]
+fn identify_cuts_diverged_force_loops_at_the_onset_and_finds_the_delay() {
+    let dir = tempfile::tempdir().unwrap();
+    let camp = dir.path().join("camp");
+    let truth = dir.path().join("truth.json");
+    common::generate(
+        &camp,
+        &truth,
+        3,
+        "step:1,closed_loop:2",
+        Some("actuation_delay:delay=0.003"),
+    );
+    let v = common::json(&[
+        "identify",
+        camp.to_str().unwrap(),
+        "--rig",
+        "paper",
+        "--effects",
+        "actuation_delay",
+        "--json",
+    ]);
+    let notes: Vec<&str> = v["notes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|n| n.as_str())
+        .filter(|n| n.contains("diverged"))
+        .collect();
+    assert_eq!(notes.len(), 2, "one note per closed-loop run: {notes:?}");
+    assert!(notes.iter().all(|n| n.contains("closed_loop")), "{notes:?}");
+    let t = common::json_file(&truth);
+    let tru = t["params"]["actuation_delay_s"].as_f64().unwrap();
+    let est = v["params"]["actuation_delay_s"].as_f64().unwrap();
+    assert!((est - tru).abs() < 0.5e-3, "delay {est} vs {tru}");
+    assert!(
+        v["fit_percent"].as_f64().unwrap() > 80.0,
+        "{}",
+        v["fit_percent"]
+    );
+}

@@ -92,7 +92,12 @@ pub fn run(args: Args) -> Result<()> {
         // Fail before the fit, not after it.
         ReportDir::check_target(dir).context("--report")?;
     }
-    let data = FitData::load(&args.campaign)?;
+    // Force loops that diverged are fitted up to the onset (`FitData::cut_divergent`).
+    let (mut data, cut) = FitData::load(&args.campaign)?.cut_divergent();
+    data.notes.extend(cut);
+    if data.runs.is_empty() {
+        bail!("every run's force loop diverged at once: nothing to fit");
+    }
     let settings = FitSettings {
         free: args.free.clone(),
         method: match args.method {
@@ -145,7 +150,7 @@ pub fn run(args: Args) -> Result<()> {
             "n_params": fit.criteria.k,
             "runs": fit.blocks,
             "initial": fit.estimates.iter().map(|e| (e.name.clone(), e.initial)).collect::<std::collections::BTreeMap<_, _>>(),
-            "notes": fit.notes,
+            "notes": fit.notes.iter().chain(&data.notes).collect::<Vec<_>>(),
             "simulations": fit.simulations,
             "elapsed_s": fit.elapsed_s,
             "report": args.report.as_ref().map(|d| json!({
