@@ -5,13 +5,15 @@
 //! effect and the false-accept rate on clean campaigns.
 //!
 //! `cargo run -p flexarm-identify --example diagnose_sweep -- --seeds 50 [--first 1]
-//! [--verbose] [--as-measured]`
+//! [--verbose] [--as-measured | --effects SPEC] [--leave-out-unsettled]`
 //!
 //! `--first N` starts at seed N (run the sweep in parts); `--verbose` prints every signature,
 //! screening note, rejection and stage time; `--as-measured` replaces the random draw by the
 //! paper's "as measured" effects (`ArmModel::as_measured`: contact separation, joint
 //! friction, modal damping, the 1600 Hz filter, torque saturation, at their defaults) — the
-//! campaign of `flexarm demo --seed N`.
+//! campaign of `flexarm demo --seed N`; `--effects SPEC` hides the effects of SPEC
+//! (`datasets generate --effects` syntax, e.g. `sensor_filter:hz=300`) on every seed, for the
+//! detectability floors (detection against magnitude, one effect at a time).
 
 #[path = "cli_args/mod.rs"]
 mod cli_args;
@@ -28,10 +30,14 @@ fn main() {
     let get = |k: &str| cli_args::flag(&args, k).and_then(|s| s.parse::<u64>().ok());
     let seeds = get("--seeds").unwrap_or(50);
     let first = get("--first").unwrap_or(1);
+    // `--effects SPEC`: the same hidden effects (`E1[:k=v,..],..`, magnitudes given) on every
+    // seed instead of the random draw; for measuring detection against magnitude.
+    let fixed = cli_args::flag(&args, "--effects");
     let rig = Rig::paper();
     let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
     let settings = DiagnoseSettings {
         stability: None,
+        leave_out_unsettled: args.iter().any(|a| a == "--leave-out-unsettled"),
         ..DiagnoseSettings::default()
     };
     // confusion[true][named]; "none" row for clean campaigns, "none" column for nothing named.
@@ -46,6 +52,8 @@ fn main() {
                 common::AS_MEASURED.to_vec(),
                 Some(common::AS_MEASURED.join(",")),
             )
+        } else if let Some(e) = &fixed {
+            (effect_names(e), Some(e.clone()))
         } else {
             common::draw(seed)
         };
@@ -175,4 +183,17 @@ fn main() {
          (all seeds): {wrong_names}; mean {:.1} s per diagnosis",
         total_s / seeds.max(1) as f64
     );
+}
+
+/// The effect names of a `--effects` spec (`E1:k=v,k=v,E2,..`: items before a `:` or
+/// standing alone that are effect names).
+fn effect_names(spec: &str) -> Vec<&'static str> {
+    let mut v: Vec<&'static str> = spec
+        .split(',')
+        .map(|item| item.split(':').next().unwrap_or("").trim())
+        .filter_map(|n| common::EFFECTS.iter().find(|e| **e == n).copied())
+        .collect();
+    v.sort_by_key(|n| common::EFFECTS.iter().position(|e| e == n));
+    v.dedup();
+    v
 }

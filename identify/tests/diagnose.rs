@@ -8,11 +8,16 @@ use flexarm_identify::diagnose::{diagnose, list_campaign_dir, DiagnoseSettings, 
 use flexarm_simulate::{ArmModel, ModeSource, Rig};
 
 fn run(spec: Option<String>, seed: u64) -> Diagnosis {
+    run_with(spec, seed, false)
+}
+
+fn run_with(spec: Option<String>, seed: u64, leave_out_unsettled: bool) -> Diagnosis {
     let rig = Rig::paper();
     let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
     let data = common::campaign(seed, spec);
     let settings = DiagnoseSettings {
         stability: None,
+        leave_out_unsettled,
         ..DiagnoseSettings::default()
     };
     diagnose(&base, &rig, &data, &settings).unwrap()
@@ -69,4 +74,36 @@ fn campaign_listing_never_opens_the_truth() {
         .iter()
         .all(|p| p.extension().unwrap() == "csv" && !p.to_string_lossy().contains("truth")));
     assert_eq!(files.skipped.len(), 2);
+}
+
+/// A 250 Hz sensor filter destabilises the campaign's force loops (a growing ~103 Hz
+/// oscillation from the start). Output error cannot follow such a run's phase: scored, the
+/// filter's screening loses held-out fit on them and nothing is named (the default). With
+/// `leave_out_unsettled` they are left out, with a note each, and the filter is named from
+/// the other runs.
+#[test]
+fn unsettled_force_loops_can_be_left_out_and_the_filter_is_then_named() {
+    let spec = Some("sensor_filter:hz=250".to_string());
+    let scored = run(spec.clone(), 2);
+    assert!(!scored.notes.iter().any(|n| n.contains("does not settle")));
+    assert!(named(&scored).is_empty(), "{:?}", named(&scored));
+    let d = run_with(spec, 2, true);
+    let left: Vec<&String> = d
+        .notes
+        .iter()
+        .filter(|n| n.contains("does not settle"))
+        .collect();
+    assert!(!left.is_empty(), "{:?}", d.notes);
+    assert!(
+        left.iter()
+            .all(|n| n.contains("closed_loop") || n.contains("open_then_closed")),
+        "{left:?}"
+    );
+    assert_eq!(named(&d), vec!["sensor_filter"]);
+    // The estimation/held-out split holds no left-out run.
+    for n in &left {
+        let id = n.trim_start_matches("run ").split(':').next().unwrap();
+        assert!(!d.split.estimation.iter().any(|r| r == id), "{id}");
+        assert!(!d.split.held_out.iter().any(|r| r == id), "{id}");
+    }
 }

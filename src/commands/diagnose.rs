@@ -35,6 +35,11 @@ pub struct Args {
     /// Screen every remaining effect each round, not only those a signature points to.
     #[arg(long)]
     pub screen_all: bool,
+    /// Leave out of fitting and scoring the force-controlled runs whose measured loop does
+    /// not settle (limit cycle, divergence), with a note each (by default they are fitted up
+    /// to a divergence's onset).
+    #[arg(long)]
+    pub leave_out_unsettled: bool,
     /// Minimum held-out fit % gain to accept an effect (percentage points).
     #[arg(long, default_value_t = 0.5)]
     pub min_gain_percent: f64,
@@ -79,6 +84,7 @@ pub fn run(args: Args) -> Result<()> {
     let load_s = t0.elapsed().as_secs_f64();
     let mut settings = DiagnoseSettings {
         screen_all: args.screen_all,
+        leave_out_unsettled: args.leave_out_unsettled,
         min_gain_percent: args.min_gain_percent,
         stability: (!args.no_stability).then_some((args.kv, args.fd)),
         ..DiagnoseSettings::default()

@@ -106,6 +106,12 @@ pub struct DiagnoseSettings {
     pub screen_full: bool,
     /// `(K_v, f_d)` of the critical-gain comparison; `None` skips it (default (0.05, 1.0)).
     pub stability: Option<(f64, f64)>,
+    /// Leave out of fitting and scoring the force-controlled runs whose measured force loop
+    /// does not settle (classified `limit_cycle` or `divergent`; see [`unsettled_runs`]).
+    /// Default false: on single-effect campaigns (`docs/diagnose.md`, section 7) it names a
+    /// hidden sensor filter more often (13/16 against 11/16) but a 2–3 ms delay less often
+    /// (4/8 against 8/8): the diverging force loops are what tells a delay from a filter.
+    pub leave_out_unsettled: bool,
 }
 
 impl Default for DiagnoseSettings {
@@ -122,6 +128,7 @@ impl Default for DiagnoseSettings {
             screen_all: false,
             screen_full: true,
             stability: Some((0.05, 1.0)),
+            leave_out_unsettled: false,
         }
     }
 }
@@ -365,6 +372,42 @@ fn truncate(r: &FitRun, max_s: f64) -> FitRun {
         return r.clone();
     }
     r.head(((max_s / r.sample_period_s).round() as usize).max(64))
+}
+
+/// The force-controlled runs (with a logged force) whose measured force loop is in a limit
+/// cycle or diverges by the cli.md classifier (`ClassifySettings::measured`: the noise allowed for, the
+/// run's f_d as reference), with their classification, in run order.
+pub fn unsettled_runs(
+    model: &ArmModel,
+    data: &FitData,
+) -> Vec<(usize, flexarm_simulate::Classification)> {
+    let mut v = Vec::new();
+    for (i, r) in data.runs.iter().enumerate() {
+        let Some(f) = &r.force else { continue };
+        if !r.closed_loop() {
+            continue;
+        }
+        let (law, _) =
+            flexarm_simulate::experiments::replay_law(&r.metadata, model.length_m, &r.tau_cmd);
+        let Some(fd) = law.explicit().map(|e| e.fd) else {
+            continue;
+        };
+        let c = flexarm_simulate::classify::classify_force(
+            f,
+            None,
+            r.sample_period_s,
+            fd,
+            None,
+            &flexarm_simulate::ClassifySettings::measured(),
+        );
+        if matches!(
+            c.class,
+            flexarm_simulate::RunClass::LimitCycle | flexarm_simulate::RunClass::Divergent
+        ) {
+            v.push((i, c));
+        }
+    }
+    v
 }
 
 /// Any one parameter name (the problem needs a free parameter to exist; only simulated).
@@ -637,6 +680,29 @@ pub fn diagnose(
     // Force loops that diverged are used up to the onset only (see `FitData::cut_divergent`).
     let (cut, cut_notes) = data.cut_divergent();
     notes.extend(cut_notes);
+    let mut cut = cut;
+    if settings.leave_out_unsettled {
+        let out = unsettled_runs(base, &cut);
+        if out.len() < cut.runs.len() {
+            for (i, c) in out.iter().rev() {
+                let r = cut.runs.remove(*i);
+                notes.push(format!(
+                    "run {}: the measured force loop does not settle ({}: {:.3} N peak to \
+                     peak over the last {:.1} s{}): output error cannot follow the phase of a \
+                     free oscillation; left out of fitting and scoring",
+                    r.run_id,
+                    c.class.as_str(),
+                    c.p2p_n,
+                    c.window_s,
+                    c.oscillation
+                        .as_ref()
+                        .and_then(|o| o.frequency_hz)
+                        .map(|hz| format!(" at {hz:.1} Hz"))
+                        .unwrap_or_default()
+                ));
+            }
+        }
+    }
     let data = &cut;
     if data.runs.is_empty() {
         return Err(IdentifyError::Input {
