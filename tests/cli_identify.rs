@@ -128,4 +128,71 @@ fn identify_cuts_diverged_force_loops_at_the_onset_and_finds_the_delay() {
         "{}",
         v["fit_percent"]
     );
+    check_correlated(&v);
+}
+
+/// `correlated`: pairs with |r| ≥ 0.95 of free parameters with intervals, largest first, each
+/// with a note.
+fn check_correlated(v: &serde_json::Value) -> Vec<(String, String, f64)> {
+    let corr = v["correlated"].as_array().expect("correlated");
+    let mut last = 1.0;
+    let mut out = Vec::new();
+    for c in corr {
+        let r = c["r"].as_f64().unwrap();
+        assert!(
+            (0.95..=1.0 + 1e-9).contains(&r.abs()) && r.abs() <= last + 1e-12,
+            "{c}"
+        );
+        last = r.abs();
+        for k in ["a", "b"] {
+            let name = c[k].as_str().unwrap();
+            assert!(v["intervals_95"].get(name).is_some(), "{name}: {c}");
+        }
+        let (a, b) = (c["a"].as_str().unwrap(), c["b"].as_str().unwrap());
+        let note = format!("{a} and {b} are correlated");
+        assert!(
+            v["notes"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|n| n.as_str().unwrap().starts_with(&note)),
+            "{note}"
+        );
+        out.push((a.to_string(), b.to_string(), r));
+    }
+    out
+}
+
+/// Torque steps turn the joint one way at moderate speed, where Coulomb friction τ_c·sign(θ̇)
+/// and viscous b·θ̇ are nearly collinear: the fit must say that the two estimates trade off
+/// (negatively correlated), not only give each an interval.
+#[test]
+fn identify_reports_the_coulomb_viscous_trade_off_of_step_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let camp = dir.path().join("camp");
+    let truth = dir.path().join("truth.json");
+    common::generate(
+        &camp,
+        &truth,
+        5,
+        "step:2,torque_ramp:1",
+        Some("joint_friction,modal_damping"),
+    );
+    let v = common::json(&[
+        "identify",
+        camp.to_str().unwrap(),
+        "--rig",
+        "paper",
+        "--effects",
+        "joint_friction,modal_damping",
+        "--json",
+    ]);
+    let pairs = check_correlated(&v);
+    let cv = pairs.iter().find(|(a, b, _)| {
+        let mut n = [a.as_str(), b.as_str()];
+        n.sort();
+        n == ["friction_coulomb_nm", "friction_viscous_nms"]
+    });
+    let (_, _, r) = cv.unwrap_or_else(|| panic!("no Coulomb–viscous pair in {pairs:?}"));
+    assert!(*r < -0.95, "{r}");
 }

@@ -121,6 +121,21 @@ pub struct BlockFit {
     pub independent_of_input: bool,
 }
 
+/// |r| from which [`FitResult::correlated`] lists a pair.
+pub const STRONG_CORRELATION: f64 = 0.95;
+
+/// The correlation of two parameter estimates.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Correlation {
+    /// First parameter.
+    pub a: String,
+    /// Second parameter.
+    pub b: String,
+    /// Correlation coefficient of the estimates (in the fit's scaling: log for log-scaled
+    /// parameters).
+    pub r: f64,
+}
+
 /// Result of [`fit_campaign`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FitResult {
@@ -138,6 +153,12 @@ pub struct FitResult {
     pub estimates: Vec<Estimate>,
     /// Free parameters the data do not determine.
     pub non_identifiable: Vec<String>,
+    /// Pairs of identifiable free parameters whose estimates are correlated by
+    /// |r| ≥ [`STRONG_CORRELATION`] (from the same covariance as the intervals): the data
+    /// determine a combination of the two better than either (a delay and a filter cut-off
+    /// far above Nyquist both read as lag). Largest |r| first.
+    #[serde(default)]
+    pub correlated: Vec<Correlation>,
     /// Per run and signal.
     pub blocks: Vec<BlockFit>,
     /// Method used.
@@ -474,11 +495,16 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
     let rows = problem.delta_rows(&x);
     let mut estimates = Vec::new();
     let mut non_ident = Vec::new();
+    // Per identifiable parameter: its gradient rows in the covariance's coordinates.
+    let mut grads: Vec<(String, Vec<usize>, &Vec<f64>)> = Vec::new();
     for (j, name) in names.iter().enumerate() {
         let v = fitted.get(name).unwrap_or(f64::NAN);
         let (is_log, g) = &rows[j];
         let used: Vec<usize> = (0..g.len()).filter(|&i| g[i] != 0.0).collect();
         let ident = used.iter().all(|&i| unc.identifiable[i]);
+        if ident {
+            grads.push((name.clone(), used.clone(), g));
+        }
         let interval = if ident {
             let mut var = 0.0;
             for &a in &used {
@@ -511,6 +537,40 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
             identifiable: ident,
         });
     }
+    let cov = |a: &(String, Vec<usize>, &Vec<f64>), b: &(String, Vec<usize>, &Vec<f64>)| {
+        let mut c = 0.0;
+        for &i in &a.1 {
+            for &k in &b.1 {
+                c += a.2[i] * unc.covariance[i][k] * b.2[k];
+            }
+        }
+        c
+    };
+    let mut correlated = Vec::new();
+    for i in 0..grads.len() {
+        for k in i + 1..grads.len() {
+            let (vi, vk) = (cov(&grads[i], &grads[i]), cov(&grads[k], &grads[k]));
+            if !(vi > 0.0 && vk > 0.0) {
+                continue;
+            }
+            let r = cov(&grads[i], &grads[k]) / (vi * vk).sqrt();
+            if r.is_finite() && r.abs() >= STRONG_CORRELATION {
+                correlated.push(Correlation {
+                    a: grads[i].0.clone(),
+                    b: grads[k].0.clone(),
+                    r,
+                });
+            }
+        }
+    }
+    correlated.sort_by(|x, y| y.r.abs().total_cmp(&x.r.abs()));
+    for c in &correlated {
+        notes.push(format!(
+            "{} and {} are correlated (r = {:+.3}): the data determine a combination of the \
+             two better than either; their intervals are wide together, not apart",
+            c.a, c.b, c.r
+        ));
+    }
     // Quality per block.
     let blocks = block_fits(&problem, &fitted);
     let nb = blocks.len().max(1) as f64;
@@ -527,6 +587,7 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
         params: fitted,
         estimates,
         non_identifiable: non_ident,
+        correlated,
         blocks,
         method: settings.method,
         cost: [cost0, cost_nm, rep.cost],

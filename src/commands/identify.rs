@@ -142,6 +142,7 @@ pub fn run(args: Args) -> Result<()> {
             "params": fit.params_map(),
             "intervals_95": fit.intervals_map(),
             "non_identifiable": fit.non_identifiable,
+            "correlated": fit.correlated,
             "method": settings.method.as_str(),
             "aic": fit.criteria.aic,
             "bic": fit.criteria.bic,
