@@ -91,25 +91,12 @@ fn identify_writes_cli_keys_and_a_usable_param_file() {
 /// each diverged run up to the onset, and still finds the delay within half a sample.
 #[test]
 fn identify_cuts_diverged_force_loops_at_the_onset_and_finds_the_delay() {
-    let dir = tempfile::tempdir().unwrap();
-    let camp = dir.path().join("camp");
-    let truth = dir.path().join("truth.json");
-    common::generate(
-        &camp,
-        &truth,
+    let (v, t) = generate_and_identify(
         3,
         "step:1,closed_loop:2",
-        Some("actuation_delay:delay=0.003"),
-    );
-    let v = common::json(&[
-        "identify",
-        camp.to_str().unwrap(),
-        "--rig",
-        "paper",
-        "--effects",
+        "actuation_delay:delay=0.003",
         "actuation_delay",
-        "--json",
-    ]);
+    );
     let notes: Vec<&str> = v["notes"]
         .as_array()
         .unwrap()
@@ -119,7 +106,6 @@ fn identify_cuts_diverged_force_loops_at_the_onset_and_finds_the_delay() {
         .collect();
     assert_eq!(notes.len(), 2, "one note per closed-loop run: {notes:?}");
     assert!(notes.iter().all(|n| n.contains("closed_loop")), "{notes:?}");
-    let t = common::json_file(&truth);
     let tru = t["params"]["actuation_delay_s"].as_f64().unwrap();
     let est = v["params"]["actuation_delay_s"].as_f64().unwrap();
     assert!((est - tru).abs() < 0.5e-3, "delay {est} vs {tru}");
@@ -168,25 +154,12 @@ fn check_correlated(v: &serde_json::Value) -> Vec<(String, String, f64)> {
 /// (negatively correlated), not only give each an interval.
 #[test]
 fn identify_reports_the_coulomb_viscous_trade_off_of_step_runs() {
-    let dir = tempfile::tempdir().unwrap();
-    let camp = dir.path().join("camp");
-    let truth = dir.path().join("truth.json");
-    common::generate(
-        &camp,
-        &truth,
+    let (v, _) = generate_and_identify(
         5,
         "step:2,torque_ramp:1",
-        Some("joint_friction,modal_damping"),
-    );
-    let v = common::json(&[
-        "identify",
-        camp.to_str().unwrap(),
-        "--rig",
-        "paper",
-        "--effects",
         "joint_friction,modal_damping",
-        "--json",
-    ]);
+        "joint_friction,modal_damping",
+    );
     let pairs = check_correlated(&v);
     let cv = pairs.iter().find(|(a, b, _)| {
         let mut n = [a.as_str(), b.as_str()];
@@ -195,4 +168,28 @@ fn identify_reports_the_coulomb_viscous_trade_off_of_step_runs() {
     });
     let (_, _, r) = cv.unwrap_or_else(|| panic!("no Coulomb–viscous pair in {pairs:?}"));
     assert!(*r < -0.95, "{r}");
+}
+
+/// `datasets generate` (seed, runs, hidden effects) then `identify --effects fitted --json`:
+/// the identify JSON and the truth file.
+fn generate_and_identify(
+    seed: u64,
+    runs: &str,
+    hidden: &str,
+    fitted: &str,
+) -> (serde_json::Value, serde_json::Value) {
+    let dir = tempfile::tempdir().unwrap();
+    let camp = dir.path().join("camp");
+    let truth = dir.path().join("truth.json");
+    common::generate(&camp, &truth, seed, runs, Some(hidden));
+    let v = common::json(&[
+        "identify",
+        camp.to_str().unwrap(),
+        "--rig",
+        "paper",
+        "--effects",
+        fitted,
+        "--json",
+    ]);
+    (v, common::json_file(&truth))
 }

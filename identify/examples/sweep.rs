@@ -90,6 +90,8 @@ fn main() {
         return;
     }
     let mut per: std::collections::BTreeMap<String, Stats> = Default::default();
+    // Strongly correlated pairs (|r| ≥ 0.95) and on how many seeds.
+    let mut pairs: std::collections::BTreeMap<String, usize> = Default::default();
     let (mut sims, mut sim_s, mut total_s, mut fails) = (0u64, 0.0, 0.0, 0usize);
     for seed in first..first + seeds {
         let (data, truth) = common::campaign(&common::rig_of_seed(seed), &effects, seed);
@@ -145,6 +147,10 @@ fn main() {
             }
         }
         println!();
+        for c in &fit.correlated {
+            println!("    correlated: {} ~ {} r = {:+.3}", c.a, c.b, c.r);
+            *pairs.entry(format!("{} ~ {}", c.a, c.b)).or_default() += 1;
+        }
         if args.iter().any(|a| a == "--notes") {
             for n in &fit.notes {
                 println!("    {n}");
@@ -181,6 +187,12 @@ fn main() {
             s.n,
             scale * median(&mut s.widths)
         );
+    }
+    if !pairs.is_empty() {
+        println!("\nstrongly correlated estimates (|r| >= 0.95), seeds:");
+        for (p, n) in &pairs {
+            println!("  {p}: {n}");
+        }
     }
     println!(
         "\n{sims} run simulations in {sim_s:.1} s ({:.1}/s), {:.0} % of {total_s:.1} s fitting",

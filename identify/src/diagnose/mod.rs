@@ -443,6 +443,24 @@ fn fixed_weight_settings(
     }
 }
 
+/// The model `base` with `effects` on, started at `values`, fitted on `runs` with every
+/// parameter a full refit moves free ([`candidates::full_free`]), fixed weights, `lm_iters`
+/// LM iterations: the fitted model and the fit.
+fn fit_all_free(
+    base: &ArmModel,
+    rig: &Rig,
+    effects: &Effects,
+    values: &BTreeMap<String, f64>,
+    runs: &FitData,
+    method: Method,
+    lm_iters: u64,
+) -> Result<(ArmModel, FitResult)> {
+    let m0 = candidates::build(base, rig, effects, values)?;
+    let fs = fixed_weight_settings(Some(candidates::full_free(&m0)), method, lm_iters, false);
+    let f = fit_campaign(&m0, runs, &fs)?;
+    Ok((m0.with_params(&f.params)?, f))
+}
+
 /// Fit quality of `model` (its values as they are) on `runs`, per block.
 pub fn evaluate(model: &ArmModel, runs: &[FitRun], method: Method) -> Result<Vec<BlockFit>> {
     let p = model.params();
@@ -1044,15 +1062,15 @@ pub fn diagnose(
         }
         if !reseeded.is_empty() {
             let polish = || -> Result<(ArmModel, FitResult, StageFit)> {
-                let m0 = candidates::build(&base, rig, &cur_model.effects, &values)?;
-                let fs = fixed_weight_settings(
-                    Some(candidates::full_free(&m0)),
+                let (m, f) = fit_all_free(
+                    &base,
+                    rig,
+                    &cur_model.effects,
+                    &values,
+                    &est,
                     method,
                     settings.refit_lm_iters,
-                    false,
-                );
-                let f = fit_campaign(&m0, &est, &fs)?;
-                let m = m0.with_params(&f.params)?;
+                )?;
                 let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
                 let st = stage(&m, data, &val_i, method, b)?;
                 Ok((m, f, st))
@@ -1109,15 +1127,15 @@ pub fn diagnose(
                 }
             }
             let without = || -> Result<StageFit> {
-                let m0 = candidates::build(&base, rig, &effects, &values)?;
-                let fs = fixed_weight_settings(
-                    Some(candidates::full_free(&m0)),
+                let (m1, _) = fit_all_free(
+                    &base,
+                    rig,
+                    &effects,
+                    &values,
+                    &screen,
                     method,
                     settings.screen_lm_iters,
-                    false,
-                );
-                let f = fit_campaign(&m0, &screen, &fs)?;
-                let m1 = m0.with_params(&f.params)?;
+                )?;
                 stage(&m1, data, &val_i, method, f64::NAN)
             };
             match without() {
