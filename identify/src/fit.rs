@@ -233,6 +233,14 @@ pub fn initial_estimates(
         };
         let nominal: Vec<f64> = nominal.into_iter().filter(|h| *h > 1e-6).collect();
         let mut found: Vec<Vec<(f64, Option<f64>)>> = vec![Vec::new(); nominal.len()];
+        // By order: the strong peaks (≥ 10 dB, coherence ≥ 0.8) found in every free run,
+        // lowest first, the i-th taken for mode i when the start's frequency is far off.
+        let mut strong_runs: Vec<Vec<f64>> = Vec::new();
+        // The joint's rigid inertia, for the position loop's own resonance √(k_p/J).
+        let j_rigid = {
+            let (mm, _) = model.free_matrices();
+            (mm.nrows() > 0).then(|| mm[(0, 0)])
+        };
         for r in data.runs.iter().filter(|r| r.experiment == "free_random") {
             let Some(thd) = &r.theta_dot else { continue };
             let fs = 1.0 / r.sample_period_s;
@@ -249,6 +257,26 @@ pub fn initial_estimates(
                     ..PeakConfig::default()
                 },
             );
+            // Above twice the position loop's resonance (free_random runs are logged under a
+            // position loop, whose closed-loop pole shows as a peak of a few Hz).
+            let kp = r.meta("position_kp").and_then(|v| v.parse::<f64>().ok());
+            let f_loop = match (kp, j_rigid) {
+                (Some(kp), Some(j)) if kp > 0.0 && j > 0.0 => {
+                    (kp / j).sqrt() / (2.0 * std::f64::consts::PI)
+                }
+                _ => 0.0,
+            };
+            let mut strong: Vec<f64> = peaks
+                .iter()
+                .filter(|pk| {
+                    pk.prominence_db >= 10.0
+                        && pk.coherence.is_some_and(|c| c >= 0.8)
+                        && pk.hz > 2.0 * f_loop
+                })
+                .map(|pk| pk.hz)
+                .collect();
+            strong.sort_by(f64::total_cmp);
+            strong_runs.push(strong);
             for (i, f0) in nominal.iter().enumerate() {
                 if let Some(pk) = peaks
                     .iter()
@@ -259,16 +287,83 @@ pub fn initial_estimates(
                 }
             }
         }
+        let common: Vec<f64> = match strong_runs.split_first() {
+            Some((first, rest)) => first
+                .iter()
+                .filter_map(|&hz| {
+                    let mut all = vec![hz];
+                    for other in rest {
+                        all.push(*other.iter().find(|o| (*o / hz - 1.0).abs() < 0.05)?);
+                    }
+                    Some(all.iter().sum::<f64>() / all.len() as f64)
+                })
+                .collect(),
+            None => Vec::new(),
+        };
+        // The staged start's grids search ×0.5–1.6 around the start: a start whose modes are
+        // off by more (a rig file far from the arm) cannot reach the data's mode. Where the
+        // match by proximity finds nothing, or the start's frequency is more than 15 % from
+        // the i-th strong peak of every run, the start is moved onto that peak (the grids
+        // then refine it; friction shifts free-motion peaks by a few percent only).
+        // Mode 1 only: its peak is clean (the higher peaks move by up to 30 % under
+        // stick-slip, and moving mode 2 onto them made the 20-seed sweep worse), and only
+        // within ×0.55–2 of the start (a missing peak shifts the order: the next peak is
+        // then ×2.5 or more away).
+        let mut targets: Vec<(usize, f64)> = Vec::new();
+        if let (Some(&hz), Some(f0)) = (common.first(), nominal.first()) {
+            let ratio = hz / f0;
+            if is_free("mode1_hz") && (ratio - 1.0).abs() > 0.15 && (0.55..=2.0).contains(&ratio) {
+                targets.push((0, hz));
+            }
+        }
+        if !targets.is_empty() {
+            // The free-motion frequencies depend on every modal frequency (and the hub): scale
+            // each moved mode by its free-frequency ratio until the start's free-motion
+            // frequencies sit on the peaks (a few fixed-point steps).
+            for _ in 0..20 {
+                let Ok(m) = model.with_params(p) else { break };
+                let (mm, kk) = m.free_matrices();
+                let now: Vec<f64> = ArmModel::natural_hz(&mm, &kk)
+                    .unwrap_or_default()
+                    .into_iter()
+                    .filter(|h| *h > 1e-6)
+                    .collect();
+                let mut worst: f64 = 0.0;
+                for &(i, target) in &targets {
+                    let (Some(f), Some(v)) = (now.get(i), p.get(&format!("mode{}_hz", i + 1)))
+                    else {
+                        continue;
+                    };
+                    worst = worst.max((target / f - 1.0).abs());
+                    let _ = p.set(&format!("mode{}_hz", i + 1), v * target / f);
+                }
+                if worst < 1e-4 {
+                    break;
+                }
+            }
+            for &(i, target) in &targets {
+                let name = format!("mode{}_hz", i + 1);
+                notes.push(format!(
+                    "{name}: start moved to {:.3} Hz, onto the free-motion FRF's strong peak {} \
+                     at {target:.2} Hz (the start's free-motion frequency {:.2} Hz was off by \
+                     more than 15 %)",
+                    p.get(&name).unwrap_or(f64::NAN),
+                    i + 1,
+                    nominal[i]
+                ));
+                found[i].clear();
+            }
+        }
         for (i, f) in found.iter().enumerate() {
             if f.is_empty() {
                 continue;
             }
             let ratio = f.iter().map(|v| v.0).sum::<f64>() / f.len() as f64;
             let name = format!("mode{}_hz", i + 1);
-            // Reported, not used as the start: under stick-slip the free-motion FRF is
-            // distorted by friction (peaks shifted by several percent, bandwidths several
-            // times the modal damping); the output-error grids of the staged start search
-            // ±10 % around the rig's value instead.
+            // Within 15 % of the start: reported, not used (under stick-slip the free-motion
+            // FRF is distorted by friction: peaks shifted by several percent, bandwidths
+            // several times the modal damping); the staged start's output-error grids search
+            // ×0.5–1.6 around the start instead. Starts further off were moved above.
             if is_free(&name) {
                 notes.push(format!(
                     "{name}: free-motion FRF peak at {:.2} Hz (×{ratio:.4} of nominal; not used)",
