@@ -210,37 +210,29 @@ impl FitData {
         let runs = self
             .runs
             .iter()
-            .filter_map(|r| match r.divergence_onset() {
-                Some(d) if d.index < MIN_CUT_SAMPLES => {
-                    notes.push(format!(
-                        "run {}: the measured force reached {:.3e} N (limit {:.1} N = {} × \
-                         max(1 N, |f_d|)) at t = {:.3} s, within its first {} samples: the \
-                         force loop diverged at once; left out",
-                        r.run_id,
-                        d.peak_n,
-                        d.limit_n,
-                        DIVERGENCE_FACTOR,
-                        d.index as f64 * r.sample_period_s,
-                        MIN_CUT_SAMPLES
-                    ));
-                    None
-                }
-                Some(d) => {
-                    let n = d.index;
-                    notes.push(format!(
-                        "run {}: the measured force reached {:.3e} N (limit {:.1} N = {} × \
-                         max(1 N, |f_d|)) at t = {:.3} s: the force loop diverged; used up to \
-                         t = {:.3} s only",
-                        r.run_id,
-                        d.peak_n,
-                        d.limit_n,
-                        DIVERGENCE_FACTOR,
-                        d.index as f64 * r.sample_period_s,
-                        n as f64 * r.sample_period_s
-                    ));
-                    Some(r.head(n))
-                }
-                None => Some(r.clone()),
+            .filter_map(|r| {
+                let Some(d) = r.divergence_onset() else {
+                    return Some(r.clone());
+                };
+                let t = d.index as f64 * r.sample_period_s;
+                let early = d.index < MIN_CUT_SAMPLES;
+                notes.push(format!(
+                    "run {}: the measured force reached {:.3e} N (limit {:.1} N = {} × max(1 N, \
+                     |f_d|)) at t = {t:.3} s{}",
+                    r.run_id,
+                    d.peak_n,
+                    d.limit_n,
+                    DIVERGENCE_FACTOR,
+                    if early {
+                        format!(
+                            ", within its first {MIN_CUT_SAMPLES} samples: the force loop \
+                             diverged at once; left out"
+                        )
+                    } else {
+                        format!(": the force loop diverged; used up to t = {t:.3} s only")
+                    }
+                ));
+                (!early).then(|| r.head(d.index))
             })
             .collect();
         (

@@ -233,8 +233,8 @@ pub fn initial_estimates(
         };
         let nominal: Vec<f64> = nominal.into_iter().filter(|h| *h > 1e-6).collect();
         let mut found: Vec<Vec<(f64, Option<f64>)>> = vec![Vec::new(); nominal.len()];
-        // By order: the strong peaks (≥ 10 dB, coherence ≥ 0.8) found in every free run,
-        // lowest first, the i-th taken for mode i when the start's frequency is far off.
+        // The strong peaks (≥ 10 dB, coherence ≥ 0.8) of each free run, lowest first: the
+        // first one common to every run places mode 1 when the start's is far off.
         let mut strong_runs: Vec<Vec<f64>> = Vec::new();
         // The joint's rigid inertia, for the position loop's own resonance √(k_p/J).
         let j_rigid = {
@@ -300,59 +300,47 @@ pub fn initial_estimates(
                 .collect(),
             None => Vec::new(),
         };
-        // The staged start's grids search ×0.5–1.6 around the start: a start whose modes are
-        // off by more (a rig file far from the arm) cannot reach the data's mode. Where the
-        // match by proximity finds nothing, or the start's frequency is more than 15 % from
-        // the i-th strong peak of every run, the start is moved onto that peak (the grids
-        // then refine it; friction shifts free-motion peaks by a few percent only).
-        // Mode 1 only: its peak is clean (the higher peaks move by up to 30 % under
-        // stick-slip, and moving mode 2 onto them made the 20-seed sweep worse), and only
-        // within ×0.55–2 of the start (a missing peak shifts the order: the next peak is
-        // then ×2.5 or more away).
-        let mut targets: Vec<(usize, f64)> = Vec::new();
-        if let (Some(&hz), Some(f0)) = (common.first(), nominal.first()) {
-            let ratio = hz / f0;
-            if is_free("mode1_hz") && (ratio - 1.0).abs() > 0.15 && (0.55..=2.0).contains(&ratio) {
-                targets.push((0, hz));
-            }
-        }
-        if !targets.is_empty() {
-            // The free-motion frequencies depend on every modal frequency (and the hub): scale
-            // each moved mode by its free-frequency ratio until the start's free-motion
-            // frequencies sit on the peaks (a few fixed-point steps).
+        // The staged start's grids search ×0.5–1.6 around the start: a start whose mode 1 is
+        // off by more (a rig file far from the arm) cannot reach the data's mode. When the
+        // start's first free-motion frequency is more than 15 % from the first strong peak
+        // common to every run, mode 1 is moved onto it (the grids then refine it; friction
+        // shifts that peak by a few percent). Only within ×0.55–2 of the start (a missing peak
+        // shifts the order: the next one is ×2.5 or more away), and mode 1 only: the higher
+        // peaks move by up to 30 % under stick-slip, and moving mode 2 onto them made the
+        // 20-seed sweep worse.
+        let target = common
+            .first()
+            .zip(nominal.first())
+            .map(|(&hz, &f0)| (hz, hz / f0))
+            .filter(|&(_, ratio)| {
+                is_free("mode1_hz") && (ratio - 1.0).abs() > 0.15 && (0.55..=2.0).contains(&ratio)
+            })
+            .map(|(hz, _)| hz);
+        if let Some(target) = target {
+            // The free-motion frequency depends on every modal frequency (and the hub): scale
+            // mode 1 by its free-frequency ratio until it sits on the peak (fixed-point steps).
             for _ in 0..20 {
                 let Ok(m) = model.with_params(p) else { break };
                 let (mm, kk) = m.free_matrices();
-                let now: Vec<f64> = ArmModel::natural_hz(&mm, &kk)
+                let now = ArmModel::natural_hz(&mm, &kk)
                     .unwrap_or_default()
                     .into_iter()
-                    .filter(|h| *h > 1e-6)
-                    .collect();
-                let mut worst: f64 = 0.0;
-                for &(i, target) in &targets {
-                    let (Some(f), Some(v)) = (now.get(i), p.get(&format!("mode{}_hz", i + 1)))
-                    else {
-                        continue;
-                    };
-                    worst = worst.max((target / f - 1.0).abs());
-                    let _ = p.set(&format!("mode{}_hz", i + 1), v * target / f);
-                }
-                if worst < 1e-4 {
+                    .find(|h| *h > 1e-6);
+                let (Some(f), Some(v)) = (now, p.get("mode1_hz")) else {
+                    break;
+                };
+                if p.set("mode1_hz", v * target / f).is_err() || (target / f - 1.0).abs() < 1e-4 {
                     break;
                 }
             }
-            for &(i, target) in &targets {
-                let name = format!("mode{}_hz", i + 1);
-                notes.push(format!(
-                    "{name}: start moved to {:.3} Hz, onto the free-motion FRF's strong peak {} \
-                     at {target:.2} Hz (the start's free-motion frequency {:.2} Hz was off by \
-                     more than 15 %)",
-                    p.get(&name).unwrap_or(f64::NAN),
-                    i + 1,
-                    nominal[i]
-                ));
-                found[i].clear();
-            }
+            notes.push(format!(
+                "mode1_hz: start moved to {:.3} Hz, onto the free-motion FRF's strong peak 1 at \
+                 {target:.2} Hz (the start's free-motion frequency {:.2} Hz was off by more than \
+                 15 %)",
+                p.get("mode1_hz").unwrap_or(f64::NAN),
+                nominal[0]
+            ));
+            found[0].clear();
         }
         for (i, f) in found.iter().enumerate() {
             if f.is_empty() {
@@ -590,23 +578,27 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
     let rows = problem.delta_rows(&x);
     let mut estimates = Vec::new();
     let mut non_ident = Vec::new();
-    // Per identifiable parameter: its gradient rows in the covariance's coordinates.
-    let mut grads: Vec<(String, Vec<usize>, &Vec<f64>)> = Vec::new();
+    // gₐᵀ C g_b over the non-zero entries of two parameters' gradient rows (in the
+    // covariance's coordinates): a variance when a = b.
+    let cov = |(ua, ga): (&[usize], &[f64]), (ub, gb): (&[usize], &[f64])| {
+        let mut c = 0.0;
+        for &i in ua {
+            for &k in ub {
+                c += ga[i] * unc.covariance[i][k] * gb[k];
+            }
+        }
+        c
+    };
+    // Per identifiable parameter: its name, non-zero entries, gradient row and variance.
+    let mut grads: Vec<(String, Vec<usize>, &[f64], f64)> = Vec::new();
     for (j, name) in names.iter().enumerate() {
         let v = fitted.get(name).unwrap_or(f64::NAN);
         let (is_log, g) = &rows[j];
         let used: Vec<usize> = (0..g.len()).filter(|&i| g[i] != 0.0).collect();
         let ident = used.iter().all(|&i| unc.identifiable[i]);
-        if ident {
-            grads.push((name.clone(), used.clone(), g));
-        }
         let interval = if ident {
-            let mut var = 0.0;
-            for &a in &used {
-                for &b in &used {
-                    var += g[a] * unc.covariance[a][b] * g[b];
-                }
-            }
+            let var = cov((&used, g), (&used, g));
+            grads.push((name.clone(), used, g, var));
             let sd = var.max(0.0).sqrt();
             Some(if *is_log {
                 (v * (-tq * sd).exp(), v * (tq * sd).exp())
@@ -632,23 +624,15 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
             identifiable: ident,
         });
     }
-    let cov = |a: &(String, Vec<usize>, &Vec<f64>), b: &(String, Vec<usize>, &Vec<f64>)| {
-        let mut c = 0.0;
-        for &i in &a.1 {
-            for &k in &b.1 {
-                c += a.2[i] * unc.covariance[i][k] * b.2[k];
-            }
-        }
-        c
-    };
+    let row = |i: usize| (grads[i].1.as_slice(), grads[i].2);
     let mut correlated = Vec::new();
     for i in 0..grads.len() {
         for k in i + 1..grads.len() {
-            let (vi, vk) = (cov(&grads[i], &grads[i]), cov(&grads[k], &grads[k]));
+            let (vi, vk) = (grads[i].3, grads[k].3);
             if !(vi > 0.0 && vk > 0.0) {
                 continue;
             }
-            let r = cov(&grads[i], &grads[k]) / (vi * vk).sqrt();
+            let r = cov(row(i), row(k)) / (vi * vk).sqrt();
             if r.is_finite() && r.abs() >= STRONG_CORRELATION {
                 correlated.push(Correlation {
                     a: grads[i].0.clone(),

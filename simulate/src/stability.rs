@@ -276,6 +276,25 @@ impl ObservedPredicted {
     }
 }
 
+/// The class of a logged force-control run (`controller = explicit_force` in `metadata`):
+/// its measured force classified against the run's f_d with the measurement noise allowed
+/// for ([`ClassifySettings::measured`]), with the Eq. 9 law its metadata describe. `None` for
+/// a run without force control. `length_m`: the link length the law needs; `dt`: the
+/// sample period of `force`.
+pub fn classify_logged(
+    metadata: &[(String, String)],
+    length_m: f64,
+    tau_cmd: &[f64],
+    force: &[f64],
+    dt: f64,
+) -> Option<(Law, Classification)> {
+    let (law, _) = crate::experiments::replay_law(metadata, length_m, tau_cmd);
+    let fd = law.explicit()?.fd;
+    let c =
+        crate::classify::classify_force(force, None, dt, fd, None, &ClassifySettings::measured());
+    Some((law, c))
+}
+
 impl Replayer {
     /// See [`ObservedPredicted`]. `force` and `tau_cmd` are the logged signals at the model's
     /// sample period.
@@ -285,19 +304,15 @@ impl Replayer {
         tau_cmd: &[f64],
         force: &[f64],
     ) -> Result<Option<ObservedPredicted>> {
-        let (law, _) = crate::experiments::replay_law(metadata, self.model.length_m, tau_cmd);
+        let dt = self.model.sample_period_s;
+        let Some((law, observed)) =
+            classify_logged(metadata, self.model.length_m, tau_cmd, force, dt)
+        else {
+            return Ok(None);
+        };
         let Some(fd) = law.explicit().map(|e| e.fd) else {
             return Ok(None);
         };
-        let dt = self.model.sample_period_s;
-        let observed = crate::classify::classify_force(
-            force,
-            None,
-            dt,
-            fd,
-            None,
-            &ClassifySettings::measured(),
-        );
         let n = force.len();
         let tr = self.run_law(&law, n)?;
         let predicted = classify_run(&tr, fd, Some(n), &ClassifySettings::default());

@@ -375,8 +375,9 @@ fn truncate(r: &FitRun, max_s: f64) -> FitRun {
 }
 
 /// The force-controlled runs (with a logged force) whose measured force loop is in a limit
-/// cycle or diverges by the cli.md classifier (`ClassifySettings::measured`: the noise allowed for, the
-/// run's f_d as reference), with their classification, in run order.
+/// cycle or diverges by the cli.md classifier
+/// ([`flexarm_simulate::stability::classify_logged`], as `stability --campaign` classes the
+/// observed runs), with their classification, in run order.
 pub fn unsettled_runs(
     model: &ArmModel,
     data: &FitData,
@@ -387,19 +388,15 @@ pub fn unsettled_runs(
         if !r.closed_loop() {
             continue;
         }
-        let (law, _) =
-            flexarm_simulate::experiments::replay_law(&r.metadata, model.length_m, &r.tau_cmd);
-        let Some(fd) = law.explicit().map(|e| e.fd) else {
+        let Some((_, c)) = flexarm_simulate::stability::classify_logged(
+            &r.metadata,
+            model.length_m,
+            &r.tau_cmd,
+            f,
+            r.sample_period_s,
+        ) else {
             continue;
         };
-        let c = flexarm_simulate::classify::classify_force(
-            f,
-            None,
-            r.sample_period_s,
-            fd,
-            None,
-            &flexarm_simulate::ClassifySettings::measured(),
-        );
         if matches!(
             c.class,
             flexarm_simulate::RunClass::LimitCycle | flexarm_simulate::RunClass::Divergent
@@ -470,10 +467,21 @@ pub fn evaluate(model: &ArmModel, runs: &[FitRun], method: Method) -> Result<Vec
 
 /// Weighted residuals of `model` on `runs` and their BIC with `k` free parameters.
 fn bic_of(model: &ArmModel, runs: &[FitRun], method: Method, k: usize) -> Result<f64> {
+    Ok(criteria_of(model, runs, method, k)?.bic)
+}
+
+/// Information criteria of `model`'s weighted residuals on `runs` (the third-difference
+/// weights every fixed-weight fit of diagnose uses) with `k` free parameters.
+fn criteria_of(
+    model: &ArmModel,
+    runs: &[FitRun],
+    method: Method,
+    k: usize,
+) -> Result<stats::InformationCriteria> {
     let p = model.params();
     let pr = OeProblem::new(model, &p, &[any_param(model)?], runs, method)?;
     let r = pr.residuals_at(&p);
-    Ok(stats::information_criteria(&r, k)?.bic)
+    stats::information_criteria(&r, k)
 }
 
 /// Mean fit % (a failed simulation counts as −1000 %).
@@ -696,9 +704,8 @@ pub fn diagnose(
     let mut stages = Vec::new();
     let mut notes = data.notes.clone();
     // Force loops that diverged are used up to the onset only (see `FitData::cut_divergent`).
-    let (cut, cut_notes) = data.cut_divergent();
+    let (mut cut, cut_notes) = data.cut_divergent();
     notes.extend(cut_notes);
-    let mut cut = cut;
     if settings.leave_out_unsettled {
         let out = unsettled_runs(base, &cut);
         if out.len() < cut.runs.len() {
@@ -805,7 +812,8 @@ pub fn diagnose(
             break;
         }
         let cur_values = cur_model.params().to_map();
-        let bic_before = bic_of(&cur_model, &screen.runs, method, cur_k)?;
+        let before = criteria_of(&cur_model, &screen.runs, method, cur_k)?;
+        let bic_before = before.bic;
         let mut passing: Vec<Screen> = Vec::new();
         for name in &cands {
             screened_any += 1;
@@ -834,15 +842,12 @@ pub fn diagnose(
             // A screening fit that ends above the cost of the current model (which the
             // candidate contains at the effect's neutral value) has stalled in the few LM
             // iterations it gets: when it started from a signature's estimate, it is run again
-            // from the effect's default magnitude and the better of the two is kept.
+            // from the effect's default magnitude and the better of the two is kept. (The
+            // screening fit's residuals carry the same fixed weights as `before`'s.)
             let mut screened = screen_from(&values);
             if from_signature {
                 let stalled = match &screened {
-                    Ok((m0, f)) => m0
-                        .with_params(&f.params)
-                        .ok()
-                        .and_then(|m| bic_of(&m, &screen.runs, method, cur_k).ok())
-                        .is_none_or(|b| b > bic_before),
+                    Ok((_, f)) => f.criteria.rss > before.rss,
                     Err(_) => true,
                 };
                 if stalled {
