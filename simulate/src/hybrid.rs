@@ -120,10 +120,6 @@ impl EventFn {
     fn value(&self, x: &[f64], w: [f64; 2]) -> f64 {
         dot(&self.a, x) + self.b[0] * w[0] + self.b[1] * w[1]
     }
-    #[inline]
-    fn rate(&self, x: &[f64], w: [f64; 2]) -> f64 {
-        dot(&self.da, x) + self.db[0] * w[0] + self.db[1] * w[1]
-    }
 }
 
 #[inline(always)]
@@ -146,6 +142,28 @@ fn step_fixed<const N: usize>(phi: &[f64], gam: &[f64], x: &[f64], w: [f64; 2], 
     }
 }
 
+/// Value and rate of an event function at `x` (`N` state entries; `N = 0`: any length).
+#[inline(always)]
+fn value_rate<const N: usize>(ev: &EventFn, x: &[f64], w: [f64; 2]) -> (f64, f64) {
+    let mut h = ev.b[0] * w[0] + ev.b[1] * w[1];
+    let mut r = ev.db[0] * w[0] + ev.db[1] * w[1];
+    if N == 0 {
+        for ((a, da), x) in ev.a.iter().zip(&ev.da).zip(x) {
+            h += a * x;
+            r += da * x;
+        }
+    } else {
+        let a: &[f64; N] = ev.a[..N].try_into().expect("event length");
+        let da: &[f64; N] = ev.da[..N].try_into().expect("event length");
+        let x: &[f64; N] = x[..N].try_into().expect("state length");
+        for i in 0..N {
+            h += a[i] * x[i];
+            r += da[i] * x[i];
+        }
+    }
+    (h, r)
+}
+
 #[inline]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(a, b)| a * b).sum()
@@ -154,6 +172,10 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 struct Phase {
     /// Propagators over 2^j ticks: (Φ_j row-major nx×nx, Γ_j row-major nx×2).
     table: Vec<(Vec<f64>, Vec<f64>)>,
+    /// Propagators over the run's other recurring step lengths (ticks, Φ, Γ): the two parts
+    /// of an internal step that the actuation delay splits (one step each, instead of one
+    /// per bit of their tick counts).
+    custom: Vec<(u64, Vec<f64>, Vec<f64>)>,
     events: Vec<EventFn>,
 }
 
@@ -201,6 +223,10 @@ pub struct HybridSim {
     ticks_per_sample: u64,
     levels: u32,
     delay_ticks: u64,
+    /// Step lengths (ticks) with their own propagator in every phase ([`Phase::custom`]).
+    custom_lengths: Vec<u64>,
+    /// Scratch states of [`HybridSim::advance`].
+    scratch: (Vec<f64>, Vec<f64>),
     /// Number of impacts so far.
     pub impacts: usize,
     /// Number of phase changes so far.
@@ -339,6 +365,9 @@ impl HybridSim {
             }
             None => 0,
         };
+        // The delay splits one internal step per sample at `r` ticks into r and sub − r.
+        let r = (delay_ticks % ticks_per_sample) % sub;
+        let custom_lengths = if r == 0 { Vec::new() } else { vec![r, sub - r] };
         Ok(HybridSim {
             model: model.clone(),
             levels: opts.bisection_levels,
@@ -363,6 +392,8 @@ impl HybridSim {
             tick_s,
             ticks_per_sample,
             delay_ticks,
+            custom_lengths,
+            scratch: (vec![0.0; nx], vec![0.0; nx]),
             impacts: 0,
             bounces_this_sample: 0,
             zeno_plastic: 0,
@@ -555,7 +586,41 @@ impl HybridSim {
             }
             table.push((tmp.clone(), g2));
         }
-        Ok(Phase { table, events })
+        // Other step lengths: the product of the table's entries for their bits (the same
+        // propagator as stepping bit by bit: (Φ, Γ) ← (Φ_j Φ, Φ_j Γ + Γ_j)).
+        let custom = self
+            .custom_lengths
+            .iter()
+            .map(|&len| {
+                let mut phi = vec![0.0; nx * nx];
+                for i in 0..nx {
+                    phi[i * nx + i] = 1.0;
+                }
+                let mut gam = vec![0.0; nx * 2];
+                for (j, (pj, gj)) in table.iter().enumerate() {
+                    if len >> j & 1 == 0 {
+                        continue;
+                    }
+                    linalg::matmul(pj, &phi, &mut tmp, nx);
+                    let mut g2 = gj.clone();
+                    for i in 0..nx {
+                        for c in 0..2 {
+                            g2[i * 2 + c] += (0..nx)
+                                .map(|jj| pj[i * nx + jj] * gam[jj * 2 + c])
+                                .sum::<f64>();
+                        }
+                    }
+                    phi.copy_from_slice(&tmp);
+                    gam = g2;
+                }
+                (len, phi, gam)
+            })
+            .collect();
+        Ok(Phase {
+            table,
+            custom,
+            events,
+        })
     }
 
     fn ensure_phase(&mut self, contact: bool, fric: Fric) -> Result<usize> {
@@ -569,6 +634,11 @@ impl HybridSim {
     #[inline]
     fn step(p: &Phase, level: usize, x: &[f64], w: [f64; 2], out: &mut [f64]) {
         let (phi, gam) = &p.table[level];
+        Self::step_by(phi, gam, x, w, out)
+    }
+
+    #[inline]
+    fn step_by(phi: &[f64], gam: &[f64], x: &[f64], w: [f64; 2], out: &mut [f64]) {
         macro_rules! fixed {
             ($n:literal) => {
                 step_fixed::<$n>(phi, gam, x, w, out)
@@ -594,15 +664,34 @@ impl HybridSim {
     /// True when some event function goes below its tolerance over the step x0 → x1 of
     /// `len_s` seconds (at the end, or inside by the cubic Hermite interpolant).
     fn violated(p: &Phase, x0: &[f64], x1: &[f64], w: [f64; 2], len_s: f64) -> bool {
+        macro_rules! fixed {
+            ($n:literal) => {
+                Self::violated_n::<$n>(p, x0, x1, w, len_s)
+            };
+        }
+        match x1.len() {
+            4 => fixed!(4),
+            6 => fixed!(6),
+            8 => fixed!(8),
+            10 => fixed!(10),
+            12 => fixed!(12),
+            14 => fixed!(14),
+            16 => fixed!(16),
+            _ => fixed!(0),
+        }
+    }
+
+    /// [`Self::violated`] for states of `N` entries (`N = 0`: any length).
+    #[inline(always)]
+    fn violated_n<const N: usize>(
+        p: &Phase,
+        x0: &[f64],
+        x1: &[f64],
+        w: [f64; 2],
+        len_s: f64,
+    ) -> bool {
         for ev in &p.events {
-            let (mut h1, mut r1) = (
-                ev.b[0] * w[0] + ev.b[1] * w[1],
-                ev.db[0] * w[0] + ev.db[1] * w[1],
-            );
-            for ((a, da), x) in ev.a.iter().zip(&ev.da).zip(x1) {
-                h1 += a * x;
-                r1 += da * x;
-            }
+            let (h1, r1) = value_rate::<N>(ev, x1, w);
             if h1 < -ev.tol {
                 return true;
             }
@@ -610,9 +699,9 @@ impl HybridSim {
             if d1 <= 0.0 {
                 continue;
             }
-            let d0 = ev.rate(x0, w) * len_s;
+            let (h0, r0) = value_rate::<N>(ev, x0, w);
+            let d0 = r0 * len_s;
             if d0 < 0.0 {
-                let h0 = ev.value(x0, w);
                 // p'(s) = a s² + b s + c on [0, 1].
                 let qa = 6.0 * h0 + 3.0 * d0 - 6.0 * h1 + 3.0 * d1;
                 let qb = -6.0 * h0 - 4.0 * d0 + 6.0 * h1 - 2.0 * d1;
@@ -648,38 +737,66 @@ impl HybridSim {
     }
 
     /// Advances `ticks` ticks under constant input `w`, handling events.
-    fn advance(&mut self, st: &mut State, mut ticks: u64, w: [f64; 2]) -> Result<()> {
+    fn advance(&mut self, st: &mut State, ticks: u64, w: [f64; 2]) -> Result<()> {
+        let (mut x1, mut xt) = std::mem::take(&mut self.scratch);
+        let out = self.advance_with(st, ticks, w, &mut x1, &mut xt);
+        self.scratch = (x1, xt);
+        out
+    }
+
+    fn advance_with(
+        &mut self,
+        st: &mut State,
+        mut ticks: u64,
+        w: [f64; 2],
+        x1: &mut Vec<f64>,
+        xt: &mut Vec<f64>,
+    ) -> Result<()> {
         self.settle(st, w)?;
         let nx = self.nx;
-        let mut x1 = vec![0.0; nx];
-        let mut xt = vec![0.0; nx];
+        x1.resize(nx, 0.0);
+        xt.resize(nx, 0.0);
         while ticks > 0 {
-            let level = (63 - ticks.leading_zeros()).min(self.levels) as usize;
-            let len = 1u64 << level;
             let pi = Self::phase_index(st.contact, st.fric);
             let p = self.phases[pi].as_ref().expect("phase built by settle");
-            Self::step(p, level, &st.x, w, &mut x1);
-            if !Self::violated(p, &st.x, &x1, w, len as f64 * self.tick_s) {
-                std::mem::swap(&mut st.x, &mut x1);
+            // The longest table step that fits, or the whole remainder when it is one of
+            // the recurring lengths with a propagator of its own.
+            let level = (63 - ticks.leading_zeros()).min(self.levels) as usize;
+            let len = match p.custom.iter().find(|c| c.0 == ticks) {
+                Some((len, phi, gam)) => {
+                    Self::step_by(phi, gam, &st.x, w, x1);
+                    *len
+                }
+                None => {
+                    Self::step(p, level, &st.x, w, x1);
+                    1u64 << level
+                }
+            };
+            if !Self::violated(p, &st.x, x1, w, len as f64 * self.tick_s) {
+                std::mem::swap(&mut st.x, x1);
                 ticks -= len;
                 continue;
             }
-            // Locate: descend the table, keeping every sub-step after which nothing is violated.
+            // Locate: descend the table, keeping every sub-step (short of the whole step's
+            // last tick) after which nothing is violated.
             let mut consumed = 0u64;
-            for j in (0..level).rev() {
-                Self::step(p, j, &st.x, w, &mut xt);
-                if !Self::violated(p, &st.x, &xt, w, (1u64 << j) as f64 * self.tick_s) {
-                    std::mem::swap(&mut st.x, &mut xt);
+            for j in (0..=level).rev() {
+                if consumed + (1u64 << j) >= len {
+                    continue;
+                }
+                Self::step(p, j, &st.x, w, xt);
+                if !Self::violated(p, &st.x, xt, w, (1u64 << j) as f64 * self.tick_s) {
+                    std::mem::swap(&mut st.x, xt);
                     consumed += 1 << j;
                 }
             }
-            Self::step(p, 0, &st.x, w, &mut xt);
+            Self::step(p, 0, &st.x, w, xt);
             // Within the last tick, place the state where the first crossing event function
             // is zero by linear interpolation (event functions are linear in x; the error is
             // O(δ² ẍ), far below the tick itself), then make that transition.
             let mut first: Option<(f64, EventKind)> = None;
             for ev in &p.events {
-                let (hb, ha) = (ev.value(&st.x, w), ev.value(&xt, w));
+                let (hb, ha) = (ev.value(&st.x, w), ev.value(xt, w));
                 if ha < -ev.tol && hb > ha {
                     let f = (hb / (hb - ha)).clamp(0.0, 1.0);
                     if first.is_none_or(|(g, _)| f < g) {
@@ -695,7 +812,7 @@ impl HybridSim {
                     }
                     self.apply_event(st, kind);
                 }
-                None => std::mem::swap(&mut st.x, &mut xt),
+                None => std::mem::swap(&mut st.x, xt),
             }
             ticks -= consumed;
             self.settle(st, w)?;

@@ -399,3 +399,55 @@ fn measurement_chain_noise_and_quantisation() {
     }
     assert!((chain.force_per_count_n() - 1.0 / (0.2787 * 409.6)).abs() < 1e-15);
 }
+
+/// A fractional actuation delay `d = qT + δ` against the modified-z closed form of the free
+/// linear model, `x₊ = Φ(T) x + Φ(T−δ) Γ(δ) u_{k−q−1} + Γ(T−δ) u_{k−q}`, built here from the
+/// continuous state space alone. (The simulator steps each sample's two input intervals with
+/// propagators of their own lengths; this checks they are the right ones, placed in order.)
+#[test]
+fn fractional_actuation_delay_equals_the_modified_z_transform() {
+    let (rig, base) = paper();
+    let ts = base.sample_period_s;
+    let mut rng = flexarm_simulate::rng::Rng::new(7);
+    let u: Vec<f64> = (0..1500).map(|_| 0.3 * rng.normal()).collect();
+    let law = Law::OpenLoop {
+        profile: TorqueProfile::Samples {
+            torque_nm: u.clone(),
+        },
+    };
+    for d in [0.37e-3, 1.0e-3, 1.37e-3, 2.91e-3] {
+        let mut e = base.effects.clone();
+        e.modal_damping = Some(vec![0.01, 0.02]);
+        e.actuation_delay_s = Some(d);
+        let m = base.with_effects(&rig, e).unwrap();
+        let ss = m.state_space(Configuration::Free).unwrap();
+        let nx = 2 * ss.n_q;
+        let zoh = |t: f64| flexarm_simulate::linalg::zoh(&ss.a, &ss.b, nx, 1, t);
+        let q = (d / ts + 1e-9).floor() as i64;
+        let delta = d - q as f64 * ts;
+        let (phi, _) = zoh(ts);
+        let (phi_rest, gam_rest) = zoh(ts - delta);
+        let (_, gam_delta) = zoh(delta);
+        // Φ(T−δ) Γ(δ): the part of the sample under the older command.
+        let g_old: Vec<f64> = (0..nx)
+            .map(|i| (0..nx).map(|j| phi_rest[i * nx + j] * gam_delta[j]).sum())
+            .collect();
+        let cmd = |k: i64| if k >= 0 { u[k as usize] } else { 0.0 };
+        let mut x = vec![0.0; nx];
+        let mut theta = Vec::with_capacity(u.len());
+        for k in 0..u.len() as i64 {
+            theta.push(x[0]);
+            let mut next = vec![0.0; nx];
+            for i in 0..nx {
+                next[i] = (0..nx).map(|j| phi[i * nx + j] * x[j]).sum::<f64>()
+                    + g_old[i] * cmd(k - q - 1)
+                    + gam_rest[i] * cmd(k - q);
+            }
+            x = next;
+        }
+        let mut h = HybridSim::new(&m, false, HybridOptions::default()).unwrap();
+        let hy = h.run(&law, u.len(), None).unwrap();
+        let err = max_rel_diff(&hy.theta, &theta);
+        assert!(err < 1e-9, "delay {d} s: theta rel diff {err}");
+    }
+}
