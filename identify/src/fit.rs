@@ -40,6 +40,15 @@ pub struct FitSettings {
     /// cheaper; what diagnose's screening baseline uses).
     #[serde(default = "default_staged")]
     pub staged_start: bool,
+    /// Secant Jacobian updates allowed in a row in every LM of the fit
+    /// ([`LmSettings::secant_updates`]; 0: a finite-difference Jacobian after every
+    /// accepted step).
+    #[serde(default = "default_secant")]
+    pub secant_updates: u64,
+}
+
+fn default_secant() -> u64 {
+    4
 }
 
 fn default_staged() -> bool {
@@ -60,6 +69,7 @@ impl Default for FitSettings {
             initial_estimates: true,
             reweight_passes: default_reweight(),
             staged_start: default_staged(),
+            secant_updates: default_secant(),
         }
     }
 }
@@ -502,6 +512,7 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
         // parameter are far below anything the data resolve.
         ftol: 1e-7,
         xtol: 1e-7,
+        secant_updates: settings.secant_updates,
         ..LmSettings::default()
     };
     let mut notes = notes;
@@ -692,7 +703,7 @@ fn rigid_start(
     notes: &mut Vec<String>,
 ) -> Result<ParamSet> {
     let runs = &data.runs;
-    let best = std::cell::Cell::new(cost_on(model, &p, free, runs, method));
+    let best = std::cell::Cell::new(cost_on(model, &p, free, runs, method, f64::INFINITY));
     let try_value = |p: &mut ParamSet, name: &str, v: f64| {
         if !free.iter().any(|f| f == name) {
             return;
@@ -705,7 +716,7 @@ fn rigid_start(
                     return;
                 }
             }
-            let c = cost_on(model, &q, free, runs, method);
+            let c = cost_on(model, &q, free, runs, method, best.get());
             if c < best.get() {
                 best.set(c);
                 *p = q;
@@ -783,16 +794,18 @@ fn summary(p: &ParamSet, names: &[String]) -> String {
         .join(" ")
 }
 
-/// Cost of `p` on `runs` (third-difference weights).
+/// Cost of `p` on `runs` (third-difference weights), `+∞` once it is sure to exceed `bound`
+/// ([`OeProblem::cost_below`]).
 fn cost_on(
     model: &ArmModel,
     p: &ParamSet,
     free: &[String],
     runs: &[crate::campaign::FitRun],
     method: Method,
+    bound: f64,
 ) -> f64 {
     match OeProblem::new(model, p, free, runs, method) {
-        Ok(prob) => half_sq(&prob.residuals_at(p)),
+        Ok(prob) => prob.cost_below(p, bound),
         Err(_) => f64::INFINITY,
     }
 }
@@ -869,7 +882,7 @@ fn staged_start(
             |prob: &OeProblem<'_>, p: &mut ParamSet, best: &mut f64, name: &str, v: f64| {
                 let mut q = p.clone();
                 if q.set(name, v).is_ok() {
-                    let c = cost(prob, &q);
+                    let c = prob.cost_below(&q, *best);
                     if c < *best {
                         *best = c;
                         *p = q;
@@ -971,7 +984,7 @@ fn staged_start(
                 if q.set(name, v).is_err() {
                     continue;
                 }
-                let c = cost(prob, &q);
+                let c = prob.cost_below(&q, *best);
                 if c < *best {
                     *best = c;
                     *p = q;
@@ -1026,7 +1039,7 @@ fn staged_start(
                 {
                     continue;
                 }
-                let c = cost(&contact_full, &r);
+                let c = contact_full.cost_below(&r, best);
                 if c < best {
                     best = c;
                     best_p = r;

@@ -215,6 +215,16 @@ pub struct LmSettings {
     pub max_damping: f64,
     /// Largest parameter norm before declaring [`FitStatus::Diverged`]. Default 1e12.
     pub max_param_norm: f64,
+    /// Secant (Broyden) Jacobian updates allowed in a row between two evaluated Jacobians
+    /// (Madsen, Nielsen & Tingleff 2004, §3.4). 0 (the default): the classic method, a new
+    /// Jacobian from [`LeastSquaresProblem::jacobian`] after every accepted step. With
+    /// `k > 0`, an accepted step with gain ratio `ρ ≥ ¼` updates the Jacobian by the rank-one
+    /// secant formula `J ← J + (r₊ − r − J δ) δᵀ / δᵀδ` (no residual evaluations) at most `k`
+    /// times in a row; the Jacobian is evaluated anew after a poor step (`ρ < ¼`), before a
+    /// step is rejected for good, and before any convergence test is believed. The report's
+    /// Jacobian is always an evaluated one (the intervals rest on it).
+    #[serde(default)]
+    pub secant_updates: u64,
 }
 
 impl Default for LmSettings {
@@ -227,6 +237,7 @@ impl Default for LmSettings {
             ftol: 1e-8,
             max_damping: 1e16,
             max_param_norm: 1e12,
+            secant_updates: 0,
         }
     }
 }
@@ -267,6 +278,8 @@ pub struct LevenbergMarquardt {
     scale: Vec<f64>,
     stop: Option<(FitStatus, Option<ConvergenceTest>)>,
     rejected_steps: u64,
+    /// Secant updates since the Jacobian was last evaluated (0: the state's is evaluated).
+    secant_in_row: u64,
 }
 
 impl LevenbergMarquardt {
@@ -280,6 +293,7 @@ impl LevenbergMarquardt {
             scale: Vec::new(),
             stop: None,
             rejected_steps: 0,
+            secant_in_row: 0,
         })
     }
 
@@ -296,6 +310,11 @@ impl LevenbergMarquardt {
     /// Steps tried and rejected.
     pub fn rejected_steps(&self) -> u64 {
         self.rejected_steps
+    }
+
+    /// Whether the final state's Jacobian comes from secant updates (not evaluated).
+    pub fn jacobian_is_secant(&self) -> bool {
+        self.secant_in_row > 0
     }
 
     fn update_scale(&mut self, jac: &Matrix, n: usize) {
@@ -320,6 +339,32 @@ fn gradient_converged(jac: &Matrix, r: &[f64], g: &[f64], gtol: f64) -> bool {
         let cn = jac.iter().map(|row| row[j] * row[j]).sum::<f64>().sqrt();
         cn == 0.0 || gj.abs() / (cn * rn) <= gtol
     })
+}
+
+/// Secant updates only in the tail of a fit: after a step that reduced the cost by less than
+/// this share. Far from the optimum (large reductions, a rough cost) a secant direction can
+/// lead into another basin than the evaluated one would.
+const SECANT_BELOW_REDUCTION: f64 = 0.02;
+
+/// Broyden's rank-one secant update in Moré's scaled coordinates: the `J` closest to the old
+/// one (in the `D`-weighted norm) with `J δ = r₊ − r`. A non-finite correction leaves a row
+/// as it was.
+fn secant_update(mut jac: Matrix, r: &[f64], r_new: &[f64], step: &[f64], scale: &[f64]) -> Matrix {
+    let u: Vec<f64> = step.iter().zip(scale).map(|(s, d)| s * d * d).collect();
+    let us: f64 = u.iter().zip(step).map(|(u, s)| u * s).sum();
+    if !(us > 0.0 && us.is_finite()) {
+        return jac;
+    }
+    for (i, row) in jac.iter_mut().enumerate() {
+        let js: f64 = row.iter().zip(step).map(|(a, s)| a * s).sum();
+        let c = (r_new[i] - r[i] - js) / us;
+        if c.is_finite() {
+            for (a, u) in row.iter_mut().zip(&u) {
+                *a += c * u;
+            }
+        }
+    }
+    jac
 }
 
 type LmState = IterState<Vec<f64>, (), Matrix, (), Vec<f64>, f64>;
@@ -360,6 +405,7 @@ where
         self.stop = None;
         self.nu = 2.0;
         self.scale.clear();
+        self.secant_in_row = 0;
         let r = problem.apply(&p)?;
         check_residuals(&r, n)?;
         let cost = half_sq(&r);
@@ -404,15 +450,15 @@ where
         let r = state
             .take_residuals()
             .ok_or_else(|| argmin::core::Error::msg("Levenberg-Marquardt: residuals missing"))?;
-        let jac = state
+        let mut jac = state
             .take_jacobian()
             .ok_or_else(|| argmin::core::Error::msg("Levenberg-Marquardt: Jacobian missing"))?;
         let n = p.len();
         let cost = half_sq(&r);
-        let a = gram(&jac);
-        let g = at_b(&jac, &r);
-        let neg_g: Vec<f64> = g.iter().map(|v| -v).collect();
+        let mut a = gram(&jac);
+        let mut g = at_b(&jac, &r);
         loop {
+            let neg_g: Vec<f64> = g.iter().map(|v| -v).collect();
             let mut damped = a.clone();
             for (j, row) in damped.iter_mut().enumerate() {
                 row[j] += self.mu * self.scale[j] * self.scale[j];
@@ -458,6 +504,8 @@ where
             } else {
                 -1.0
             };
+            // The step came from a secant (not evaluated) Jacobian.
+            let secant_step = self.secant_in_row > 0;
             if rho > 0.0 {
                 self.mu *= (1.0 / 3.0f64).max(1.0 - (2.0 * rho - 1.0).powi(3));
                 self.nu = 2.0;
@@ -465,19 +513,55 @@ where
                     self.stop = Some((FitStatus::Diverged, None));
                     return Ok((state.param(p_new).residuals(r_new).cost(cost_new), None));
                 }
-                let jac_new = problem.jacobian(&p_new)?;
-                self.update_scale(&jac_new, n);
-                let g_new = at_b(&jac_new, &r_new);
-                if cost_new == 0.0 {
-                    self.stop = Some((FitStatus::Converged, Some(ConvergenceTest::ZeroResidual)));
+                let mut jac_new = if rho >= 0.25
+                    && actual < SECANT_BELOW_REDUCTION * cost
+                    && self.secant_in_row < self.settings.secant_updates
+                {
+                    self.secant_in_row += 1;
+                    secant_update(jac, &r, &r_new, &step, &self.scale)
+                } else {
+                    self.secant_in_row = 0;
+                    problem.jacobian(&p_new)?
+                };
+                // Moré's scale follows evaluated Jacobians only (a running maximum would keep
+                // a secant update's overshoot for good).
+                if self.secant_in_row == 0 {
+                    self.update_scale(&jac_new, n);
+                }
+                let mut g_new = at_b(&jac_new, &r_new);
+                let mut stop = if cost_new == 0.0 {
+                    Some(ConvergenceTest::ZeroResidual)
                 } else if gradient_converged(&jac_new, &r_new, &g_new, self.settings.gtol) {
-                    self.stop = Some((FitStatus::Converged, Some(ConvergenceTest::Gradient)));
+                    Some(ConvergenceTest::Gradient)
                 } else if actual <= self.settings.ftol * cost
                     && predicted <= self.settings.ftol * cost
                 {
-                    self.stop = Some((FitStatus::Converged, Some(ConvergenceTest::CostReduction)));
+                    Some(ConvergenceTest::CostReduction)
                 } else if tiny_step {
-                    self.stop = Some((FitStatus::Converged, Some(ConvergenceTest::StepSize)));
+                    Some(ConvergenceTest::StepSize)
+                } else {
+                    None
+                };
+                // Believe a test only on evaluated derivatives: the gradient test on an
+                // evaluated Jacobian at the new point, the step tests on a step computed
+                // from one.
+                if matches!(stop, Some(t) if t != ConvergenceTest::ZeroResidual)
+                    && (secant_step || self.secant_in_row > 0)
+                {
+                    if self.secant_in_row > 0 {
+                        jac_new = problem.jacobian(&p_new)?;
+                        self.secant_in_row = 0;
+                        self.update_scale(&jac_new, n);
+                        g_new = at_b(&jac_new, &r_new);
+                    }
+                    if gradient_converged(&jac_new, &r_new, &g_new, self.settings.gtol) {
+                        stop = Some(ConvergenceTest::Gradient);
+                    } else if secant_step {
+                        stop = None;
+                    }
+                }
+                if let Some(test) = stop {
+                    self.stop = Some((FitStatus::Converged, Some(test)));
                 }
                 return Ok((
                     state
@@ -489,6 +573,16 @@ where
                 ));
             }
             self.rejected_steps += 1;
+            if secant_step {
+                // A secant Jacobian that predicts no decrease: evaluate it here and retry
+                // at the same damping before judging the point.
+                jac = problem.jacobian(&p)?;
+                self.secant_in_row = 0;
+                self.update_scale(&jac, n);
+                a = gram(&jac);
+                g = at_b(&jac, &r);
+                continue;
+            }
             if tiny_step {
                 // Steps below the parameters' resolution and still no decrease: converged if
                 // first-order optimality holds loosely (rounding in the cost at the optimum),
@@ -613,16 +707,24 @@ pub fn levenberg_marquardt<P: LeastSquaresProblem>(
     let params = state.get_param().cloned().unwrap_or_default();
     let residuals = state.get_residuals().cloned().unwrap_or_default();
     let counts = state.get_func_counts();
+    let mut jacobian_evals = count(counts, "jacobian_count");
+    // The report's Jacobian is an evaluated one (the covariance rests on it).
+    let jacobian = if solver.jacobian_is_secant() && !params.is_empty() {
+        jacobian_evals += 1;
+        problem.jacobian(&params, &residuals)
+    } else {
+        state.get_jacobian().cloned().unwrap_or_default()
+    };
     Ok(LmReport {
         cost: half_sq(&residuals),
-        jacobian: state.get_jacobian().cloned().unwrap_or_default(),
+        jacobian,
         params,
         residuals,
         status,
         test,
         iterations: state.get_iter(),
         residual_evals: count(counts, "operator_count"),
-        jacobian_evals: count(counts, "jacobian_count"),
+        jacobian_evals,
         damping: solver.damping(),
     })
 }

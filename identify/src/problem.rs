@@ -189,6 +189,10 @@ pub(crate) fn contact_only_param(name: &str) -> bool {
 /// and ranks the point last).
 const FAILED: f64 = 1e4;
 
+fn half_sq(r: &[f64]) -> f64 {
+    0.5 * r.iter().map(|v| v * v).sum::<f64>()
+}
+
 impl<'a> OeProblem<'a> {
     /// A problem on `runs` for `model` (its effects are the ones fitted), moving the
     /// parameters named in `free` (all others stay at the values of `params`).
@@ -545,6 +549,17 @@ impl<'a> OeProblem<'a> {
     }
 
     fn simulate_model(&self, m: &ArmModel, k: usize) -> Result<Trace> {
+        self.simulate_model_until(m, k, &mut |_| false)
+    }
+
+    /// As [`Self::simulate_model`], ending the run early when `stop` says so
+    /// ([`HybridSim::run_until`]).
+    fn simulate_model_until(
+        &self,
+        m: &ArmModel,
+        k: usize,
+        stop: &mut dyn FnMut(&Trace) -> bool,
+    ) -> Result<Trace> {
         let t0 = std::time::Instant::now();
         let key = law_key(m);
         let cached = self.laws.borrow_mut()[k].take();
@@ -556,7 +571,10 @@ impl<'a> OeProblem<'a> {
             }
         };
         let sim = HybridSim::new(m, contact, self.opts.clone());
-        let tr = sim.map(|mut sim| sim.run(&law, self.run_len(k), None));
+        let tr = sim.map(|mut sim| {
+            sim.run_until(&law, self.run_len(k), None, stop)
+                .map(|(t, _)| t)
+        });
         self.laws.borrow_mut()[k] = Some((key, law, contact));
         let dt = t0.elapsed().as_secs_f64();
         let jac = IN_JACOBIAN.with(|c| c.get());
@@ -629,6 +647,92 @@ impl<'a> OeProblem<'a> {
     /// Weighted residuals `(simulated − measured)/σ` of every block at `p`.
     pub fn residuals_at(&self, p: &ParamSet) -> Vec<f64> {
         self.residuals_reusing(p, &vec![false; self.runs.len()], &[])
+    }
+
+    /// `½‖r‖²` at `p`, exactly `½ Σ rᵢ²` of [`OeProblem::residuals_at`] when it is at most
+    /// `bound`; `+∞` as soon as the simulated part of the campaign already costs more (the
+    /// rest of that run and the runs after it are not simulated). For grid searches, where
+    /// most candidates lose early.
+    pub fn cost_below(&self, p: &ParamSet, bound: f64) -> f64 {
+        let m = match self.model.with_params(p) {
+            Ok(m) => m,
+            Err(_) => return half_sq(&vec![FAILED; self.n_residuals()]),
+        };
+        // Drop only when the partial sum is beyond doubt (rounding of a different order).
+        let limit = 2.0 * bound * (1.0 + 1e-9);
+        let mut done = 0.0;
+        let mut traces: Vec<Option<Trace>> = vec![None; self.runs.len()];
+        for k in 0..self.runs.len() {
+            let blocks: Vec<&Block> = self.blocks.iter().filter(|b| b.run == k).collect();
+            if blocks.is_empty() {
+                continue;
+            }
+            let (at, sum, dropped) = (Cell::new(0usize), Cell::new(0.0f64), Cell::new(false));
+            let check = |tr: &Trace| {
+                let n = tr.len();
+                let mut acc = sum.get();
+                for b in &blocks {
+                    let s = match b.signal {
+                        Signal::Theta => &tr.theta,
+                        Signal::Force => &tr.force,
+                        Signal::ThetaDot => &tr.theta_dot,
+                    };
+                    let y = self.measured(b);
+                    for i in at.get().max(b.skip)..n.min(y.len()).min(s.len()) {
+                        let r = (s[i] - y[i]) / b.sigma;
+                        acc += if r.is_finite() {
+                            r * r
+                        } else {
+                            FAILED * FAILED
+                        };
+                    }
+                }
+                at.set(n);
+                sum.set(acc);
+                dropped.set(done + acc > limit);
+                dropped.get()
+            };
+            let tr = self.simulate_model_until(&m, k, &mut |t| check(t)).ok();
+            if let Some(tr) = &tr {
+                // The samples after the last check.
+                check(tr);
+            }
+            if dropped.get() {
+                return f64::INFINITY;
+            }
+            done += sum.get();
+            traces[k] = tr;
+        }
+        half_sq(&self.residuals_of(&traces))
+    }
+
+    /// Weighted residuals of every block from the runs' simulated traces (`None`: failed).
+    fn residuals_of(&self, traces: &[Option<Trace>]) -> Vec<f64> {
+        let mut out = Vec::with_capacity(self.n_residuals());
+        for b in &self.blocks {
+            let y = self.measured(b);
+            let n = y.len().saturating_sub(b.skip);
+            let s = traces[b.run].as_ref().and_then(|tr| {
+                let s = match b.signal {
+                    Signal::Theta => &tr.theta,
+                    Signal::Force => &tr.force,
+                    Signal::ThetaDot => &tr.theta_dot,
+                };
+                (s.len() == self.run_len(b.run)).then_some(s)
+            });
+            match s {
+                Some(s) => out.extend(s.iter().zip(y).skip(b.skip).map(|(s, y)| {
+                    let r = (s - y) / b.sigma;
+                    if r.is_finite() {
+                        r
+                    } else {
+                        FAILED
+                    }
+                })),
+                None => out.extend(std::iter::repeat_n(FAILED, n)),
+            }
+        }
+        out
     }
 
     /// As [`OeProblem::residuals_at`], with the blocks of the runs marked in `keep` copied

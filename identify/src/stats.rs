@@ -301,6 +301,10 @@ fn score_series(scaled: &Matrix, r: &[f64], blocks: &[ResidualBlock]) -> Vec<Vec
 }
 
 /// `Ω = Σ_series Σ_{|l|<S} (1 − |l|/S) Γ_l` of the score series, with the bandwidths used.
+///
+/// Computed as `Σ_i g_i h_iᵀ` with `h_i = Σ_{|d|≤L} (1 − |d|/S) g_{i+d}` (the same double
+/// sum, ordered by sample): `h` comes from prefix sums of `g_j` and `j g_j`, so the cost is
+/// `O(t k²)` whatever the bandwidth, not `O(S t k²)` as lag by lag.
 fn long_run_scores(series: &[Vec<Vec<f64>>], bandwidth: Bandwidth) -> (Matrix, Vec<f64>) {
     let k = series
         .iter()
@@ -315,36 +319,51 @@ fn long_run_scores(series: &[Vec<Vec<f64>>], bandwidth: Bandwidth) -> (Matrix, V
         };
         used.push(s);
         let t = g.len();
+        if t == 0 {
+            continue;
+        }
         let max_lag = (s.ceil() as usize)
             .saturating_sub(1)
             .min(t.saturating_sub(1));
-        for l in 0..=max_lag {
-            let w = 1.0 - l as f64 / s;
-            if w <= 0.0 {
-                break;
+        // p0[i] = Σ_{j<i} g_j, p1[i] = Σ_{j<i} j g_j (flat, k per entry).
+        let mut p0 = vec![0.0; (t + 1) * k];
+        let mut p1 = vec![0.0; (t + 1) * k];
+        for (j, row) in g.iter().enumerate() {
+            for q in 0..k {
+                p0[(j + 1) * k + q] = p0[j * k + q] + row[q];
+                p1[(j + 1) * k + q] = p1[j * k + q] + j as f64 * row[q];
             }
-            let mut gam = vec![vec![0.0; k]; k];
-            for i in l..t {
-                let (a, b) = (&g[i], &g[i - l]);
-                for (p, row) in gam.iter_mut().enumerate() {
-                    let ap = a[p];
-                    if ap == 0.0 {
-                        continue;
-                    }
-                    for (q, v) in row.iter_mut().enumerate() {
-                        *v += ap * b[q];
-                    }
+        }
+        let mut h = vec![0.0; k];
+        for (i, gi) in g.iter().enumerate() {
+            let (lo, hi) = (i - i.min(max_lag), (i + max_lag).min(t - 1));
+            let fi = i as f64;
+            for (q, hq) in h.iter_mut().enumerate() {
+                let sum = p0[(hi + 1) * k + q] - p0[lo * k + q];
+                // Σ_{j=i..hi} (j − i) g_j and Σ_{j=lo..i} (i − j) g_j.
+                let right = (p1[(hi + 1) * k + q] - p1[i * k + q])
+                    - fi * (p0[(hi + 1) * k + q] - p0[i * k + q]);
+                let left = fi * (p0[(i + 1) * k + q] - p0[lo * k + q])
+                    - (p1[(i + 1) * k + q] - p1[lo * k + q]);
+                *hq = sum - (right + left) / s;
+            }
+            for (p, row) in omega.iter_mut().enumerate() {
+                let ap = gi[p];
+                if ap == 0.0 {
+                    continue;
+                }
+                for (v, hq) in row.iter_mut().zip(&h) {
+                    *v += ap * hq;
                 }
             }
-            for p in 0..k {
-                for q in 0..k {
-                    omega[p][q] += if l == 0 {
-                        gam[p][q]
-                    } else {
-                        w * (gam[p][q] + gam[q][p])
-                    };
-                }
-            }
+        }
+    }
+    // Symmetric in exact arithmetic; make it so in floating point.
+    for p in 0..k {
+        for q in p + 1..k {
+            let m = 0.5 * (omega[p][q] + omega[q][p]);
+            omega[p][q] = m;
+            omega[q][p] = m;
         }
     }
     (omega, used)
@@ -870,4 +889,104 @@ pub fn model_error_model(
         bound_99,
         significant,
     })
+}
+
+#[cfg(test)]
+mod long_run_tests {
+    use super::*;
+
+    /// [`long_run_scores`] lag by lag, as its definition reads (the reference of its test).
+    fn long_run_scores_by_lag(
+        series: &[Vec<Vec<f64>>],
+        bandwidth: Bandwidth,
+    ) -> (Matrix, Vec<f64>) {
+        let k = series
+            .iter()
+            .find_map(|s| s.first().map(|r| r.len()))
+            .unwrap_or(0);
+        let mut omega = vec![vec![0.0; k]; k];
+        let mut used = Vec::with_capacity(series.len());
+        for g in series {
+            let s = match bandwidth {
+                Bandwidth::Andrews => andrews_bandwidth(g),
+                Bandwidth::Fixed(s) => s.max(1.0),
+            };
+            used.push(s);
+            let t = g.len();
+            let max_lag = (s.ceil() as usize)
+                .saturating_sub(1)
+                .min(t.saturating_sub(1));
+            for l in 0..=max_lag {
+                let w = 1.0 - l as f64 / s;
+                if w <= 0.0 {
+                    break;
+                }
+                let mut gam = vec![vec![0.0; k]; k];
+                for i in l..t {
+                    let (a, b) = (&g[i], &g[i - l]);
+                    for (p, row) in gam.iter_mut().enumerate() {
+                        let ap = a[p];
+                        if ap == 0.0 {
+                            continue;
+                        }
+                        for (q, v) in row.iter_mut().enumerate() {
+                            *v += ap * b[q];
+                        }
+                    }
+                }
+                for p in 0..k {
+                    for q in 0..k {
+                        omega[p][q] += if l == 0 {
+                            gam[p][q]
+                        } else {
+                            w * (gam[p][q] + gam[q][p])
+                        };
+                    }
+                }
+            }
+        }
+        (omega, used)
+    }
+
+    #[test]
+    fn prefix_sum_long_run_variance_equals_the_lag_sum() {
+        let mut rng = crate::rng::SplitMix64::new(11);
+        for (t, k, s) in [
+            (500, 3, 1.0),
+            (700, 4, 7.3),
+            (300, 2, 40.0),
+            (50, 3, 120.0),
+            (1, 2, 5.0),
+        ] {
+            // AR(1) scores with a zero column, as a parameter a run cannot move gives.
+            let mut prev = vec![0.0; k];
+            let g: Vec<Vec<f64>> = (0..t)
+                .map(|_| {
+                    let row: Vec<f64> = (0..k)
+                        .map(|q| {
+                            if q == 1 {
+                                0.0
+                            } else {
+                                0.8 * prev[q] + rng.normal()
+                            }
+                        })
+                        .collect();
+                    prev = row.clone();
+                    row
+                })
+                .collect();
+            let series = vec![g.clone(), g[..t / 2].to_vec()];
+            let (fast, s_fast) = long_run_scores(&series, Bandwidth::Fixed(s));
+            let (slow, s_slow) = long_run_scores_by_lag(&series, Bandwidth::Fixed(s));
+            assert_eq!(s_fast, s_slow);
+            let scale = slow
+                .iter()
+                .flatten()
+                .fold(0.0f64, |m, v| m.max(v.abs()))
+                .max(1e-300);
+            for (a, b) in fast.iter().flatten().zip(slow.iter().flatten()) {
+                assert!((a - b).abs() <= 1e-10 * scale, "t {t} S {s}: {a} vs {b}");
+            }
+        }
+    }
 }

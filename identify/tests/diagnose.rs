@@ -77,16 +77,21 @@ fn campaign_listing_never_opens_the_truth() {
 }
 
 /// A 250 Hz sensor filter destabilises the campaign's force loops (a growing ~103 Hz
-/// oscillation from the start). Output error cannot follow such a run's phase: scored, the
-/// filter's screening loses held-out fit on them and nothing is named (the default). With
-/// `leave_out_unsettled` they are left out, with a note each, and the filter is named from
-/// the other runs.
+/// oscillation from the start). Output error follows such a run's phase poorly: scored (the
+/// default), nothing but the filter may be named (with the classic LM's Jacobian after every
+/// step the filter's screening lost held-out fit on them and nothing was named; with the
+/// secant updates it is named). With `leave_out_unsettled` they are left out, with a note
+/// each, and the filter is named from the other runs.
 #[test]
 fn unsettled_force_loops_can_be_left_out_and_the_filter_is_then_named() {
     let spec = Some("sensor_filter:hz=250".to_string());
     let scored = run(spec.clone(), 2);
     assert!(!scored.notes.iter().any(|n| n.contains("does not settle")));
-    assert!(named(&scored).is_empty(), "{:?}", named(&scored));
+    assert!(
+        named(&scored).iter().all(|n| *n == "sensor_filter"),
+        "{:?}",
+        named(&scored)
+    );
     let d = run_with(spec, 2, true);
     let left: Vec<&String> = d
         .notes

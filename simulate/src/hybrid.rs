@@ -52,6 +52,9 @@ use nalgebra::{DMatrix, DVector};
 /// over several samples: campaigns of the sensible range are unaffected.
 pub const MAX_BOUNCES_PER_SAMPLE: u32 = 64;
 
+/// How often (in controller samples) [`HybridSim::run_until`] asks whether to stop.
+pub const STOP_CHECK_SAMPLES: usize = 128;
+
 /// Numerical settings of the hybrid simulator.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HybridOptions {
@@ -933,6 +936,19 @@ impl HybridSim {
         n_samples: usize,
         x0: Option<&[f64]>,
     ) -> Result<(Trace, Vec<f64>)> {
+        self.run_until(law, n_samples, x0, &mut |_| false)
+    }
+
+    /// As [`Self::run_with_state`], asking `stop` with the trace so far every
+    /// [`STOP_CHECK_SAMPLES`] samples: when it says so, the run ends there (a shorter trace).
+    /// For searches that drop a candidate as soon as its cost is known to be too high.
+    pub fn run_until(
+        &mut self,
+        law: &Law,
+        n_samples: usize,
+        x0: Option<&[f64]>,
+        stop: &mut dyn FnMut(&Trace) -> bool,
+    ) -> Result<(Trace, Vec<f64>)> {
         let nx = self.nx;
         let nq = self.nq;
         let mut x = vec![0.0; nx];
@@ -1021,6 +1037,9 @@ impl HybridSim {
                 )?;
             }
             if st.x.iter().any(|v| !v.is_finite()) {
+                break;
+            }
+            if (k + 1) % STOP_CHECK_SAMPLES == 0 && k + 1 < n_samples && stop(&tr) {
                 break;
             }
         }

@@ -105,6 +105,7 @@ pub fn run(args: Args) -> Result<()> {
             initial_estimates: false,
             reweight_passes: 0,
             staged_start: false,
+            ..FitSettings::default()
         };
         let inputs: Vec<&Path> = files.read.iter().map(PathBuf::as_path).collect();
         let pf = ParamFile::from_fit(&args.rig, modes, &d.final_model, &d.fit, &fs, &inputs)?;

@@ -437,6 +437,7 @@ fn fixed_weight_settings(
         initial_estimates,
         reweight_passes: 0,
         staged_start: false,
+        secant_updates: FitSettings::default().secant_updates,
     }
 }
 

@@ -249,6 +249,7 @@ pub fn fit(start: &ArmModel, data: &FitData, method: Method, lm_iters: u64) -> F
         // The study compares the two methods under the same fixed noise weights.
         reweight_passes: 0,
         staged_start: false,
+        ..FitSettings::default()
     };
     fit_campaign(start, data, &settings).unwrap()
 }
