@@ -341,6 +341,24 @@ fn gradient_converged(jac: &Matrix, r: &[f64], g: &[f64], gtol: f64) -> bool {
     })
 }
 
+/// `L(0) − L(δ)` of the damped Gauss–Newton step `(JᵀJ + μ D²) δ = −g` (∞ when it cannot
+/// be solved: no evidence of convergence).
+fn predicted_reduction(jac: &Matrix, g: &[f64], mu: f64, scale: &[f64]) -> f64 {
+    let mut a = gram(jac);
+    for (j, row) in a.iter_mut().enumerate() {
+        row[j] += mu * scale[j] * scale[j];
+    }
+    let neg_g: Vec<f64> = g.iter().map(|v| -v).collect();
+    match cholesky_solve(&a, &neg_g) {
+        Some(step) => {
+            0.5 * (0..g.len())
+                .map(|j| step[j] * (mu * scale[j] * scale[j] * step[j] - g[j]))
+                .sum::<f64>()
+        }
+        None => f64::INFINITY,
+    }
+}
+
 /// Secant updates only in the tail of a fit: after a step that reduced the cost by less than
 /// this share. Far from the optimum (large reductions, a rough cost) a secant direction can
 /// lead into another basin than the evaluated one would.
@@ -543,8 +561,9 @@ where
                     None
                 };
                 // Believe a test only on evaluated derivatives: the gradient test on an
-                // evaluated Jacobian at the new point, the step tests on a step computed
-                // from one.
+                // evaluated Jacobian at the new point; for a step computed from a secant
+                // Jacobian, the cost-reduction test on the step the evaluated one predicts
+                // from there.
                 if matches!(stop, Some(t) if t != ConvergenceTest::ZeroResidual)
                     && (secant_step || self.secant_in_row > 0)
                 {
@@ -557,7 +576,9 @@ where
                     if gradient_converged(&jac_new, &r_new, &g_new, self.settings.gtol) {
                         stop = Some(ConvergenceTest::Gradient);
                     } else if secant_step {
-                        stop = None;
+                        let next = predicted_reduction(&jac_new, &g_new, self.mu, &self.scale);
+                        stop = (next <= self.settings.ftol * cost_new)
+                            .then_some(ConvergenceTest::CostReduction);
                     }
                 }
                 if let Some(test) = stop {
@@ -589,6 +610,10 @@ where
                 // otherwise the Jacobian does not describe the cost (wrong or non-smooth).
                 let status = if gradient_converged(&jac, &r, &g, self.settings.gtol.sqrt()) {
                     (FitStatus::Converged, Some(ConvergenceTest::StepSize))
+                } else if predicted <= self.settings.ftol * cost {
+                    // The evaluated Jacobian promises less than the cost tolerance: the
+                    // failed decrease is rounding (or roughness) below it.
+                    (FitStatus::Converged, Some(ConvergenceTest::CostReduction))
                 } else {
                     (FitStatus::Stalled, None)
                 };

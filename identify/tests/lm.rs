@@ -162,6 +162,57 @@ fn exponential_decay_random_truth_per_seed() {
     }
 }
 
+/// Secant (Broyden) updates between evaluated Jacobians: over random truths, the same
+/// optimum as the classic method (to 1e-6 of the parameters), converged, with fewer
+/// Jacobian evaluations in all, and the report's Jacobian an evaluated one (equal to the
+/// analytic Jacobian at the optimum, not a secant approximation of it).
+#[test]
+fn secant_updates_reach_the_classic_optimum_with_fewer_jacobians() {
+    let (mut classic_jac, mut secant_jac) = (0, 0);
+    for seed in 0..30 {
+        let mut rng = SplitMix64::new(900 + seed);
+        let (prob, truth) = decay_problem(&mut rng, 1e-3, true);
+        let x0 = vec![
+            truth[0] * rng.range(0.6, 1.4),
+            (truth[1] * rng.range(0.6, 1.4)).ln(),
+            truth[2] + rng.range(-0.3, 0.3),
+        ];
+        let classic = levenberg_marquardt(&prob, x0.clone(), &LmSettings::default()).unwrap();
+        let settings = LmSettings {
+            secant_updates: 4,
+            ..LmSettings::default()
+        };
+        let secant = levenberg_marquardt(&prob, x0.clone(), &settings).unwrap();
+        assert_eq!(
+            secant.status,
+            FitStatus::Converged,
+            "seed {seed}: {secant:?}"
+        );
+        for j in 0..3 {
+            let scale = classic.params[j].abs().max(1.0);
+            assert!(
+                (secant.params[j] - classic.params[j]).abs() < 1e-6 * scale,
+                "seed {seed}: {:?} vs {:?}",
+                secant.params,
+                classic.params
+            );
+        }
+        let exact = prob.jacobian(&secant.params, &secant.residuals);
+        for (a, b) in secant.jacobian.iter().zip(&exact) {
+            for (x, y) in a.iter().zip(b) {
+                assert!((x - y).abs() <= 1e-12 * y.abs().max(1.0), "seed {seed}");
+            }
+        }
+        classic_jac += classic.jacobian_evals;
+        secant_jac += secant.jacobian_evals;
+    }
+    eprintln!("Jacobians over 30 seeds: secant {secant_jac}, classic {classic_jac}");
+    assert!(
+        secant_jac < classic_jac,
+        "Jacobians: secant {secant_jac}, classic {classic_jac}"
+    );
+}
+
 #[test]
 fn finite_difference_jacobians_match_analytic() {
     for seed in 0..20 {
