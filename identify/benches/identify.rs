@@ -8,21 +8,17 @@
 //! (scipy.optimize.least_squares on the same model written in numpy), which prints the ratio.
 //!
 //! Last measured (`cargo bench --profile dev -p flexarm-identify --bench identify -- fit/
-//! --quick`, 2026-12-15; the dev profile optimises identify and simulate at opt-level 3;
-//! one thread; the 2-core machine was shared, load average 7–10, so read these as upper
-//! bounds):
-//! - whole fit, 5 runs / 20 s, 3 effects, default settings (staged start + LM): 9.7 s
-//!   (criterion's range 7.8–17.6 s under the load; was 51 s); 2427 run simulations (485
-//!   per run of the campaign; the coarse grids simulate only 4 s windows), 97 % of the
-//!   time simulating. The 2 s of issue 5 is not reached: the cost is the number of
-//!   simulations (a finite-difference Jacobian over up to 9 parameters at every
-//!   iteration of four LM stages, 1300 grid points), not the simulator.
-//! - one simulation of that campaign: 5.8 ms (was 46 ms: the position loop's band-limited
-//!   excitation, O(n · n_f), was regenerated on every simulation; it is now cached).
-//! - reference problem: flexarm 0.20–0.28 s (384 run simulations); `reference_fit.py`
-//!   5.8–6.2 s of CPU (12–35 s wall, with the load), the same optimum to 2.4e-7 relative
-//!   on the frequencies and the stiffness: 22–27× per fit and 29–36× per run simulation
-//!   against scipy's CPU time.
+//! --quick`, 2026-12-17; the dev profile optimises identify and simulate at opt-level 3;
+//! one thread; idle 2-core machine):
+//! - whole fit, 5 runs / 20 s, 3 effects, default settings (staged start + LM): 1.34 s
+//!   (criterion [1.331, 1.336] s; 5.23 s before this session's changes, 51 s before the
+//!   staged start); 1884 run simulations, 1450 per second, 93 % of the time simulating.
+//!   Issue 5's 2 s is met: delayed runs step each sample in 5 propagator steps (not ~20),
+//!   grid candidates stop simulating once they have lost, LM uses secant Jacobian updates in
+//!   its tail, the HAC variance is computed by prefix sums (`identify/README.md`, Speed).
+//! - one simulation of that campaign: 3.56 ms.
+//! - reference problem: flexarm 0.13 s (352 run simulations) against `reference_fit.py`
+//!   (see the README's performance table for the last ratio).
 
 #[path = "../tests/oe_common/mod.rs"]
 mod oe_common;

@@ -189,6 +189,15 @@ pub(crate) fn contact_only_param(name: &str) -> bool {
 /// and ranks the point last).
 const FAILED: f64 = 1e4;
 
+/// The simulated signal a block compares.
+fn signal_of(tr: &Trace, signal: Signal) -> &Vec<f64> {
+    match signal {
+        Signal::Theta => &tr.theta,
+        Signal::Force => &tr.force,
+        Signal::ThetaDot => &tr.theta_dot,
+    }
+}
+
 fn half_sq(r: &[f64]) -> f64 {
     0.5 * r.iter().map(|v| v * v).sum::<f64>()
 }
@@ -612,11 +621,7 @@ impl<'a> OeProblem<'a> {
                     traces[b.run] = self.simulate_model(&m, b.run).ok();
                 }
                 let tr = traces[b.run].as_ref()?;
-                let s = match b.signal {
-                    Signal::Theta => &tr.theta,
-                    Signal::Force => &tr.force,
-                    Signal::ThetaDot => &tr.theta_dot,
-                };
+                let s = signal_of(tr, b.signal);
                 (s.len() == self.run_len(b.run)).then(|| s.clone())
             })
             .collect()
@@ -672,11 +677,7 @@ impl<'a> OeProblem<'a> {
                 let n = tr.len();
                 let mut acc = sum.get();
                 for b in &blocks {
-                    let s = match b.signal {
-                        Signal::Theta => &tr.theta,
-                        Signal::Force => &tr.force,
-                        Signal::ThetaDot => &tr.theta_dot,
-                    };
+                    let s = signal_of(tr, b.signal);
                     let y = self.measured(b);
                     for i in at.get().max(b.skip)..n.min(y.len()).min(s.len()) {
                         let r = (s[i] - y[i]) / b.sigma;
@@ -713,24 +714,10 @@ impl<'a> OeProblem<'a> {
             let y = self.measured(b);
             let n = y.len().saturating_sub(b.skip);
             let s = traces[b.run].as_ref().and_then(|tr| {
-                let s = match b.signal {
-                    Signal::Theta => &tr.theta,
-                    Signal::Force => &tr.force,
-                    Signal::ThetaDot => &tr.theta_dot,
-                };
-                (s.len() == self.run_len(b.run)).then_some(s)
+                let s = signal_of(tr, b.signal);
+                (s.len() == self.run_len(b.run)).then_some(s.as_slice())
             });
-            match s {
-                Some(s) => out.extend(s.iter().zip(y).skip(b.skip).map(|(s, y)| {
-                    let r = (s - y) / b.sigma;
-                    if r.is_finite() {
-                        r
-                    } else {
-                        FAILED
-                    }
-                })),
-                None => out.extend(std::iter::repeat_n(FAILED, n)),
-            }
+            push_block(&mut out, b, s, y, n);
         }
         out
     }
@@ -748,18 +735,26 @@ impl<'a> OeProblem<'a> {
                 _ if keep.get(b.run).copied().unwrap_or(false) && base.len() >= at + n => {
                     out.extend_from_slice(&base[at..at + n])
                 }
-                Some(s) => out.extend(s.iter().zip(y).skip(b.skip).map(|(s, y)| {
-                    let r = (s - y) / b.sigma;
-                    if r.is_finite() {
-                        r
-                    } else {
-                        FAILED
-                    }
-                })),
-                None => out.extend(std::iter::repeat_n(FAILED, n)),
+                s => push_block(&mut out, b, s.as_deref(), y, n),
             }
         }
         out
+    }
+}
+
+/// Appends block `b`'s `n` weighted residuals `(s − y)/σ` (past its skipped start) to `out`;
+/// [`FAILED`] for a failed simulation (`None`) or a non-finite residual.
+fn push_block(out: &mut Vec<f64>, b: &Block, s: Option<&[f64]>, y: &[f64], n: usize) {
+    match s {
+        Some(s) => out.extend(s.iter().zip(y).skip(b.skip).map(|(s, y)| {
+            let r = (s - y) / b.sigma;
+            if r.is_finite() {
+                r
+            } else {
+                FAILED
+            }
+        })),
+        None => out.extend(std::iter::repeat_n(FAILED, n)),
     }
 }
 

@@ -300,6 +300,18 @@ fn score_series(scaled: &Matrix, r: &[f64], blocks: &[ResidualBlock]) -> Vec<Vec
     series
 }
 
+/// The bandwidth `S` of a score series and the largest lag with a positive Bartlett weight.
+fn bandwidth_and_lags(g: &[Vec<f64>], bandwidth: Bandwidth) -> (f64, usize) {
+    let s = match bandwidth {
+        Bandwidth::Andrews => andrews_bandwidth(g),
+        Bandwidth::Fixed(s) => s.max(1.0),
+    };
+    let max_lag = (s.ceil() as usize)
+        .saturating_sub(1)
+        .min(g.len().saturating_sub(1));
+    (s, max_lag)
+}
+
 /// `Ω = Σ_series Σ_{|l|<S} (1 − |l|/S) Γ_l` of the score series, with the bandwidths used.
 ///
 /// Computed as `Σ_i g_i h_iᵀ` with `h_i = Σ_{|d|≤L} (1 − |d|/S) g_{i+d}` (the same double
@@ -313,18 +325,12 @@ fn long_run_scores(series: &[Vec<Vec<f64>>], bandwidth: Bandwidth) -> (Matrix, V
     let mut omega = vec![vec![0.0; k]; k];
     let mut used = Vec::with_capacity(series.len());
     for g in series {
-        let s = match bandwidth {
-            Bandwidth::Andrews => andrews_bandwidth(g),
-            Bandwidth::Fixed(s) => s.max(1.0),
-        };
+        let (s, max_lag) = bandwidth_and_lags(g, bandwidth);
         used.push(s);
         let t = g.len();
         if t == 0 {
             continue;
         }
-        let max_lag = (s.ceil() as usize)
-            .saturating_sub(1)
-            .min(t.saturating_sub(1));
         // p0[i] = Σ_{j<i} g_j, p1[i] = Σ_{j<i} j g_j (flat, k per entry).
         let mut p0 = vec![0.0; (t + 1) * k];
         let mut p1 = vec![0.0; (t + 1) * k];
@@ -907,15 +913,9 @@ mod long_run_tests {
         let mut omega = vec![vec![0.0; k]; k];
         let mut used = Vec::with_capacity(series.len());
         for g in series {
-            let s = match bandwidth {
-                Bandwidth::Andrews => andrews_bandwidth(g),
-                Bandwidth::Fixed(s) => s.max(1.0),
-            };
+            let (s, max_lag) = bandwidth_and_lags(g, bandwidth);
             used.push(s);
             let t = g.len();
-            let max_lag = (s.ceil() as usize)
-                .saturating_sub(1)
-                .min(t.saturating_sub(1));
             for l in 0..=max_lag {
                 let w = 1.0 - l as f64 / s;
                 if w <= 0.0 {

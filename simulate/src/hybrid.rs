@@ -125,8 +125,33 @@ impl EventFn {
     }
 }
 
+/// `$call!(N)` with the state length as a literal for the sizes the rigs have (2–8
+/// coordinates), `$call!(0)` (any length) otherwise: the fixed sizes let the compiler unroll.
+macro_rules! by_state_len {
+    ($len:expr, $call:ident) => {
+        match $len {
+            4 => $call!(4),
+            6 => $call!(6),
+            8 => $call!(8),
+            10 => $call!(10),
+            12 => $call!(12),
+            14 => $call!(14),
+            16 => $call!(16),
+            _ => $call!(0),
+        }
+    };
+}
+
+/// `out = Φ x + Γ w` for `N` states (`N = 0`: any length), `Φ` row-major.
 #[inline(always)]
 fn step_fixed<const N: usize>(phi: &[f64], gam: &[f64], x: &[f64], w: [f64; 2], out: &mut [f64]) {
+    if N == 0 {
+        let n = x.len();
+        for i in 0..n {
+            out[i] = dot(&phi[i * n..i * n + n], x) + gam[2 * i] * w[0] + gam[2 * i + 1] * w[1];
+        }
+        return;
+    }
     let x: &[f64; N] = x.try_into().expect("state length");
     let phi: &[f64] = &phi[..N * N];
     for i in 0..N {
@@ -647,21 +672,7 @@ impl HybridSim {
                 step_fixed::<$n>(phi, gam, x, w, out)
             };
         }
-        match x.len() {
-            4 => fixed!(4),
-            6 => fixed!(6),
-            8 => fixed!(8),
-            10 => fixed!(10),
-            12 => fixed!(12),
-            14 => fixed!(14),
-            16 => fixed!(16),
-            n => {
-                for i in 0..n {
-                    out[i] =
-                        dot(&phi[i * n..i * n + n], x) + gam[2 * i] * w[0] + gam[2 * i + 1] * w[1];
-                }
-            }
-        }
+        by_state_len!(x.len(), fixed)
     }
 
     /// True when some event function goes below its tolerance over the step x0 → x1 of
@@ -672,16 +683,7 @@ impl HybridSim {
                 Self::violated_n::<$n>(p, x0, x1, w, len_s)
             };
         }
-        match x1.len() {
-            4 => fixed!(4),
-            6 => fixed!(6),
-            8 => fixed!(8),
-            10 => fixed!(10),
-            12 => fixed!(12),
-            14 => fixed!(14),
-            16 => fixed!(16),
-            _ => fixed!(0),
-        }
+        by_state_len!(x1.len(), fixed)
     }
 
     /// [`Self::violated`] for states of `N` entries (`N = 0`: any length).
