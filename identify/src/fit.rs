@@ -90,6 +90,9 @@ pub fn default_free(p: &ParamSet) -> Vec<String> {
                 || n == "sensor_filter_hz"
                 || n == "joint_inertia_kg_m2"
                 || n == "torque_offset_nm"
+                || n.starts_with("contact_")
+                || n == "sensor_zeta"
+                || n == "torque_limit_nm"
         })
         .map(|q| q.name.clone())
         .collect()
@@ -743,6 +746,56 @@ fn rigid_start(
     stage_fit(model, &p, free, runs, method, lm_settings, false)
 }
 
+/// The contact gaps of the staged start's gap grid (m).
+pub const GAP_GRID_M: [f64; 5] = [0.0, 1e-5, 2e-5, 4e-5, 8e-5];
+/// The restitution coefficients of the same grid.
+pub const RESTITUTION_GRID: [f64; 3] = [0.1, 0.3, 0.6];
+
+/// The torque limit on a grid over every run (its cost is flat above the largest command:
+/// LM from the rig's limit would never see it): 14 levels from 0.2 to 1.0 of the largest
+/// `|tau_cmd|` of the campaign, log-spaced, and the start's own value; the cheapest kept.
+fn torque_limit_grid(
+    model: &ArmModel,
+    data: &FitData,
+    mut p: ParamSet,
+    method: Method,
+) -> Result<ParamSet> {
+    let peak = data
+        .runs
+        .iter()
+        .flat_map(|r| r.tau_cmd.iter())
+        .fold(
+            0.0f64,
+            |a, t| if t.is_finite() { a.max(t.abs()) } else { a },
+        );
+    if peak <= 0.0 {
+        return Ok(p);
+    }
+    let all = OeProblem::new(
+        model,
+        &p,
+        &["torque_limit_nm".to_string()],
+        &data.runs,
+        method,
+    )?;
+    let mut best = half_sq(&all.residuals_at(&p));
+    let mut best_p = p.clone();
+    for i in 0..14 {
+        let level = peak * (0.2f64.ln() * (1.0 - i as f64 / 13.0)).exp();
+        let mut q = p.clone();
+        if q.set("torque_limit_nm", level).is_err() {
+            continue;
+        }
+        let c = all.cost_below(&q, best);
+        if c < best {
+            best = c;
+            best_p = q;
+        }
+    }
+    p = best_p;
+    Ok(p)
+}
+
 /// Length of the prefix of the runs the coarse passes of the stage-1 grids (broadband
 /// runs) and the coarse sensor-stiffness grid (contact runs) compare (s).
 const COARSE_WINDOW_S: f64 = 4.0;
@@ -838,6 +891,14 @@ fn staged_start(
     }
     let method = settings.method;
     let mut prof = Profile::start();
+    if free.iter().any(|n| n == "torque_limit_nm") {
+        p = torque_limit_grid(model, data, p, method)?;
+        prof.lap("torque-limit grid", notes);
+        notes.push(format!(
+            "torque-limit grid: torque_limit_nm={:.5e}",
+            p.get("torque_limit_nm").unwrap_or(f64::NAN)
+        ));
+    }
     let stage1: Vec<String> = free
         .iter()
         .filter(|n| free_motion_param(n))
@@ -1003,6 +1064,30 @@ fn staged_start(
             &ks,
             &mut best_w,
         );
+    }
+    // Contact gap and restitution: at the rig's gap 0 the cost's derivative in the gap is
+    // blind to a gap of tens of µm (the predicted force rises at once either way until the
+    // tip has to travel), so the gap starts on a grid; the restitution with it.
+    if free.iter().any(|n| n == "contact_gap_m") {
+        let mut best_g = cost(&contact_full, &p);
+        let mut best_p = p.clone();
+        for g in GAP_GRID_M {
+            for e in RESTITUTION_GRID {
+                let mut r = p.clone();
+                if r.set("contact_gap_m", g).is_err()
+                    || (free.iter().any(|n| n == "contact_restitution")
+                        && r.set("contact_restitution", e).is_err())
+                {
+                    continue;
+                }
+                let c = contact_full.cost_below(&r, best_g);
+                if c < best_g {
+                    best_g = c;
+                    best_p = r;
+                }
+            }
+        }
+        p = best_p;
     }
     let mut best = cost(&contact_full, &p);
     if let Some(k0) = p.get("sensor_stiffness_n_per_m") {

@@ -55,8 +55,8 @@ pub enum FitStage {
     Identify,
 }
 
-/// The effects of the fitted model in the demo: the as-measured effects whose parameters the
-/// default fit moves (the contact gap and the torque limit stay at the rig's values).
+/// The effects of the fitted model in the demo: the as-measured effects but the torque
+/// limit (the as-measured rig's limit; the contact gap and restitution are fitted).
 const DEMO_FIT_EFFECTS: &str = "contact_separation,joint_friction,modal_damping,sensor_filter";
 
 /// Table 2 of the seed paper, as printed (y_i(l) in m, a, E_i, C_ij in kg·m²).

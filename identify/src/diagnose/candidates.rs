@@ -88,22 +88,10 @@ pub fn effect_params(model: &ArmModel, name: &str, n_base_modes: usize) -> Vec<S
     v
 }
 
-/// Everything a full refit of `model` moves: [`crate::fit::default_free`] plus the contact
-/// parameters and the torque limit when those effects are on.
+/// Everything a full refit of `model` moves: [`crate::fit::default_free`], which holds the
+/// contact parameters and the torque limit when those effects are on.
 pub fn full_free(model: &ArmModel) -> Vec<String> {
-    let p = model.params();
-    let mut v = crate::fit::default_free(&p);
-    for n in [
-        "contact_gap_m",
-        "contact_restitution",
-        "sensor_zeta",
-        "torque_limit_nm",
-    ] {
-        if p.get(n).is_some() && !v.iter().any(|x| x == n) {
-            v.push(n.into());
-        }
-    }
-    v
+    crate::fit::default_free(&model.params())
 }
 
 /// Modal frequencies and sensor stiffness: what every screening fit moves.
