@@ -70,10 +70,12 @@ pub use signatures::Signature;
 
 use crate::campaign::{FitData, FitRun};
 use crate::error::{IdentifyError, Result};
-use crate::fit::{fit_campaign, BlockFit, Estimate, FitResult, FitSettings};
+use crate::fit::{
+    fit_campaign, BlockFit, Estimate, FitResult, FitSettings, GAP_GRID_M, RESTITUTION_GRID,
+};
 use crate::problem::{Method, OeProblem};
 use crate::stats;
-use flexarm_simulate::effects::EFFECT_NAMES;
+use flexarm_simulate::effects::{defaults, EFFECT_NAMES};
 use flexarm_simulate::{stability, ArmModel, Configuration, Effects, ParamSet, Rig, Trace};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -422,7 +424,10 @@ fn any_param(model: &ArmModel) -> Result<String> {
 
 /// Settings of every fit diagnose runs: LM only (no Nelder–Mead, no staged grids), and fixed
 /// noise weights — BIC is compared between models, so every model's residuals must carry the
-/// same weights (re-estimated weights would make RSS/n ≈ 1 for all).
+/// same weights (re-estimated weights would make RSS/n ≈ 1 for all). The classic LM (a
+/// differenced Jacobian after every step, no secant updates): the screening fits run on a
+/// fixed iteration budget, and with secant updates a 0.15 N·m breakaway alone went unnamed on
+/// one of four seeds and a 45 µm gap alone on two (`docs/diagnose.md`, section 8).
 fn fixed_weight_settings(
     free: Option<Vec<String>>,
     method: Method,
@@ -437,7 +442,7 @@ fn fixed_weight_settings(
         initial_estimates,
         reweight_passes: 0,
         staged_start: false,
-        secant_updates: FitSettings::default().secant_updates,
+        secant_updates: 0,
     }
 }
 
@@ -483,6 +488,49 @@ fn criteria_of(
     let pr = OeProblem::new(model, &p, &[any_param(model)?], runs, method)?;
     let r = pr.residuals_at(&p);
     stats::information_criteria(&r, k)
+}
+
+/// Separation's screening fit starts from the best point of the staged start's grid over
+/// the gap and the restitution ([`GAP_GRID_M`] × [`RESTITUTION_GRID`]): a gap the tip must
+/// travel before the force rises delays every contact, and LM started at gap 0 does not
+/// reach a gap of tens of µm in a screening budget once damping or saturation have absorbed
+/// part of the late force (`docs/diagnose.md`, section 9).
+///
+/// `values` with the grid's gap and restitution whose model (the other values as they
+/// are) has the least weighted residual sum on `runs`; `values` unchanged when no grid
+/// point simulates, or gap 0 is best.
+fn gap_start(
+    base: &ArmModel,
+    rig: &Rig,
+    effects: &Effects,
+    values: BTreeMap<String, f64>,
+    runs: &[FitRun],
+    method: Method,
+) -> Result<BTreeMap<String, f64>> {
+    let mut best: Option<(f64, f64, f64)> = None;
+    for g in GAP_GRID_M {
+        for e in RESTITUTION_GRID {
+            let mut v = values.clone();
+            v.insert("contact_gap_m".into(), g);
+            v.insert("contact_restitution".into(), e);
+            let m = candidates::build(base, rig, effects, &v)?;
+            let Ok(c) = criteria_of(&m, runs, method, 1) else {
+                continue;
+            };
+            if c.rss.is_finite() && best.map(|(r, ..)| c.rss < r).unwrap_or(true) {
+                best = Some((c.rss, g, e));
+            }
+        }
+    }
+    let mut v = values;
+    if let Some((_, g, e)) = best {
+        // The default start (gap 0, restitution 0.3) is what `values` already means.
+        if g != defaults::GAP_M || e != defaults::RESTITUTION {
+            v.insert("contact_gap_m".into(), g);
+            v.insert("contact_restitution".into(), e);
+        }
+    }
+    Ok(v)
 }
 
 /// Mean fit % (a failed simulation counts as −1000 %).
@@ -825,6 +873,19 @@ pub fn diagnose(
                     values.insert(k.clone(), *v);
                 }
             }
+            if name == "contact_separation" {
+                values = gap_start(&base, rig, &effects, values, &screen.runs, method)?;
+                notes.push(format!(
+                    "round {}: {name}: screening starts at gap {:.0} µm, restitution {:.1} \
+                     (the best of a grid of 0–80 µm, 0.1–0.6)",
+                    accepted.len() + 1,
+                    values.get("contact_gap_m").copied().unwrap_or(0.0) * 1e6,
+                    values
+                        .get("contact_restitution")
+                        .copied()
+                        .unwrap_or(f64::NAN)
+                ));
+            }
             let from_signature = values != cur_values;
             let screen_from = |values: &BTreeMap<String, f64>| -> Result<(ArmModel, FitResult)> {
                 let m0 = candidates::build(&base, rig, &effects, values)?;
@@ -851,7 +912,11 @@ pub fn diagnose(
                     Ok((_, f)) => f.criteria.rss > before.rss,
                     Err(_) => true,
                 };
-                if stalled {
+                // Separation's grid start is judged against the default start always: the
+                // grid ranks starts by their cost before any fitting, and a start that is
+                // best there can still end in a worse optimum.
+                let grid = name == "contact_separation";
+                if stalled || grid {
                     if let Ok((m0b, fb)) = screen_from(&cur_values) {
                         let better = match &screened {
                             Ok((_, f)) => fb.criteria.rss < f.criteria.rss,
@@ -859,9 +924,19 @@ pub fn diagnose(
                         };
                         if better {
                             notes.push(format!(
-                                "round {}: {name}: the screening fit from the signature's \
-                                 estimate stalled; kept the one from the default magnitude",
-                                accepted.len() + 1
+                                "round {}: {name}: the screening fit from the {} {}; kept the \
+                                 one from the default magnitude",
+                                accepted.len() + 1,
+                                if grid {
+                                    "grid's start"
+                                } else {
+                                    "signature's estimate"
+                                },
+                                if stalled {
+                                    "stalled"
+                                } else {
+                                    "ended at a higher cost"
+                                }
                             ));
                             screened = Ok((m0b, fb));
                         }
