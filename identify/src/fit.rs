@@ -751,6 +751,42 @@ pub const GAP_GRID_M: [f64; 5] = [0.0, 1e-5, 2e-5, 4e-5, 8e-5];
 /// The restitution coefficients of the same grid.
 pub const RESTITUTION_GRID: [f64; 3] = [0.1, 0.3, 0.6];
 
+/// The best of `p` and the points of the grid `a × b` (`b`'s parameter left as it is when
+/// `b` is `None`) by `prob`'s cost, candidates dropped once they pass `best`, which is
+/// lowered to the best point's cost.
+fn grid2(
+    prob: &OeProblem<'_>,
+    p: &ParamSet,
+    a: (&str, &[f64]),
+    b: Option<(&str, &[f64])>,
+    best: &mut f64,
+) -> ParamSet {
+    let bs: Vec<Option<f64>> = match b {
+        Some((_, v)) => v.iter().copied().map(Some).collect(),
+        None => vec![None],
+    };
+    let mut best_p = p.clone();
+    for &va in a.1 {
+        for vb in &bs {
+            let mut r = p.clone();
+            if r.set(a.0, va).is_err() {
+                continue;
+            }
+            if let (Some((nb, _)), Some(x)) = (b, vb) {
+                if r.set(nb, *x).is_err() {
+                    continue;
+                }
+            }
+            let c = prob.cost_below(&r, *best);
+            if c < *best {
+                *best = c;
+                best_p = r;
+            }
+        }
+    }
+    best_p
+}
+
 /// The torque limit on a grid over every run (its cost is flat above the largest command:
 /// LM from the rig's limit would never see it): 14 levels from 0.2 to 1.0 of the largest
 /// `|tau_cmd|` of the campaign, log-spaced, and the start's own value; the cheapest kept.
@@ -1070,24 +1106,17 @@ fn staged_start(
     // tip has to travel), so the gap starts on a grid; the restitution with it.
     if free.iter().any(|n| n == "contact_gap_m") {
         let mut best_g = cost(&contact_full, &p);
-        let mut best_p = p.clone();
-        for g in GAP_GRID_M {
-            for e in RESTITUTION_GRID {
-                let mut r = p.clone();
-                if r.set("contact_gap_m", g).is_err()
-                    || (free.iter().any(|n| n == "contact_restitution")
-                        && r.set("contact_restitution", e).is_err())
-                {
-                    continue;
-                }
-                let c = contact_full.cost_below(&r, best_g);
-                if c < best_g {
-                    best_g = c;
-                    best_p = r;
-                }
-            }
-        }
-        p = best_p;
+        let restitution = free
+            .iter()
+            .any(|n| n == "contact_restitution")
+            .then_some(("contact_restitution", &RESTITUTION_GRID[..]));
+        p = grid2(
+            &contact_full,
+            &p,
+            ("contact_gap_m", &GAP_GRID_M),
+            restitution,
+            &mut best_g,
+        );
     }
     let mut best = cost(&contact_full, &p);
     if let Some(k0) = p.get("sensor_stiffness_n_per_m") {
@@ -1104,34 +1133,27 @@ fn staged_start(
     // Filter cut-off jointly with the delay around its stage-1 value: a second-order
     // filter at f_c lags the force by about √2 / (2π f_c) (0.1–0.3 ms here), the size of a
     // tenth of a sample of delay error.
-    let delays: Vec<f64> = match p.get("actuation_delay_s") {
-        Some(d) if free.iter().any(|f| f == "actuation_delay_s") => (-4..=4)
-            .map(|i| d + 0.05 * model.sample_period_s * i as f64)
-            .filter(|v| *v >= 0.0)
-            .collect(),
-        _ => vec![f64::NAN],
+    let delays: Option<Vec<f64>> = match p.get("actuation_delay_s") {
+        Some(d) if free.iter().any(|f| f == "actuation_delay_s") => Some(
+            (-4..=4)
+                .map(|i| d + 0.05 * model.sample_period_s * i as f64)
+                .filter(|v| *v >= 0.0)
+                .collect(),
+        ),
+        _ => None,
     };
     if free.iter().any(|f| f == "sensor_filter_hz") {
-        let mut best_p = p.clone();
-        for hz in [
+        let hz = [
             300.0, 400.0, 500.0, 600.0, 800.0, 1000.0, 1250.0, 1600.0, 2000.0, 2500.0, 3200.0,
             4000.0,
-        ] {
-            for &d in &delays {
-                let mut r = p.clone();
-                if r.set("sensor_filter_hz", hz).is_err()
-                    || (d.is_finite() && r.set("actuation_delay_s", d).is_err())
-                {
-                    continue;
-                }
-                let c = contact_full.cost_below(&r, best);
-                if c < best {
-                    best = c;
-                    best_p = r;
-                }
-            }
-        }
-        p = best_p;
+        ];
+        p = grid2(
+            &contact_full,
+            &p,
+            ("sensor_filter_hz", &hz),
+            delays.as_ref().map(|d| ("actuation_delay_s", &d[..])),
+            &mut best,
+        );
     }
     if let Some(k0) = p.get("sensor_stiffness_n_per_m") {
         let ks: Vec<f64> = (-12..=12).map(|i| k0 * (1.0 + 0.0025 * i as f64)).collect();
