@@ -1,0 +1,61 @@
+//! Stiction per direction (issue 5: "static friction above Coulomb is recovered as such, in
+//! each direction when they differ"): breakaway and Coulomb levels drawn per seed and per
+//! direction, the fitter started from one symmetric guess with the per-direction
+//! parameters on, the run files read back as `identify` reads them. A fast slice (seeds 3
+//! and 6, picked before the sweep was run) of the 20-seed run in `identify/README.md`: there
+//! the negative-direction breakaway is within 10 % on 18 of 20 (seeds 12 and 15: −11 %),
+//! the three other levels on 20 of 20.
+
+mod oe_common;
+use oe_common as common;
+
+use flexarm_identify::fit::{fit_campaign, FitSettings};
+use flexarm_identify::rng::SplitMix64;
+use flexarm_simulate::Rig;
+
+#[test]
+fn breakaway_and_coulomb_are_recovered_in_each_direction() {
+    let rig = Rig::paper();
+    let nominal = common::nominal(
+        &rig,
+        "joint_friction:static=0.09,coulomb=0.07,static_neg=0.09,coulomb_neg=0.07,viscous=0.002",
+    );
+    let mut failures = Vec::new();
+    let mut report = Vec::new();
+    for seed in [3u64, 6] {
+        let mut rng = SplitMix64::new(91_000 + seed);
+        let sp = rng.range(0.06, 0.13);
+        let cp = sp * rng.range(0.6, 0.85);
+        let sn = rng.range(0.06, 0.13);
+        let cn = sn * rng.range(0.6, 0.85);
+        let spec = format!(
+            "joint_friction:static={sp},coulomb={cp},static_neg={sn},coulomb_neg={cn},viscous=0.002"
+        );
+        let (data, truth) = common::campaign(&rig, &spec, seed);
+        let fit = fit_campaign(&nominal, &data, &FitSettings::default()).unwrap();
+        let get = |n: &str| fit.estimates.iter().find(|e| e.name == n).unwrap().value;
+        for n in [
+            "friction_static_nm",
+            "friction_coulomb_nm",
+            "friction_static_neg_nm",
+            "friction_coulomb_neg_nm",
+        ] {
+            let (v, t) = (get(n), truth.params[n]);
+            report.push(format!(
+                "seed {seed} {n}: {v:.4} vs {t:.4} ({:+.1} %)",
+                100.0 * (v / t - 1.0)
+            ));
+            if (v / t - 1.0).abs() > 0.1 {
+                failures.push(format!("seed {seed} {n}: {v} vs {t}"));
+            }
+        }
+        // Stiction as its own regime: breakaway above Coulomb in each direction.
+        if get("friction_static_nm") <= get("friction_coulomb_nm")
+            || get("friction_static_neg_nm") <= get("friction_coulomb_neg_nm")
+        {
+            failures.push(format!("seed {seed}: static not above Coulomb"));
+        }
+    }
+    eprintln!("{report:#?}");
+    assert!(failures.is_empty(), "{failures:#?}");
+}
