@@ -754,7 +754,7 @@ pub const RESTITUTION_GRID: [f64; 3] = [0.1, 0.3, 0.6];
 /// The best of `p` and the points of the grid `a × b` (`b`'s parameter left as it is when
 /// `b` is `None`) by `prob`'s cost, candidates dropped once they pass `best`, which is
 /// lowered to the best point's cost.
-fn grid2(
+pub(crate) fn grid2(
     prob: &OeProblem<'_>,
     p: &ParamSet,
     a: (&str, &[f64]),

@@ -312,16 +312,21 @@ fn bandwidth_and_lags(g: &[Vec<f64>], bandwidth: Bandwidth) -> (f64, usize) {
     (s, max_lag)
 }
 
+/// The length of the score vectors of `series` (0 when every series is empty).
+fn score_dim(series: &[Vec<Vec<f64>>]) -> usize {
+    series
+        .iter()
+        .find_map(|s| s.first().map(|r| r.len()))
+        .unwrap_or(0)
+}
+
 /// `Ω = Σ_series Σ_{|l|<S} (1 − |l|/S) Γ_l` of the score series, with the bandwidths used.
 ///
 /// Computed as `Σ_i g_i h_iᵀ` with `h_i = Σ_{|d|≤L} (1 − |d|/S) g_{i+d}` (the same double
 /// sum, ordered by sample): `h` comes from prefix sums of `g_j` and `j g_j`, so the cost is
 /// `O(t k²)` whatever the bandwidth, not `O(S t k²)` as lag by lag.
 fn long_run_scores(series: &[Vec<Vec<f64>>], bandwidth: Bandwidth) -> (Matrix, Vec<f64>) {
-    let k = series
-        .iter()
-        .find_map(|s| s.first().map(|r| r.len()))
-        .unwrap_or(0);
+    let k = score_dim(series);
     let mut omega = vec![vec![0.0; k]; k];
     let mut used = Vec::with_capacity(series.len());
     for g in series {
@@ -906,10 +911,7 @@ mod long_run_tests {
         series: &[Vec<Vec<f64>>],
         bandwidth: Bandwidth,
     ) -> (Matrix, Vec<f64>) {
-        let k = series
-            .iter()
-            .find_map(|s| s.first().map(|r| r.len()))
-            .unwrap_or(0);
+        let k = score_dim(series);
         let mut omega = vec![vec![0.0; k]; k];
         let mut used = Vec::with_capacity(series.len());
         for g in series {

@@ -604,14 +604,7 @@ impl HybridSim {
         for _ in 0..self.levels {
             let (p, g) = table.last().unwrap();
             linalg::matmul(p, p, &mut tmp, nx);
-            let mut g2 = g.clone();
-            for i in 0..nx {
-                for c in 0..2 {
-                    g2[i * 2 + c] += (0..nx)
-                        .map(|jj| p[i * nx + jj] * g[jj * 2 + c])
-                        .sum::<f64>();
-                }
-            }
+            let g2 = gamma_then(p, g, g, nx);
             table.push((tmp.clone(), g2));
         }
         // Other step lengths: the product of the table's entries for their bits (the same
@@ -630,16 +623,8 @@ impl HybridSim {
                         continue;
                     }
                     linalg::matmul(pj, &phi, &mut tmp, nx);
-                    let mut g2 = gj.clone();
-                    for i in 0..nx {
-                        for c in 0..2 {
-                            g2[i * 2 + c] += (0..nx)
-                                .map(|jj| pj[i * nx + jj] * gam[jj * 2 + c])
-                                .sum::<f64>();
-                        }
-                    }
+                    gam = gamma_then(pj, gj, &gam, nx);
                     phi.copy_from_slice(&tmp);
-                    gam = g2;
                 }
                 (len, phi, gam)
             })
@@ -1051,4 +1036,18 @@ impl HybridSim {
         tr.impacts = self.impacts;
         Ok((tr, st.x))
     }
+}
+
+/// The input matrix of a step `(Φ_a, Γ_a)` taken after a step with input matrix `Γ_b`:
+/// `Γ_a + Φ_a Γ_b` (`nx × 2`, row-major; `Φ_a` is `nx × nx`).
+fn gamma_then(phi_a: &[f64], gam_a: &[f64], gam_b: &[f64], nx: usize) -> Vec<f64> {
+    let mut g = gam_a.to_vec();
+    for i in 0..nx {
+        for c in 0..2 {
+            g[i * 2 + c] += (0..nx)
+                .map(|jj| phi_a[i * nx + jj] * gam_b[jj * 2 + c])
+                .sum::<f64>();
+        }
+    }
+    g
 }

@@ -497,8 +497,8 @@ fn criteria_of(
 /// part of the late force (`docs/diagnose.md`, section 9).
 ///
 /// `values` with the grid's gap and restitution whose model (the other values as they
-/// are) has the least weighted residual sum on `runs`; `values` unchanged when no grid
-/// point simulates, or gap 0 is best.
+/// are) has the least weighted residual sum on `runs` ([`crate::fit::grid2`]); `values`
+/// unchanged when the default point is best.
 fn gap_start(
     base: &ArmModel,
     rig: &Rig,
@@ -507,23 +507,23 @@ fn gap_start(
     runs: &[FitRun],
     method: Method,
 ) -> Result<BTreeMap<String, f64>> {
-    let mut best: Option<(f64, f64, f64)> = None;
-    for g in GAP_GRID_M {
-        for e in RESTITUTION_GRID {
-            let mut v = values.clone();
-            v.insert("contact_gap_m".into(), g);
-            v.insert("contact_restitution".into(), e);
-            let m = candidates::build(base, rig, effects, &v)?;
-            let Ok(c) = criteria_of(&m, runs, method, 1) else {
-                continue;
-            };
-            if c.rss.is_finite() && best.map(|(r, ..)| c.rss < r).unwrap_or(true) {
-                best = Some((c.rss, g, e));
-            }
-        }
-    }
+    let m0 = candidates::build(base, rig, effects, &values)?;
+    let p0 = m0.params();
+    let names = [
+        "contact_gap_m".to_string(),
+        "contact_restitution".to_string(),
+    ];
+    let prob = OeProblem::new(&m0, &p0, &names, runs, method)?;
+    let mut best = f64::INFINITY;
+    let p = crate::fit::grid2(
+        &prob,
+        &p0,
+        ("contact_gap_m", &GAP_GRID_M),
+        Some(("contact_restitution", &RESTITUTION_GRID)),
+        &mut best,
+    );
     let mut v = values;
-    if let Some((_, g, e)) = best {
+    if let (Some(g), Some(e)) = (p.get("contact_gap_m"), p.get("contact_restitution")) {
         // The default start (gap 0, restitution 0.3) is what `values` already means.
         if g != defaults::GAP_M || e != defaults::RESTITUTION {
             v.insert("contact_gap_m".into(), g);
