@@ -793,7 +793,7 @@ pub(crate) fn grid2(
 fn torque_limit_grid(
     model: &ArmModel,
     data: &FitData,
-    mut p: ParamSet,
+    p: ParamSet,
     method: Method,
 ) -> Result<ParamSet> {
     let peak = data
@@ -815,21 +815,16 @@ fn torque_limit_grid(
         method,
     )?;
     let mut best = half_sq(&all.residuals_at(&p));
-    let mut best_p = p.clone();
-    for i in 0..14 {
-        let level = peak * (0.2f64.ln() * (1.0 - i as f64 / 13.0)).exp();
-        let mut q = p.clone();
-        if q.set("torque_limit_nm", level).is_err() {
-            continue;
-        }
-        let c = all.cost_below(&q, best);
-        if c < best {
-            best = c;
-            best_p = q;
-        }
-    }
-    p = best_p;
-    Ok(p)
+    let levels: Vec<f64> = (0..14)
+        .map(|i| peak * (0.2f64.ln() * (1.0 - i as f64 / 13.0)).exp())
+        .collect();
+    Ok(grid2(
+        &all,
+        &p,
+        ("torque_limit_nm", &levels),
+        None,
+        &mut best,
+    ))
 }
 
 /// Length of the prefix of the runs the coarse passes of the stage-1 grids (broadband

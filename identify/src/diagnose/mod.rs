@@ -427,7 +427,7 @@ fn any_param(model: &ArmModel) -> Result<String> {
 /// same weights (re-estimated weights would make RSS/n ≈ 1 for all). The classic LM (a
 /// differenced Jacobian after every step, no secant updates): the screening fits run on a
 /// fixed iteration budget, and with secant updates a 0.15 N·m breakaway alone went unnamed on
-/// one of four seeds and a 45 µm gap alone on two (`docs/diagnose.md`, section 8).
+/// one of four seeds and a 45 µm gap alone on two (`docs/diagnose.md`, section 9).
 fn fixed_weight_settings(
     free: Option<Vec<String>>,
     method: Method,
