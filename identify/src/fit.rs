@@ -45,6 +45,14 @@ pub struct FitSettings {
     /// accepted step).
     #[serde(default = "default_secant")]
     pub secant_updates: u64,
+    /// After the final LM, scan the breakaway level alone and refine again from a lower
+    /// cost ([`static_friction_scan`]).
+    #[serde(default = "default_static_scan")]
+    pub static_scan: bool,
+}
+
+fn default_static_scan() -> bool {
+    true
 }
 
 fn default_secant() -> u64 {
@@ -70,6 +78,7 @@ impl Default for FitSettings {
             reweight_passes: default_reweight(),
             staged_start: default_staged(),
             secant_updates: default_secant(),
+            static_scan: default_static_scan(),
         }
     }
 }
@@ -569,6 +578,25 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
             &mut notes,
         );
     }
+    let scanned = if settings.static_scan {
+        static_friction_scan(&problem, &rep.params, rep.cost)?
+    } else {
+        None
+    };
+    if let Some(r) = scanned {
+        notes.push(format!(
+            "friction_static_nm: a scan around the LM optimum found a lower cost at ×{:.2} \
+             (cost {:.1} -> {:.1}); LM refined from there",
+            r.1, rep.cost, r.2
+        ));
+        let again = lm::levenberg_marquardt(&problem, r.0, &lm_settings)?;
+        lm_iterations += again.iterations;
+        rep = again;
+        prof.lap(
+            &format!("static-friction scan + LM ({} it)", rep.iterations),
+            &mut notes,
+        );
+    }
     let x = rep.params.clone();
     let fitted = problem.params_at(&x)?;
     let unc = stats::parameter_uncertainty(
@@ -690,6 +718,64 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
         elapsed_s: t0.elapsed().as_secs_f64(),
         notes,
     })
+}
+
+/// Factors of the static-friction scan after LM ([`static_friction_scan`]).
+const STATIC_SCAN: [f64; 12] = [
+    0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.05, 1.1, 1.15, 1.2, 1.3, 1.45,
+];
+
+/// The output-error cost is discontinuous in the breakaway level (a breakaway flips when a
+/// torque peak grazes it; `examples/roughness.rs` measured jumps of up to 10⁵ cost units
+/// within two standard deviations), so LM cannot move it across a jump. After LM, the
+/// static level alone (Coulomb and the rest at the optimum) is tried at [`STATIC_SCAN`]
+/// times its value, above Coulomb. Returns the best point when it lowers the cost `c0` at
+/// `x`: (point, factor, cost). The negative direction's level, when free, follows the same
+/// factor.
+fn static_friction_scan(
+    problem: &OeProblem<'_>,
+    x: &[f64],
+    c0: f64,
+) -> Result<Option<(Vec<f64>, f64, f64)>> {
+    let p = problem.params_at(x)?;
+    let names = problem.free_names();
+    if !names.iter().any(|n| n == "friction_static_nm") {
+        return Ok(None);
+    }
+    let (Some(st), Some(c)) = (p.get("friction_static_nm"), p.get("friction_coulomb_nm")) else {
+        return Ok(None);
+    };
+    let neg = names
+        .iter()
+        .any(|n| n == "friction_static_neg_nm")
+        .then(|| {
+            p.get("friction_static_neg_nm")
+                .zip(p.get("friction_coulomb_neg_nm"))
+        })
+        .flatten();
+    let mut best: Option<(Vec<f64>, f64, f64)> = None;
+    for f in STATIC_SCAN {
+        if st * f <= c * 1.001 {
+            continue;
+        }
+        let mut q = p.clone();
+        if q.set("friction_static_nm", st * f).is_err() {
+            continue;
+        }
+        if let Some((sn, cn)) = neg {
+            if sn * f > cn * 1.001 {
+                let _ = q.set("friction_static_neg_nm", sn * f);
+            }
+        }
+        let Ok(xq) = problem.to_x(&q) else {
+            continue;
+        };
+        let cq = half_sq(&lm::LeastSquaresProblem::residuals(problem, &xq));
+        if cq.is_finite() && cq < best.as_ref().map_or(c0, |b| b.2) {
+            best = Some((xq, f, cq));
+        }
+    }
+    Ok(best)
 }
 
 /// Rigid joint: from the inverse-dynamics start, coordinate grids on the inertia (×0.5–2),

@@ -443,6 +443,8 @@ fn fixed_weight_settings(
         reweight_passes: 0,
         staged_start: false,
         secant_updates: 0,
+        // Not measured on diagnose's sweeps yet: its fits keep the LM optimum.
+        static_scan: false,
     }
 }
 
