@@ -3,7 +3,7 @@
 //! generator; the fitter never sees the truth.
 //!
 //! `cargo run -p flexarm-identify --example sweep -- --seeds 20 [--first 1] [--method direct]
-//! [--effects E1,E2] [--starts 25]`
+//! [--effects E1,E2] [--starts 25] [--multi-start K]`
 //!
 //! Prints per seed the relative errors (the delay: in samples) and whether the truth is
 //! inside the 95 % interval; then per parameter the median and maximum error, the share
@@ -11,6 +11,7 @@
 //! width. With `--starts N`: for the first seed, N fits from nominal models perturbed by a
 //! factor in [0.5, 1.5] per free parameter (full procedure), the share that diverged or
 //! stopped elsewhere (cost above the best by more than 1 %) and the spread of the estimates.
+//! With `--multi-start K`: every fit is `FitSettings::starts = K` (the best of K starts).
 
 #[path = "cli_args/mod.rs"]
 mod cli_args;
@@ -18,7 +19,7 @@ mod cli_args;
 mod common;
 
 use flexarm_identify::fit::{fit_campaign, FitSettings};
-use flexarm_identify::problem::{Method, OeProblem};
+use flexarm_identify::problem::Method;
 use flexarm_simulate::rng::Rng;
 use flexarm_simulate::Rig;
 
@@ -83,6 +84,9 @@ fn main() {
     let ts = nominal.sample_period_s;
     let settings = FitSettings {
         method,
+        starts: get("--multi-start")
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(1),
         ..FitSettings::default()
     };
     if starts > 0 {
@@ -240,23 +244,9 @@ fn robustness(rig: &Rig, effects: &str, seed: u64, starts: usize, settings: &Fit
             }
         }
     }
-    // Each fit's own cost carries its re-estimated noise weights (½‖r‖² ≈ n/2 for every
-    // one): compare the optima on one weighting instead, the third-difference noise levels
-    // of the data, the same for every start.
+    // The optima compared on one weighting (`fit::common_cost`).
     let common_cost = |f: &flexarm_identify::fit::FitResult| -> f64 {
-        let Ok(m) = nominal.with_params(&f.params) else {
-            return f64::INFINITY;
-        };
-        match OeProblem::new(&m, &f.params, &free, &data.runs, settings.method) {
-            Ok(pr) => {
-                0.5 * pr
-                    .residuals_at(&f.params)
-                    .iter()
-                    .map(|v| v * v)
-                    .sum::<f64>()
-            }
-            Err(_) => f64::INFINITY,
-        }
+        flexarm_identify::fit::common_cost(&nominal, &data, &free, settings.method, &f.params)
     };
     let costs: Vec<Option<f64>> = results
         .iter()

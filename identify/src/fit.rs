@@ -49,6 +49,22 @@ pub struct FitSettings {
     /// cost ([`static_friction_scan`]).
     #[serde(default = "default_static_scan")]
     pub static_scan: bool,
+    /// Starts of the whole procedure (1: the model given only). Each further start scales
+    /// every free parameter of the model by a factor drawn in [0.5, 1.5]; the optimum of
+    /// lowest cost on one common weighting is kept ([`fit_campaign`]).
+    #[serde(default = "default_starts")]
+    pub starts: u64,
+    /// Seed of the further starts' factors.
+    #[serde(default = "default_start_seed")]
+    pub start_seed: u64,
+}
+
+fn default_starts() -> u64 {
+    1
+}
+
+fn default_start_seed() -> u64 {
+    0x5747
 }
 
 fn default_static_scan() -> bool {
@@ -79,6 +95,8 @@ impl Default for FitSettings {
             staged_start: default_staged(),
             secant_updates: default_secant(),
             static_scan: default_static_scan(),
+            starts: default_starts(),
+            start_seed: default_start_seed(),
         }
     }
 }
@@ -490,6 +508,130 @@ pub fn initial_estimates(
 
 /// Fits `model` (its effects are those fitted; its values the fallback start) to `data`.
 pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Result<FitResult> {
+    if settings.starts <= 1 {
+        return fit_once(model, data, settings);
+    }
+    multi_start(model, data, settings)
+}
+
+/// [`fit_campaign`] with `settings.starts > 1`: the whole procedure from the model given
+/// and from `starts − 1` models with every free parameter scaled by a factor drawn in
+/// [0.5, 1.5] (static friction kept above Coulomb), as robot-identification benchmarks
+/// perturb their starts. Each fit re-estimates its own noise weights, so the optima are
+/// compared on one weighting, the data's third-difference noise levels
+/// ([`crate::problem::noise_sigma`]); the lowest is returned, with notes on how many
+/// starts reached it (within 1 %) and the others' costs. A start that fails is noted; the
+/// first start's error is returned when every start fails.
+fn multi_start(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Result<FitResult> {
+    let t0 = std::time::Instant::now();
+    let free = settings
+        .free
+        .clone()
+        .unwrap_or_else(|| default_free(&model.params()));
+    let once = FitSettings {
+        starts: 1,
+        ..settings.clone()
+    };
+    let mut rng = crate::rng::SplitMix64::new(settings.start_seed);
+    let mut fits: Vec<(u64, FitResult, f64)> = Vec::new();
+    let mut first_err = None;
+    let mut notes = Vec::new();
+    for i in 0..settings.starts {
+        let start = if i == 0 {
+            model.clone()
+        } else {
+            let mut p = model.params();
+            for name in &free {
+                if let Some(v) = p.get(name) {
+                    let _ = p.set(name, v * rng.range(0.5, 1.5));
+                }
+            }
+            for (st, co) in [
+                ("friction_static_nm", "friction_coulomb_nm"),
+                ("friction_static_neg_nm", "friction_coulomb_neg_nm"),
+            ] {
+                if let (Some(s), Some(c)) = (p.get(st), p.get(co)) {
+                    if s <= c {
+                        let _ = p.set(st, c * 1.1);
+                    }
+                }
+            }
+            match model.with_params(&p) {
+                Ok(m) => m,
+                Err(e) => {
+                    notes.push(format!("start {i}: not a valid model ({e})"));
+                    continue;
+                }
+            }
+        };
+        match fit_once(&start, data, &once) {
+            Ok(f) => {
+                let cost = common_cost(model, data, &free, settings.method, &f.params);
+                fits.push((i, f, cost));
+            }
+            Err(e) => {
+                notes.push(format!("start {i}: {e}"));
+                first_err.get_or_insert(e);
+            }
+        }
+    }
+    let Some(best_i) = (0..fits.len()).min_by(|&a, &b| fits[a].2.total_cmp(&fits[b].2)) else {
+        return Err(first_err.unwrap_or_else(|| IdentifyError::Param {
+            name: "starts".into(),
+            reason: "no start gave a valid model".into(),
+        }));
+    };
+    let best_cost = fits[best_i].2;
+    let same = fits.iter().filter(|f| f.2 <= best_cost * 1.01).count();
+    let (sims, sim_s) = fits.iter().fold((0, 0.0), |a, f| {
+        (a.0 + f.1.simulations, a.1 + f.1.simulate_s)
+    });
+    let costs: Vec<String> = fits
+        .iter()
+        .map(|f| format!("{}: ×{:.3}", f.0, f.2 / best_cost))
+        .collect();
+    let (best_start, mut best, _) = fits.swap_remove(best_i);
+    best.notes.push(format!(
+        "multi-start: {same} of {} starts within 1 % of the best cost on common weights \
+         (kept: start {best_start}; cost over the best per start: {})",
+        settings.starts,
+        costs.join(", ")
+    ));
+    best.notes.extend(notes);
+    best.simulations = sims;
+    best.simulate_s = sim_s;
+    best.elapsed_s = t0.elapsed().as_secs_f64();
+    Ok(best)
+}
+
+/// `½‖r‖²` at `p` with the data's third-difference noise weights: one weighting for every
+/// start of [`multi_start`] (∞ when the model cannot be built or simulated). Each fit's own
+/// cost carries its re-estimated weights (½‖r‖² ≈ n/2 for every one).
+pub fn common_cost(
+    model: &ArmModel,
+    data: &FitData,
+    free: &[String],
+    method: Method,
+    p: &ParamSet,
+) -> f64 {
+    let Ok(m) = model.with_params(p) else {
+        return f64::INFINITY;
+    };
+    match OeProblem::new(&m, p, free, &data.runs, method) {
+        Ok(pr) => {
+            let c = half_sq(&pr.residuals_at(p));
+            if c.is_finite() {
+                c
+            } else {
+                f64::INFINITY
+            }
+        }
+        Err(_) => f64::INFINITY,
+    }
+}
+
+/// One start of [`fit_campaign`].
+fn fit_once(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Result<FitResult> {
     let t0 = std::time::Instant::now();
     let sims0 = crate::problem::thread_sim_stats();
     let mut p = model.params();

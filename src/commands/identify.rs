@@ -57,6 +57,11 @@ pub struct Args {
     /// Levenberg–Marquardt iterations.
     #[arg(long, default_value_t = 40)]
     pub lm_iters: u64,
+    /// Run the whole fit from N starts (the rig's model, then N − 1 with every free
+    /// parameter scaled by a factor in [0.5, 1.5]) and keep the optimum of lowest cost on
+    /// common noise weights. About N times slower; recovers fits that land in a wrong basin.
+    #[arg(long, default_value_t = 1)]
+    pub starts: u64,
     /// Write the fitted parameter file (JSON) here.
     #[arg(long)]
     pub params_out: Option<PathBuf>,
@@ -107,10 +112,14 @@ pub fn run(args: Args) -> Result<()> {
         nelder_mead_iters: args.nelder_mead_iters,
         lm_iters: args.lm_iters,
         initial_estimates: true,
+        starts: args.starts,
         ..FitSettings::default()
     };
     if settings.lm_iters == 0 {
         bail!("--lm-iters must be > 0");
+    }
+    if settings.starts == 0 {
+        bail!("--starts must be > 0");
     }
     let fit = fit_campaign(&model, &data, &settings)?;
     let status = serde_json::to_value(fit.status)?;

@@ -445,6 +445,7 @@ fn fixed_weight_settings(
         secant_updates: 0,
         // Not measured on diagnose's sweeps yet: its fits keep the LM optimum.
         static_scan: false,
+        ..FitSettings::default()
     }
 }
 
