@@ -133,12 +133,7 @@ fn run_seed(seed: u64, effects: &str, method: Method) -> Result<Record, String> 
     let rig = Rig::paper();
     let (data, truth) = common::campaign(&common::rig_of_seed(seed), effects, seed);
     let nominal = common::nominal(&rig, effects);
-    let mut p = nominal.params();
-    for q in p.params.iter_mut() {
-        if let Some(v) = truth.params.get(&q.name) {
-            q.value = *v;
-        }
-    }
+    let p = common::truth_params(&nominal, &truth);
     let start = nominal.with_params(&p).map_err(|e| e.to_string())?;
     let settings = FitSettings {
         method,

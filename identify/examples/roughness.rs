@@ -75,10 +75,7 @@ fn main() {
     let mut all: std::collections::BTreeMap<String, Vec<f64>> = Default::default();
     for seed in first..first + seeds {
         let (data, truth) = common::campaign(&common::rig_of_seed(seed), common::EFFECTS, seed);
-        let mut p = nominal.params();
-        for (k, v) in &truth.params {
-            let _ = p.set(k, *v);
-        }
+        let p = common::truth_params(&nominal, &truth);
         let free = flexarm_identify::fit::default_free(&p);
         let prob = match OeProblem::new(&nominal, &p, &free, &data.runs, method) {
             Ok(q) => q,

@@ -214,19 +214,10 @@ fn robustness(rig: &Rig, effects: &str, seed: u64, starts: usize, settings: &Fit
     let mut rng = Rng::new(0x5747 ^ seed);
     let mut results = Vec::new();
     for i in 0..starts {
-        let mut p = nominal.params();
-        for name in &free {
-            let v = p.get(name).unwrap();
-            let f = rng.range(0.5, 1.5);
-            let _ = p.set(name, v * f);
-        }
-        // Keep static ≥ Coulomb in the start (the parameterisation needs it).
-        if let (Some(s), Some(c)) = (p.get("friction_static_nm"), p.get("friction_coulomb_nm")) {
-            if s <= c {
-                let _ = p.set("friction_static_nm", c * 1.1);
-            }
-        }
-        let start = nominal.with_params(&p).unwrap();
+        // Every free parameter ×0.5–1.5, static kept above Coulomb.
+        let start =
+            flexarm_identify::fit::perturbed_start(&nominal, &free, &mut || rng.range(0.5, 1.5))
+                .unwrap();
         // The whole procedure (data-driven estimates, staged grids, LM) from a perturbed
         // nominal model: what a user with a wrong rig description would get.
         let st = settings.clone();

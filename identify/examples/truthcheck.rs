@@ -25,12 +25,7 @@ fn main() {
     let rig = Rig::paper();
     let (data, truth) = common::campaign(&common::rig_of_seed(seed), &effects, seed);
     let nominal = common::nominal(&rig, &effects);
-    let mut p = nominal.params();
-    for q in p.params.iter_mut() {
-        if let Some(v) = truth.params.get(&q.name) {
-            q.value = *v;
-        }
-    }
+    let p = common::truth_params(&nominal, &truth);
     println!("truth: {:?}", truth.params);
     {
         let (mm, kk) = nominal.free_matrices();

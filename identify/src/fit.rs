@@ -540,23 +540,7 @@ fn multi_start(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Resu
         let start = if i == 0 {
             model.clone()
         } else {
-            let mut p = model.params();
-            for name in &free {
-                if let Some(v) = p.get(name) {
-                    let _ = p.set(name, v * rng.range(0.5, 1.5));
-                }
-            }
-            for (st, co) in [
-                ("friction_static_nm", "friction_coulomb_nm"),
-                ("friction_static_neg_nm", "friction_coulomb_neg_nm"),
-            ] {
-                if let (Some(s), Some(c)) = (p.get(st), p.get(co)) {
-                    if s <= c {
-                        let _ = p.set(st, c * 1.1);
-                    }
-                }
-            }
-            match model.with_params(&p) {
+            match perturbed_start(model, &free, &mut || rng.range(0.5, 1.5)) {
                 Ok(m) => m,
                 Err(e) => {
                     notes.push(format!("start {i}: not a valid model ({e})"));
@@ -602,6 +586,34 @@ fn multi_start(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Resu
     best.simulate_s = sim_s;
     best.elapsed_s = t0.elapsed().as_secs_f64();
     Ok(best)
+}
+
+/// `model` with every parameter named in `free` multiplied by `factor()` (drawn once per
+/// parameter, in order), and each breakaway level raised to 1.1 × its Coulomb level where
+/// it fell below (the static-over-Coulomb coordinate needs it): a perturbed start of
+/// [`multi_start`] and of the sweep's robustness report.
+pub fn perturbed_start(
+    model: &ArmModel,
+    free: &[String],
+    factor: &mut dyn FnMut() -> f64,
+) -> Result<ArmModel> {
+    let mut p = model.params();
+    for name in free {
+        if let Some(v) = p.get(name) {
+            let _ = p.set(name, v * factor());
+        }
+    }
+    for (st, co) in [
+        ("friction_static_nm", "friction_coulomb_nm"),
+        ("friction_static_neg_nm", "friction_coulomb_neg_nm"),
+    ] {
+        if let (Some(s), Some(c)) = (p.get(st), p.get(co)) {
+            if s <= c {
+                let _ = p.set(st, c * 1.1);
+            }
+        }
+    }
+    Ok(model.with_params(&p)?)
 }
 
 /// `½‖r‖²` at `p` with the data's third-difference noise weights: one weighting for every

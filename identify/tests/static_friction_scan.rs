@@ -23,10 +23,7 @@ fn a_wrong_breakaway_start_is_corrected() {
     for seed in [2u64, 3] {
         let (data, truth) = common::campaign(&common::rig_of_seed(seed), common::EFFECTS, seed);
         let mut start = common::nominal(&rig, common::EFFECTS);
-        let mut p = start.params();
-        for (k, v) in &truth.params {
-            let _ = p.set(k, *v);
-        }
+        let mut p = common::truth_params(&start, &truth);
         let mut rng = SplitMix64::new(77_000 + seed);
         // Below on even seeds, above on odd ones.
         let f = if seed % 2 == 0 {

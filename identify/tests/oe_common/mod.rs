@@ -7,7 +7,7 @@
 use flexarm_datasets::{write_campaign_dir, CampaignSpec, Format, Truth};
 use flexarm_identify::campaign::FitData;
 use flexarm_simulate::experiments::ExperimentKind;
-use flexarm_simulate::{ArmModel, Effects, ModeSource, Rig};
+use flexarm_simulate::{ArmModel, Effects, ModeSource, ParamSet, Rig};
 
 /// Effects of the recovery slice: every effect whose parameter issue 5 puts a tolerance on.
 pub const EFFECTS: &str = "joint_friction,modal_damping,actuation_delay,sensor_filter";
@@ -90,4 +90,16 @@ pub fn campaign_with(
     let c = write_campaign_dir(&spec, &out, Format::Csv).unwrap();
     let data = FitData::load(&[out]).unwrap();
     (data, c.truth)
+}
+
+/// The parameters of `model` with the values of the truth where it has them (the others,
+/// e.g. inertia and sensor mass, are the model's own): a start at the truth.
+pub fn truth_params(model: &ArmModel, truth: &Truth) -> ParamSet {
+    let mut p = model.params();
+    for q in p.params.iter_mut() {
+        if let Some(v) = truth.params.get(&q.name) {
+            q.value = *v;
+        }
+    }
+    p
 }
