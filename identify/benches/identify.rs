@@ -9,15 +9,14 @@
 //!
 //! Last measured (`cargo bench --profile dev -p flexarm-identify --bench identify -- fit/
 //! --quick`, 2026-12-17; the dev profile optimises identify and simulate at opt-level 3;
-//! one thread; idle 2-core machine):
-//! - whole fit, 5 runs / 20 s, 3 effects, default settings (staged start + LM): 1.34 s
-//!   (criterion [1.331, 1.336] s; 5.23 s before this session's changes, 51 s before the
-//!   staged start); 1884 run simulations, 1450 per second, 93 % of the time simulating.
-//!   Issue 5's 2 s is met: delayed runs step each sample in 5 propagator steps (not ~20),
-//!   grid candidates stop simulating once they have lost, LM uses secant Jacobian updates in
-//!   its tail, the HAC variance is computed by prefix sums (`identify/README.md`, Speed).
-//! - one simulation of that campaign: 3.56 ms.
-//! - reference problem: flexarm 0.13 s (352 run simulations) against `reference_fit.py`
+//! one thread; idle 2-core machine whose timings vary by about ±15 %):
+//! - whole fit, 5 runs / 20 s, 3 effects, default settings (staged start + LM, static-friction
+//!   scan): 1.80 s (criterion [1.795, 1.798] s; 2.45 s on the same machine before the
+//!   simulator's stepping was vectorised and inlined, with bit-identical traces; 1.58 s in
+//!   release); 1934 run simulations, 1158 per second, 92 % of the time simulating. Issue 5's
+//!   2 s is met.
+//! - one simulation of that campaign: 4.19–4.38 ms (6.23 ms before).
+//! - reference problem: flexarm 0.148 s (352 run simulations) against `reference_fit.py`
 //!   (see the README's performance table for the last ratio).
 
 #[path = "../tests/oe_common/mod.rs"]

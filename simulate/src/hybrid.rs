@@ -125,48 +125,95 @@ impl EventFn {
     }
 }
 
-/// `$call!(N)` with the state length as a literal for the sizes the rigs have (2–8
-/// coordinates), `$call!(0)` (any length) otherwise: the fixed sizes let the compiler unroll.
+/// `$call!(N)` with the state length as a literal for the sizes the rigs have (2–7
+/// coordinates, with or without a first- or second-order filter), `$call!(0)` (any length) otherwise: the fixed sizes let the compiler unroll.
 macro_rules! by_state_len {
     ($len:expr, $call:ident) => {
         match $len {
             4 => $call!(4),
+            5 => $call!(5),
             6 => $call!(6),
+            7 => $call!(7),
             8 => $call!(8),
+            9 => $call!(9),
             10 => $call!(10),
+            11 => $call!(11),
             12 => $call!(12),
+            13 => $call!(13),
             14 => $call!(14),
+            15 => $call!(15),
             16 => $call!(16),
             _ => $call!(0),
         }
     };
 }
 
-/// `out = Φ x + Γ w` for `N` states (`N = 0`: any length), `Φ` row-major.
+/// A propagator `(Φ, Γ)` packed for [`step_fixed`]: `Φ` column-major (`nx²`), then `Γ`'s
+/// two columns (`nx` each).
+fn pack(phi: &[f64], gam: &[f64], nx: usize) -> Vec<f64> {
+    let mut out = Vec::with_capacity(nx * nx + 2 * nx);
+    for j in 0..nx {
+        out.extend((0..nx).map(|i| phi[i * nx + j]));
+    }
+    for c in 0..2 {
+        out.extend((0..nx).map(|i| gam[i * 2 + c]));
+    }
+    out
+}
+
+/// `out = Φ x + Γ w` for `N` states (`N = 0`: any length), the propagator [`pack`]ed.
+///
+/// Row `i` sums `Γ_i0 w₀ + Γ_i1 w₁` and the even columns in one accumulator, the odd
+/// columns in another, in column order, then adds the two: the same operations in the same
+/// order for every `N`, so the fixed sizes (which the compiler vectorises across rows)
+/// give bit-for-bit the results of the general loop.
 #[inline(always)]
-fn step_fixed<const N: usize>(phi: &[f64], gam: &[f64], x: &[f64], w: [f64; 2], out: &mut [f64]) {
+fn step_fixed<const N: usize>(packed: &[f64], x: &[f64], w: [f64; 2], out: &mut [f64]) {
     if N == 0 {
         let n = x.len();
+        let (g0, g1) = (&packed[n * n..n * n + n], &packed[n * n + n..n * n + 2 * n]);
         for i in 0..n {
-            out[i] = dot(&phi[i * n..i * n + n], x) + gam[2 * i] * w[0] + gam[2 * i + 1] * w[1];
+            let (mut s0, mut s1) = (g0[i] * w[0] + g1[i] * w[1], 0.0);
+            let mut j = 0;
+            while j + 1 < n {
+                s0 += packed[j * n + i] * x[j];
+                s1 += packed[(j + 1) * n + i] * x[j + 1];
+                j += 2;
+            }
+            if j < n {
+                s0 += packed[j * n + i] * x[j];
+            }
+            out[i] = s0 + s1;
         }
         return;
     }
-    let x: &[f64; N] = x.try_into().expect("state length");
-    let phi: &[f64] = &phi[..N * N];
+    let x: &[f64; N] = x[..N].try_into().expect("state length");
+    let out: &mut [f64; N] = (&mut out[..N]).try_into().expect("state length");
+    let col = |j: usize| -> &[f64; N] { packed[j * N..j * N + N].try_into().expect("column") };
+    let (g0, g1) = (col(N), col(N + 1));
+    let mut s0 = [0.0; N];
+    let mut s1 = [0.0; N];
     for i in 0..N {
-        let row: &[f64; N] = phi[i * N..i * N + N].try_into().expect("row");
-        let (mut s0, mut s1) = (gam[2 * i] * w[0] + gam[2 * i + 1] * w[1], 0.0);
-        let mut j = 0;
-        while j + 1 < N {
-            s0 += row[j] * x[j];
-            s1 += row[j + 1] * x[j + 1];
-            j += 2;
+        s0[i] = g0[i] * w[0] + g1[i] * w[1];
+    }
+    let mut j = 0;
+    while j + 1 < N {
+        let (ca, cb) = (col(j), col(j + 1));
+        let (xa, xb) = (x[j], x[j + 1]);
+        for i in 0..N {
+            s0[i] += ca[i] * xa;
+            s1[i] += cb[i] * xb;
         }
-        if j < N {
-            s0 += row[j] * x[j];
+        j += 2;
+    }
+    if j < N {
+        let ca = col(j);
+        for i in 0..N {
+            s0[i] += ca[i] * x[j];
         }
-        out[i] = s0 + s1;
+    }
+    for i in 0..N {
+        out[i] = s0[i] + s1[i];
     }
 }
 
@@ -198,12 +245,12 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 struct Phase {
-    /// Propagators over 2^j ticks: (Φ_j row-major nx×nx, Γ_j row-major nx×2).
-    table: Vec<(Vec<f64>, Vec<f64>)>,
+    /// Propagators over 2^j ticks, [`pack`]ed.
+    table: Vec<Vec<f64>>,
     /// Propagators over the run's other recurring step lengths (ticks, Φ, Γ): the two parts
     /// of an internal step that the actuation delay splits (one step each, instead of one
     /// per bit of their tick counts).
-    custom: Vec<(u64, Vec<f64>, Vec<f64>)>,
+    custom: Vec<(u64, Vec<f64>)>,
     events: Vec<EventFn>,
 }
 
@@ -626,11 +673,11 @@ impl HybridSim {
                     gam = gamma_then(pj, gj, &gam, nx);
                     phi.copy_from_slice(&tmp);
                 }
-                (len, phi, gam)
+                (len, pack(&phi, &gam, nx))
             })
             .collect();
         Ok(Phase {
-            table,
+            table: table.iter().map(|(p, g)| pack(p, g, nx)).collect(),
             custom,
             events,
         })
@@ -644,34 +691,9 @@ impl HybridSim {
         Ok(i)
     }
 
-    #[inline]
-    fn step(p: &Phase, level: usize, x: &[f64], w: [f64; 2], out: &mut [f64]) {
-        let (phi, gam) = &p.table[level];
-        Self::step_by(phi, gam, x, w, out)
-    }
-
-    #[inline]
-    fn step_by(phi: &[f64], gam: &[f64], x: &[f64], w: [f64; 2], out: &mut [f64]) {
-        macro_rules! fixed {
-            ($n:literal) => {
-                step_fixed::<$n>(phi, gam, x, w, out)
-            };
-        }
-        by_state_len!(x.len(), fixed)
-    }
-
     /// True when some event function goes below its tolerance over the step x0 → x1 of
-    /// `len_s` seconds (at the end, or inside by the cubic Hermite interpolant).
-    fn violated(p: &Phase, x0: &[f64], x1: &[f64], w: [f64; 2], len_s: f64) -> bool {
-        macro_rules! fixed {
-            ($n:literal) => {
-                Self::violated_n::<$n>(p, x0, x1, w, len_s)
-            };
-        }
-        by_state_len!(x1.len(), fixed)
-    }
-
-    /// [`Self::violated`] for states of `N` entries (`N = 0`: any length).
+    /// `len_s` seconds (at the end, or inside by the cubic Hermite interpolant), for states
+    /// of `N` entries (`N = 0`: any length).
     #[inline(always)]
     fn violated_n<const N: usize>(
         p: &Phase,
@@ -729,12 +751,18 @@ impl HybridSim {
     /// Advances `ticks` ticks under constant input `w`, handling events.
     fn advance(&mut self, st: &mut State, ticks: u64, w: [f64; 2]) -> Result<()> {
         let (mut x1, mut xt) = std::mem::take(&mut self.scratch);
-        let out = self.advance_with(st, ticks, w, &mut x1, &mut xt);
+        macro_rules! fixed {
+            ($n:literal) => {
+                self.advance_with::<$n>(st, ticks, w, &mut x1, &mut xt)
+            };
+        }
+        let out = by_state_len!(self.nx, fixed);
         self.scratch = (x1, xt);
         out
     }
 
-    fn advance_with(
+    #[inline(always)]
+    fn advance_with<const N: usize>(
         &mut self,
         st: &mut State,
         mut ticks: u64,
@@ -753,16 +781,17 @@ impl HybridSim {
             // the recurring lengths with a propagator of its own.
             let level = (63 - ticks.leading_zeros()).min(self.levels) as usize;
             let len = match p.custom.iter().find(|c| c.0 == ticks) {
-                Some((len, phi, gam)) => {
-                    Self::step_by(phi, gam, &st.x, w, x1);
+                Some((len, packed)) => {
+                    step_fixed::<N>(packed, &st.x, w, x1);
                     *len
                 }
                 None => {
-                    Self::step(p, level, &st.x, w, x1);
+                    step_fixed::<N>(&p.table[level], &st.x, w, x1);
                     1u64 << level
                 }
             };
-            if !Self::violated(p, &st.x, x1, w, len as f64 * self.tick_s) {
+            let len_s = len as f64 * self.tick_s;
+            if !Self::violated_n::<N>(p, &st.x, x1, w, len_s) {
                 std::mem::swap(&mut st.x, x1);
                 ticks -= len;
                 continue;
@@ -774,13 +803,14 @@ impl HybridSim {
                 if consumed + (1u64 << j) >= len {
                     continue;
                 }
-                Self::step(p, j, &st.x, w, xt);
-                if !Self::violated(p, &st.x, xt, w, (1u64 << j) as f64 * self.tick_s) {
+                step_fixed::<N>(&p.table[j], &st.x, w, xt);
+                let len_s = (1u64 << j) as f64 * self.tick_s;
+                if !Self::violated_n::<N>(p, &st.x, xt, w, len_s) {
                     std::mem::swap(&mut st.x, xt);
                     consumed += 1 << j;
                 }
             }
-            Self::step(p, 0, &st.x, w, xt);
+            step_fixed::<N>(&p.table[0], &st.x, w, xt);
             // Within the last tick, place the state where the first crossing event function
             // is zero by linear interpolation (event functions are linear in x; the error is
             // O(δ² ẍ), far below the tick itself), then make that transition.
@@ -1050,4 +1080,45 @@ fn gamma_then(phi_a: &[f64], gam_a: &[f64], gam_b: &[f64], nx: usize) -> Vec<f64
         }
     }
     g
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The fixed-size steps give bit for bit the general loop's `Φ x + Γ w`, for every size
+    /// [`by_state_len`] dispatches (odd sizes are the first-order filter's).
+    #[test]
+    fn fixed_size_steps_equal_the_general_loop_bitwise() {
+        let mut rng = Rng::new(11);
+        for n in 4..=16usize {
+            for _ in 0..20 {
+                let phi: Vec<f64> = (0..n * n).map(|_| rng.normal()).collect();
+                let gam: Vec<f64> = (0..2 * n).map(|_| rng.normal()).collect();
+                let x: Vec<f64> = (0..n).map(|_| rng.normal() * 1e-3).collect();
+                let w = [rng.normal(), 1.0];
+                let packed = pack(&phi, &gam, n);
+                let mut general = vec![0.0; n];
+                step_fixed::<0>(&packed, &x, w, &mut general);
+                let mut fixed = vec![0.0; n];
+                macro_rules! call {
+                    ($k:literal) => {
+                        step_fixed::<$k>(&packed, &x, w, &mut fixed)
+                    };
+                }
+                by_state_len!(n, call);
+                for i in 0..n {
+                    assert_eq!(fixed[i].to_bits(), general[i].to_bits(), "n = {n}, row {i}");
+                    // And the value itself: row i of Φ (row-major) times x, plus Γ w.
+                    let want: f64 = (0..n).map(|j| phi[i * n + j] * x[j]).sum::<f64>()
+                        + gam[2 * i] * w[0]
+                        + gam[2 * i + 1] * w[1];
+                    assert!(
+                        (fixed[i] - want).abs() <= 1e-12 * (1.0 + want.abs()),
+                        "n = {n}"
+                    );
+                }
+            }
+        }
+    }
 }
