@@ -409,38 +409,30 @@ pub fn initial_estimates(
         }
     }
     // Rigid joint: the inverse-dynamics least squares of [`crate::rigid`] (filtered
-    // differentiation of θ, regressor of θ̈, θ̇, sign θ̇ and 1) on every run with an angle,
-    // pooled by regression rows; the output-error fit refines it.
+    // differentiation of θ, regressor of θ̈, θ̇, sign θ̇ and 1) on the rows of every run with
+    // an angle, stacked; the output-error fit refines it. When the stacked rows cannot
+    // separate Coulomb friction from the offset (every run moves one way), the runs' own
+    // estimates are pooled by rows instead, from the runs that move both ways if any.
     if model.n_modes() == 0 && model.sensor.is_none() {
-        let mut acc = [0.0f64; 4];
-        let mut rows = 0usize;
-        // Runs that move both ways (a one-way slide cannot tell Coulomb from the offset).
-        let both_ways = |r: &&crate::campaign::FitRun| {
-            r.theta_dot.as_ref().is_some_and(|v| {
-                let rms = (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt();
-                v.iter().any(|x| *x > 0.2 * rms) && v.iter().any(|x| *x < -0.2 * rms)
+        let cfgs: Vec<_> = data
+            .runs
+            .iter()
+            .filter_map(|r| {
+                let th = r.theta.as_ref().filter(|t| t.len() >= 50)?;
+                let cfg = crate::rigid::RigidConfig::new(r.sample_period_s).ok()?;
+                Some((th.as_slice(), r.tau_cmd.as_slice(), cfg))
             })
+            .collect();
+        let stacked: Vec<_> = cfgs.iter().map(|(t, u, c)| (*t, *u, c)).collect();
+        let joint = crate::rigid::fit_rigid_joint_runs(&stacked)
+            .ok()
+            .filter(|f| f.uncertainty.identifiable.iter().all(|&b| b));
+        let (acc, rows) = match joint {
+            Some(f) => (f.params().map(|(_, v)| v), f.rows),
+            None => pooled_rigid_estimates(data),
         };
-        let use_runs: Vec<&crate::campaign::FitRun> = if data.runs.iter().any(|r| both_ways(&r)) {
-            data.runs.iter().filter(|r| both_ways(r)).collect()
-        } else {
-            data.runs.iter().collect()
-        };
-        for r in use_runs {
-            let Some(th) = &r.theta else { continue };
-            let Ok(cfg) = crate::rigid::RigidConfig::new(r.sample_period_s) else {
-                continue;
-            };
-            if let Ok(f) = crate::rigid::fit_rigid_joint(th, &r.tau_cmd, &cfg) {
-                for (a, (_, v)) in acc.iter_mut().zip(f.params()) {
-                    *a += v * f.rows as f64;
-                }
-                rows += f.rows;
-            }
-        }
         if rows > 0 {
-            for (name, a) in crate::rigid::PARAM_NAMES.iter().zip(acc) {
-                let v = a / rows as f64;
+            for (name, v) in crate::rigid::PARAM_NAMES.iter().zip(acc) {
                 if is_free(name) && p.set(name, v).is_ok() {
                     notes.push(format!(
                         "{name}: {v:.5e} from inverse-dynamics least squares ({rows} rows)"
@@ -930,6 +922,42 @@ fn static_friction_scan(
         }
     }
     Ok(best)
+}
+
+/// The rigid-joint estimates of each run that moves both ways (every run if none does),
+/// averaged with the runs' regression rows as weights; `(estimates, rows)`.
+fn pooled_rigid_estimates(data: &FitData) -> ([f64; 4], usize) {
+    let both_ways = |r: &&crate::campaign::FitRun| {
+        r.theta_dot.as_ref().is_some_and(|v| {
+            let rms = (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt();
+            v.iter().any(|x| *x > 0.2 * rms) && v.iter().any(|x| *x < -0.2 * rms)
+        })
+    };
+    let use_runs: Vec<&crate::campaign::FitRun> = if data.runs.iter().any(|r| both_ways(&r)) {
+        data.runs.iter().filter(|r| both_ways(r)).collect()
+    } else {
+        data.runs.iter().collect()
+    };
+    let mut acc = [0.0f64; 4];
+    let mut rows = 0usize;
+    for r in use_runs {
+        let Some(th) = &r.theta else { continue };
+        let Ok(cfg) = crate::rigid::RigidConfig::new(r.sample_period_s) else {
+            continue;
+        };
+        if let Ok(f) = crate::rigid::fit_rigid_joint(th, &r.tau_cmd, &cfg) {
+            for (a, (_, v)) in acc.iter_mut().zip(f.params()) {
+                *a += v * f.rows as f64;
+            }
+            rows += f.rows;
+        }
+    }
+    if rows > 0 {
+        for a in acc.iter_mut() {
+            *a /= rows as f64;
+        }
+    }
+    (acc, rows)
 }
 
 /// Rigid joint: from the inverse-dynamics start, coordinate grids on the inertia (×0.5–2),

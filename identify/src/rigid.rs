@@ -248,6 +248,39 @@ pub fn filtered_signals(theta: &[f64], tau: &[f64], cfg: &RigidConfig) -> Result
 /// samples); a poorly excited but valid log returns a fit whose
 /// [`ParameterUncertainty::identifiable`] says which parameters the data do not determine.
 pub fn fit_rigid_joint(theta: &[f64], tau: &[f64], cfg: &RigidConfig) -> Result<RigidFit> {
+    let (x, y, min_speed) = regression_rows(theta, tau, cfg)?;
+    solve_rows(&x, &y, min_speed, &cfg.covariance)
+}
+
+/// [`fit_rigid_joint`] on several runs of one joint at once: every run's regression rows
+/// (its own filter, speed threshold and reversal guard) stacked into one least squares.
+/// A one-way slide (a torque ramp) cannot tell Coulomb friction from the offset on its own,
+/// and a position loop that sticks at most reversals leaves few rows; together they can.
+/// `min_speed` of the result is the largest threshold applied.
+pub fn fit_rigid_joint_runs(runs: &[(&[f64], &[f64], &RigidConfig)]) -> Result<RigidFit> {
+    let (mut x, mut y, mut min_speed) = (Vec::new(), Vec::new(), 0.0f64);
+    let mut covariance = None;
+    for (theta, tau, cfg) in runs {
+        let (xr, yr, ms) = regression_rows(theta, tau, cfg)?;
+        x.extend(xr);
+        y.extend(yr);
+        min_speed = min_speed.max(ms);
+        covariance.get_or_insert(&cfg.covariance);
+    }
+    let Some(covariance) = covariance else {
+        return Err(IdentifyError::Underdetermined {
+            what: "rigid-joint regression (no runs)",
+            rows: 0,
+            cols: 4,
+        });
+    };
+    solve_rows(&x, &y, min_speed, covariance)
+}
+
+/// The regression rows `[θ̈, θ̇, sign θ̇, 1] → τ` of one run and the speed threshold used.
+type Rows = (Vec<Vec<f64>>, Vec<f64>, f64);
+
+fn regression_rows(theta: &[f64], tau: &[f64], cfg: &RigidConfig) -> Result<Rows> {
     if cfg.decimation == 0 {
         return Err(IdentifyError::InvalidSetting {
             name: "decimation",
@@ -302,6 +335,15 @@ pub fn fit_rigid_joint(theta: &[f64], tau: &[f64], cfg: &RigidConfig) -> Result<
         }
         k += cfg.decimation;
     }
+    Ok((x, y, min_speed))
+}
+
+fn solve_rows(
+    x: &Vec<Vec<f64>>,
+    y: &[f64],
+    min_speed: f64,
+    covariance: &CovarianceConfig,
+) -> Result<RigidFit> {
     if y.len() < 10 {
         return Err(IdentifyError::Underdetermined {
             what: "rigid-joint regression (samples moving faster than min_speed)",
@@ -309,7 +351,7 @@ pub fn fit_rigid_joint(theta: &[f64], tau: &[f64], cfg: &RigidConfig) -> Result<
             cols: 4,
         });
     }
-    let (beta, uncertainty) = linear_least_squares(&x, &y, &cfg.covariance)?;
+    let (beta, uncertainty) = linear_least_squares(x, y, covariance)?;
     let y_hat: Vec<f64> = x
         .iter()
         .map(|row| row.iter().zip(&beta).map(|(a, b)| a * b).sum())
@@ -319,7 +361,7 @@ pub fn fit_rigid_joint(theta: &[f64], tau: &[f64], cfg: &RigidConfig) -> Result<
         friction_viscous_nms: beta[1],
         friction_coulomb_nm: beta[2],
         torque_offset_nm: beta[3],
-        torque_fit_percent: fit_percent(&y, &y_hat)?,
+        torque_fit_percent: fit_percent(y, &y_hat)?,
         rows: y.len(),
         min_speed,
         uncertainty,

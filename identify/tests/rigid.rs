@@ -233,3 +233,43 @@ fn breakaway_on_torque_ramps_finds_static_friction() {
         }
     }
 }
+
+/// A one-way torque ramp alone cannot tell the Coulomb level from the offset (its sign
+/// column equals its constant column); stacked with a position-loop log, the regression
+/// recovers all four parameters (within 5 %; the offset within 5 % of the Coulomb level).
+#[test]
+fn stacked_runs_separate_coulomb_from_offset() {
+    use flexarm_identify::rigid::fit_rigid_joint_runs;
+    for seed in 1..=10 {
+        let (truth, log, dt) = random_case(seed);
+        let cfg = RigidConfig::new(dt).unwrap();
+        // Ramp from the offset (no net torque) to well past breakaway: one way only.
+        let tau: Vec<f64> = (0..4000)
+            .map(|k| truth.offset + 3.0 * truth.stiction * k as f64 / 4000.0)
+            .collect();
+        let q = std::f64::consts::TAU / (1 << 18) as f64;
+        let theta: Vec<f64> = simulate_rigid_open(truth, &tau, dt, 10)
+            .iter()
+            .map(|t| (t / q).round() * q)
+            .collect();
+        let ramp_alone = fit_rigid_joint(&theta, &tau, &cfg).unwrap();
+        assert!(
+            !(ramp_alone.uncertainty.identifiable[2] && ramp_alone.uncertainty.identifiable[3]),
+            "seed {seed}: a one-way ramp claims to separate Coulomb and offset"
+        );
+        let both =
+            fit_rigid_joint_runs(&[(&theta, &tau, &cfg), (&log.theta, &log.tau, &cfg)]).unwrap();
+        let pd = fit_rigid_joint(&log.theta, &log.tau, &cfg).unwrap();
+        assert_eq!(both.rows, ramp_alone.rows + pd.rows);
+        let want = [truth.inertia, truth.viscous, truth.coulomb, truth.offset];
+        for (j, name) in PARAM_NAMES.iter().enumerate() {
+            let (_, v) = both.params()[j];
+            let scale = if j == 3 { truth.coulomb } else { want[j] };
+            assert!(
+                (v - want[j]).abs() < 0.05 * scale,
+                "seed {seed} {name}: {v} vs {} ({truth:?})",
+                want[j]
+            );
+        }
+    }
+}
