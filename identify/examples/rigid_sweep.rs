@@ -6,7 +6,10 @@
 //! errors of the inertia, Coulomb and static friction, and how many are within 2 % / 10 %
 //! (the tolerances of `tests/rigid_oe.rs`, which runs seeds 1–8).
 //!
-//! `cargo run -p flexarm-identify --example rigid_sweep -- [--seeds 20] [--first 1]`
+//! `cargo run -p flexarm-identify --example rigid_sweep -- [--seeds 20] [--first 1] [--starts 1]`
+//!
+//! `--starts N`: `FitSettings::starts` (on this rig the further starts scale the
+//! inverse-dynamics start by ×0.5–1.5).
 
 #[path = "cli_args/mod.rs"]
 mod cli_args;
@@ -26,6 +29,10 @@ fn main() {
             .unwrap_or(d)
     };
     let (seeds, first) = (get("--seeds", 20), get("--first", 1));
+    let settings = FitSettings {
+        starts: get("--starts", 1),
+        ..FitSettings::default()
+    };
     let effects = "joint_friction";
     let nominal = oe_common::nominal(&Rig::rigid(), effects);
     let mut pass = 0;
@@ -43,7 +50,7 @@ fn main() {
             ],
         );
         let t0 = std::time::Instant::now();
-        let fit = match fit_campaign(&nominal, &data, &FitSettings::default()) {
+        let fit = match fit_campaign(&nominal, &data, &settings) {
             Ok(f) => f,
             Err(e) => {
                 println!("seed {seed:2}: fit failed: {e}");

@@ -50,8 +50,9 @@ pub struct FitSettings {
     #[serde(default = "default_static_scan")]
     pub static_scan: bool,
     /// Starts of the whole procedure (1: the model given only). Each further start scales
-    /// every free parameter of the model by a factor drawn in [0.5, 1.5]; the optimum of
-    /// lowest cost on one common weighting is kept ([`fit_campaign`]).
+    /// every free parameter of the model by a factor drawn in [0.5, 1.5] (on the rigid rig,
+    /// whose data-driven start sets every free parameter, that start instead); the optimum
+    /// of lowest cost on one common weighting is kept ([`fit_campaign`]).
     #[serde(default = "default_starts")]
     pub starts: u64,
     /// Seed of the further starts' factors.
@@ -413,7 +414,7 @@ pub fn initial_estimates(
     // an angle, stacked; the output-error fit refines it. When the stacked rows cannot
     // separate Coulomb friction from the offset (every run moves one way), the runs' own
     // estimates are pooled by rows instead, from the runs that move both ways if any.
-    if model.n_modes() == 0 && model.sensor.is_none() {
+    if is_rigid(model) {
         let cfgs: Vec<_> = data
             .runs
             .iter()
@@ -501,7 +502,7 @@ pub fn initial_estimates(
 /// Fits `model` (its effects are those fitted; its values the fallback start) to `data`.
 pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Result<FitResult> {
     if settings.starts <= 1 {
-        return fit_once(model, data, settings);
+        return fit_once(model, data, settings, None);
     }
     multi_start(model, data, settings)
 }
@@ -509,7 +510,8 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
 /// [`fit_campaign`] with `settings.starts > 1`: the whole procedure from the model given
 /// and from `starts − 1` models with every free parameter scaled by a factor drawn in
 /// [0.5, 1.5] (static friction kept above Coulomb), as robot-identification benchmarks
-/// perturb their starts. Each fit re-estimates its own noise weights, so the optima are
+/// perturb their starts. On the rigid rig, whose data-driven start sets every free
+/// parameter, the factors scale that start instead. Each fit re-estimates its own noise weights, so the optima are
 /// compared on one weighting, the data's third-difference noise levels
 /// ([`crate::problem::noise_sigma`]); the lowest is returned, with notes on how many
 /// starts reached it (within 1 %) and the others' costs. A start that fails is noted; the
@@ -529,7 +531,11 @@ fn multi_start(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Resu
     let mut first_err = None;
     let mut notes = Vec::new();
     for i in 0..settings.starts {
-        let start = if i == 0 {
+        // On the rigid rig the data-driven start (inverse dynamics, breakaway) sets every
+        // free parameter, so a start perturbed before it would be the same start again:
+        // there the factors scale the data-driven start itself.
+        let after_estimates = i > 0 && settings.initial_estimates && is_rigid(model);
+        let start = if i == 0 || after_estimates {
             model.clone()
         } else {
             match perturbed_start(model, &free, &mut || rng.range(0.5, 1.5)) {
@@ -540,7 +546,13 @@ fn multi_start(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Resu
                 }
             }
         };
-        match fit_once(&start, data, &once) {
+        let mut factor = || rng.range(0.5, 1.5);
+        let perturb: Option<&mut dyn FnMut() -> f64> = if after_estimates {
+            Some(&mut factor)
+        } else {
+            None
+        };
+        match fit_once(&start, data, &once, perturb) {
             Ok(f) => {
                 let cost = common_cost(model, data, &free, settings.method, &f.params);
                 fits.push((i, f, cost));
@@ -635,7 +647,19 @@ pub fn common_cost(
 }
 
 /// One start of [`fit_campaign`].
-fn fit_once(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Result<FitResult> {
+/// The built-in `rigid` kind of model: no link modes, no sensor.
+fn is_rigid(model: &ArmModel) -> bool {
+    model.n_modes() == 0 && model.sensor.is_none()
+}
+
+/// `perturb`: factors applied to every free parameter after the data-driven initial
+/// estimates (a further start of [`multi_start`] on the rigid rig).
+fn fit_once(
+    model: &ArmModel,
+    data: &FitData,
+    settings: &FitSettings,
+    perturb: Option<&mut dyn FnMut() -> f64>,
+) -> Result<FitResult> {
     let t0 = std::time::Instant::now();
     let sims0 = crate::problem::thread_sim_stats();
     let mut p = model.params();
@@ -659,11 +683,23 @@ fn fit_once(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Result<
         q.free = free.contains(&q.name);
     }
     let start_p = p.clone();
-    let notes = if settings.initial_estimates {
+    let mut notes = if settings.initial_estimates {
         initial_estimates(model, data, &mut p, &free)
     } else {
         Vec::new()
     };
+    if let Some(factor) = perturb {
+        let q = perturbed_start(&model.with_params(&p)?, &free, factor)?.params();
+        for x in p.params.iter_mut() {
+            if let Some(v) = q.get(&x.name) {
+                x.value = v;
+            }
+        }
+        notes.push(format!(
+            "start perturbed after the data-driven estimates: {}",
+            summary(&p, &free)
+        ));
+    }
     let lm_settings = LmSettings {
         max_iters: settings.lm_iters,
         // The cost sits at n/2 ± √(n/2): relative changes of 1e-6 and steps of 1e-6 of a
@@ -673,7 +709,6 @@ fn fit_once(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Result<
         secant_updates: settings.secant_updates,
         ..LmSettings::default()
     };
-    let mut notes = notes;
     if settings.initial_estimates && settings.staged_start {
         p = staged_start(model, data, p, &free, settings, &lm_settings, &mut notes)?;
     }
@@ -1177,7 +1212,7 @@ fn staged_start(
     lm_settings: &LmSettings,
     notes: &mut Vec<String>,
 ) -> Result<ParamSet> {
-    if model.n_modes() == 0 && model.sensor.is_none() {
+    if is_rigid(model) {
         return rigid_start(model, data, p, free, settings.method, lm_settings, notes);
     }
     let (free_runs, contact_runs): (Vec<_>, Vec<_>) = data

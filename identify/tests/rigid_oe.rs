@@ -86,3 +86,61 @@ fn rigid_rig_output_error_from_inverse_dynamics_recovers_inertia_and_friction() 
         "within tolerance on {within:?} only\n{report}"
     );
 }
+
+/// `--starts 4` on the rigid rig: the further starts scale the inverse-dynamics start (which
+/// sets every free parameter, so a start perturbed before it would repeat the first), and
+/// the lowest common cost wins. Seed 1's single start ends at Coulomb +15 %; with four
+/// starts it is within tolerance, from one of the perturbed starts. (This checks the
+/// mechanism. Over 20 seeds four starts are no better than one, 18/20 either way on other
+/// seeds: the lowest cost is not always the optimum nearest the truth; identify/README.md.)
+#[test]
+fn rigid_rig_further_starts_scale_the_inverse_dynamics_start() {
+    let effects = "joint_friction";
+    let nominal = oe_common::nominal(&Rig::rigid(), effects);
+    let seed = 1u64;
+    let mut rig = Rig::rigid();
+    let mut rng = Rng::new(0x71 ^ seed);
+    rig.hub_inertia_kg_m2 *= rng.range(0.5, 2.0);
+    let (data, truth) = oe_common::campaign_with(
+        &rig,
+        effects,
+        seed,
+        vec![
+            (ExperimentKind::FreeRandom, 1),
+            (ExperimentKind::TorqueRamp, 1),
+        ],
+    );
+    let settings = FitSettings {
+        starts: 4,
+        ..FitSettings::default()
+    };
+    let fit = fit_campaign(&nominal, &data, &settings).unwrap();
+    let perturbed = fit
+        .notes
+        .iter()
+        .filter(|n| n.contains("start perturbed after the data-driven estimates"))
+        .count();
+    let multi = fit
+        .notes
+        .iter()
+        .find(|n| n.starts_with("multi-start:"))
+        .cloned()
+        .unwrap_or_default();
+    let rel = |n: &str| fit.params.get(n).unwrap() / truth.params[n] - 1.0;
+    let msg = format!(
+        "{multi}\nfit {:?}\ntruth {:?}",
+        fit.params_map(),
+        truth.params
+    );
+    assert!(rel("joint_inertia_kg_m2").abs() < 0.02, "{msg}");
+    assert!(rel("friction_coulomb_nm").abs() < 0.1, "{msg}");
+    assert!(rel("friction_static_nm").abs() < 0.1, "{msg}");
+    // A perturbed start won (the first is the single-start fit that misses), and its notes
+    // are the kept fit's own.
+    assert!(
+        !multi.is_empty() && !multi.contains("kept: start 0;"),
+        "{:#?}",
+        fit.notes
+    );
+    assert_eq!(perturbed, 1, "{:#?}", fit.notes);
+}

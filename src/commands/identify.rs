@@ -58,8 +58,9 @@ pub struct Args {
     #[arg(long, default_value_t = 40)]
     pub lm_iters: u64,
     /// Run the whole fit from N starts (the rig's model, then N − 1 with every free
-    /// parameter scaled by a factor in [0.5, 1.5]) and keep the optimum of lowest cost on
-    /// common noise weights. About N times slower; recovers fits that land in a wrong basin.
+    /// parameter scaled by a factor in [0.5, 1.5]; on the rigid rig the data-driven start is
+    /// scaled instead) and keep the optimum of lowest cost on common noise weights. About N
+    /// times slower; recovers fits that land in a wrong basin.
     #[arg(long, default_value_t = 1)]
     pub starts: u64,
     /// Write the fitted parameter file (JSON) here.
