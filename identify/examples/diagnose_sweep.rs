@@ -46,6 +46,9 @@ fn main() {
     let (mut clean, mut clean_false) = (0usize, 0usize);
     let mut wrong_names = 0usize;
     let mut total_s = 0.0;
+    // Per parameter of a correctly named effect: (within the identify tolerance, scored),
+    // and the errors, for the summary.
+    let mut param_score: BTreeMap<String, (usize, usize, Vec<f64>)> = BTreeMap::new();
     for seed in first..first + seeds {
         let (names, spec) = if args.iter().any(|a| a == "--as-measured") {
             (
@@ -57,7 +60,7 @@ fn main() {
         } else {
             common::draw(seed)
         };
-        let data = common::campaign(seed, spec.clone());
+        let (data, truth) = common::campaign_with_truth(seed, spec.clone());
         let t0 = Instant::now();
         let d = match diagnose(&base, &rig, &data, &settings) {
             Ok(d) => d,
@@ -114,6 +117,65 @@ fn main() {
             d.final_fit.fit_percent,
             spec.as_deref().unwrap_or("clean")
         );
+        // The accepted parameters of the effects that are really there, against the truth,
+        // with the identify issue's tolerances (`tolerance`); the final model's modal
+        // frequencies and sensor stiffness as well.
+        let mut scored = Vec::new();
+        let mut check = |name: &str, v: f64| {
+            let Some(&t) = truth.params.get(name) else {
+                return;
+            };
+            let (err, tol, unit) = match tolerance(name, data.runs[0].sample_period_s) {
+                Some(Tol::Rel(r)) => (v / t - 1.0, Some(r), "%"),
+                Some(Tol::Abs(a)) => (v - t, Some(a), "ms"),
+                // A true value of zero (a closed contact gap): the value itself, SI units.
+                None if t == 0.0 => (v, None, "si"),
+                None => (v / t - 1.0, None, "%"),
+            };
+            let ok = tol.map(|tl| err.abs() <= tl);
+            let shown = match unit {
+                "%" => 100.0 * err,
+                "ms" => 1e3 * err,
+                _ => err,
+            };
+            scored.push(format!(
+                "{name} {shown:+.3e}{} {}",
+                match unit {
+                    "%" => " %",
+                    "ms" => " ms",
+                    _ => " (truth 0)",
+                },
+                match ok {
+                    Some(true) => "ok",
+                    Some(false) => "MISS",
+                    None => "(no tolerance)",
+                }
+            ));
+            let e = param_score.entry(name.to_string()).or_default();
+            if let Some(ok) = ok {
+                e.0 += ok as usize;
+                e.1 += 1;
+            }
+            if unit != "si" {
+                e.2.push(shown);
+            }
+        };
+        for e in &d.effects {
+            if names.contains(&e.name.as_str()) {
+                for (n, v) in &e.params {
+                    check(n, *v);
+                }
+            }
+        }
+        let fin = flexarm_identify::diagnose::final_param_set(&d);
+        for n in ["mode1_hz", "mode2_hz", "sensor_stiffness_n_per_m"] {
+            if let Some(v) = fin.get(n) {
+                check(n, v);
+            }
+        }
+        if !scored.is_empty() {
+            println!("    parameters: {}", scored.join(", "));
+        }
         let rows: Vec<String> = if names.is_empty() {
             vec!["none".into()]
         } else {
@@ -179,10 +241,59 @@ fn main() {
         }
     }
     println!(
+        "\naccepted parameters of correctly named effects (and the final model's modes and \
+         sensor stiffness) within the identify issue's tolerances:"
+    );
+    for (n, (ok, of, errs)) in &param_score {
+        let mut a: Vec<f64> = errs.iter().map(|e| e.abs()).collect();
+        a.sort_by(|x, y| x.total_cmp(y));
+        let med = a.get(a.len() / 2).copied().unwrap_or(f64::NAN);
+        let unit = if matches!(tolerance(n, 1e-3), Some(Tol::Abs(_))) {
+            " ms"
+        } else {
+            " %"
+        };
+        if *of > 0 {
+            println!(
+                "  {n:<28} {ok}/{of}   median |error| {med:.3}{unit}, max {:.3}{unit}",
+                a.last().copied().unwrap_or(f64::NAN)
+            );
+        } else {
+            println!(
+                "  {n:<28} no tolerance in the issue ({} scored; median |error| {med:.3}{unit})",
+                a.len()
+            );
+        }
+    }
+    println!(
         "clean campaigns with something accepted: {clean_false}/{clean}; names not in the truth \
          (all seeds): {wrong_names}; mean {:.1} s per diagnosis",
         total_s / seeds.max(1) as f64
     );
+}
+
+/// A tolerance of issue 5 (identify): relative, or absolute in the parameter's unit.
+enum Tol {
+    Rel(f64),
+    Abs(f64),
+}
+
+/// Issue 5's tolerance for a parameter: modal frequencies 1 %, damping ratios 20 %, static
+/// and Coulomb friction 10 %, sensor stiffness 3 %, delay half a sample, filter cut-off
+/// 15 %; `None` for the parameters the issue gives none (viscous friction, torque limit,
+/// contact gap and restitution, sensor damping).
+fn tolerance(name: &str, sample_period_s: f64) -> Option<Tol> {
+    match name {
+        "actuation_delay_s" => Some(Tol::Abs(0.5 * sample_period_s)),
+        "sensor_filter_hz" => Some(Tol::Rel(0.15)),
+        "sensor_stiffness_n_per_m" => Some(Tol::Rel(0.03)),
+        n if n.starts_with("friction_static") || n.starts_with("friction_coulomb") => {
+            Some(Tol::Rel(0.10))
+        }
+        n if n.starts_with("mode") && n.ends_with("_zeta") => Some(Tol::Rel(0.20)),
+        n if n.starts_with("mode") && n.ends_with("_hz") => Some(Tol::Rel(0.01)),
+        _ => None,
+    }
 }
 
 /// The effect names of a `--effects` spec (`E1:k=v,k=v,E2,..`: items before a `:` or

@@ -112,3 +112,50 @@ fn unsettled_force_loops_can_be_left_out_and_the_filter_is_then_named() {
         assert!(!d.split.held_out.iter().any(|r| r == id), "{id}");
     }
 }
+
+/// Issue 6: accepted parameters meet the identify issue's tolerances. Sweep seed 7 hides
+/// joint friction and a 2.1 ms delay; both are named, and with the identify-grade final
+/// fit their parameters (breakaway and Coulomb within 10 %, delay within half a sample) and
+/// the final model's modes (1 %) and sensor stiffness (3 %) are within tolerance of the
+/// generator's truth. (Before that fit: breakaway −18.5 %, Coulomb +10.6 %, stiffness
+/// +11.4 %.)
+#[test]
+fn accepted_parameters_meet_the_identify_tolerances() {
+    let seed = 7;
+    let (names, spec) = common::draw(seed);
+    assert_eq!(names, ["joint_friction", "actuation_delay"]);
+    let rig = Rig::paper();
+    let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
+    let (data, truth) = common::campaign_with_truth(seed, spec);
+    let settings = DiagnoseSettings {
+        stability: None,
+        ..DiagnoseSettings::default()
+    };
+    let d = diagnose(&base, &rig, &data, &settings).unwrap();
+    let mut n = named(&d);
+    n.sort();
+    assert_eq!(n, ["actuation_delay", "joint_friction"]);
+    let fin = flexarm_identify::diagnose::final_param_set(&d);
+    let mut failures = Vec::new();
+    for (name, tol, relative) in [
+        ("friction_static_nm", 0.10, true),
+        ("friction_coulomb_nm", 0.10, true),
+        ("actuation_delay_s", 0.5e-3, false),
+        ("mode1_hz", 0.01, true),
+        ("mode2_hz", 0.01, true),
+        ("sensor_stiffness_n_per_m", 0.03, true),
+    ] {
+        let (v, t) = (fin.get(name).unwrap(), truth.params[name]);
+        let err = if relative { v / t - 1.0 } else { v - t };
+        if err.abs() > tol {
+            failures.push(format!("{name}: {v} against {t} ({err:+.4})"));
+        }
+    }
+    // The accepted effects report the same values as the final model.
+    for e in &d.effects {
+        for (k, v) in &e.params {
+            assert_eq!(Some(*v), fin.get(k), "{k}");
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}\n{:#?}", d.notes);
+}

@@ -27,7 +27,11 @@
 //!    held-out fit % rises by at least `min_gain_percent` **and** the BIC of the estimation
 //!    residuals falls. The passing one with the largest held-out gain is accepted and the
 //!    model refitted fully; the signatures are recomputed against the new model; repeat
-//!    until none passes.
+//!    until none passes. The final model is then refitted from its values twice: with the
+//!    data's own estimates of the accepted effects put back (the re-seeded refit), and as
+//!    `flexarm identify` fits it (staged start, noise re-estimation, static-friction scan;
+//!    `identify_final`); each is kept when it lowers the estimation BIC without losing
+//!    held-out fit.
 //! 5. **Strongest first**: with two or more accepted, each is removed from the final model in
 //!    turn (the others kept, a screening refit) and the effects are ordered by the held-out
 //!    contact-force fit % that removal costs (all signals when no removal costs the force
@@ -114,6 +118,15 @@ pub struct DiagnoseSettings {
     /// hidden sensor filter more often (13/16 against 11/16) but a 2–3 ms delay less often
     /// (4/8 against 8/8): the diverging force loops are what tells a delay from a filter.
     pub leave_out_unsettled: bool,
+    /// Refit the final model as `flexarm identify` would (staged start, noise
+    /// re-estimation, static-friction scan) and keep it when it lowers the estimation BIC
+    /// without losing held-out fit (default true).
+    #[serde(default = "default_identify_final")]
+    pub identify_final: bool,
+}
+
+fn default_identify_final() -> bool {
+    true
 }
 
 impl Default for DiagnoseSettings {
@@ -131,6 +144,7 @@ impl Default for DiagnoseSettings {
             screen_full: true,
             stability: Some((0.05, 1.0)),
             leave_out_unsettled: false,
+            identify_final: default_identify_final(),
         }
     }
 }
@@ -1195,6 +1209,58 @@ pub fn diagnose(
             }
             lap(&mut stages, "re-seeded refit");
         }
+    }
+    // Final fit as `flexarm identify --effects <the accepted ones>` makes it: the greedy
+    // search's fits run on short, fixed budgets (a few LM iterations, fixed weights, no
+    // staged start), which is enough to rank effects but leaves their parameters rough. The
+    // identify fit (staged start, LM with noise re-estimation, static-friction scan) starts
+    // from the final values on the estimation runs; it is kept when it lowers the
+    // estimation BIC without losing held-out fit.
+    if settings.identify_final && !accepted.is_empty() {
+        let fs = FitSettings {
+            method,
+            ..FitSettings::default()
+        };
+        let polished = || -> Result<(ArmModel, FitResult, StageFit)> {
+            let f = fit_campaign(&cur_model, &est, &fs)?;
+            let m = cur_model.with_params(&f.params)?;
+            let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
+            let st = stage(&m, data, &val_i, method, b)?;
+            Ok((m, f, st))
+        };
+        match polished() {
+            Ok((m, f, st))
+                if st.bic < cur_stage.bic
+                    && st.fit_percent >= cur_stage.fit_percent - settings.min_gain_percent =>
+            {
+                notes.push(format!(
+                    "identify-grade final fit: kept: held-out {:.2} → {:.2} %, estimation BIC \
+                     {:+.1}",
+                    cur_stage.fit_percent,
+                    st.fit_percent,
+                    st.bic - cur_stage.bic
+                ));
+                for a in accepted.iter_mut() {
+                    for (n, v) in a.params.iter_mut() {
+                        if let Some(x) = f.params.get(n) {
+                            *v = x;
+                        }
+                    }
+                }
+                cur_model = m;
+                cur_fit = f;
+                cur_stage = st;
+            }
+            Ok((_, _, st)) => notes.push(format!(
+                "identify-grade final fit: not kept: held-out {:.2} → {:.2} %, estimation BIC \
+                 {:+.1}",
+                cur_stage.fit_percent,
+                st.fit_percent,
+                st.bic - cur_stage.bic
+            )),
+            Err(e) => notes.push(format!("identify-grade final fit: failed ({e})")),
+        }
+        lap(&mut stages, "identify-grade final fit");
     }
     // Strongest first (cli.md): the greedy order depends on what was in the model when each
     // effect was screened (separation cannot help an undamped, frictionless model whose

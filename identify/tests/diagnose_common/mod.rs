@@ -5,7 +5,7 @@
 //! generated in memory. Diagnosis sees only the run tables; the truth stays here.
 #![allow(dead_code)]
 
-use flexarm_datasets::{generate, CampaignSpec, MemoryWriter};
+use flexarm_datasets::{generate, CampaignSpec, MemoryWriter, Truth};
 use flexarm_identify::campaign::FitData;
 use flexarm_ingest::{Metadata, RunTable};
 use flexarm_simulate::rng::Rng;
@@ -93,9 +93,16 @@ pub fn draw(seed: u64) -> (Vec<&'static str>, Option<String>) {
 
 /// The campaign of a seed, in memory, as the diagnosis would load it from files.
 pub fn campaign(seed: u64, effects: Option<String>) -> FitData {
+    campaign_with_truth(seed, effects).0
+}
+
+/// As [`campaign`], with the generator's truth (for scoring only: the diagnosis never sees
+/// it).
+#[allow(dead_code)]
+pub fn campaign_with_truth(seed: u64, effects: Option<String>) -> (FitData, Truth) {
     let spec = CampaignSpec::new(Rig::paper(), effects, seed);
     let mut w = MemoryWriter::default();
-    generate(&spec, &mut w).expect("campaign");
+    let c = generate(&spec, &mut w).expect("campaign");
     let mut tables = Vec::new();
     for r in &w.runs {
         let n = r.signal("tau_cmd").unwrap().len();
@@ -110,5 +117,5 @@ pub fn campaign(seed: u64, effects: Option<String>) -> FitData {
         let path = PathBuf::from(format!("memory:{}", r.run_id));
         tables.push((path.clone(), RunTable::new(t, cols, meta, &path).unwrap()));
     }
-    FitData::from_tables(&tables).unwrap()
+    (FitData::from_tables(&tables).unwrap(), c.truth)
 }
