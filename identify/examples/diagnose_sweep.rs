@@ -19,6 +19,8 @@
 mod cli_args;
 #[path = "../tests/diagnose_common/mod.rs"]
 mod common;
+#[path = "tolerance/mod.rs"]
+mod tolerance;
 
 use flexarm_identify::diagnose::{diagnose, DiagnoseSettings};
 use flexarm_simulate::{ArmModel, ModeSource, Rig};
@@ -125,17 +127,27 @@ fn main() {
             let Some(&t) = truth.params.get(name) else {
                 return;
             };
-            let (err, tol, unit) = match tolerance(name, data.runs[0].sample_period_s) {
-                Some(Tol::Rel(r)) => (v / t - 1.0, Some(r), "%"),
-                Some(Tol::Abs(a)) => (v - t, Some(a), "ms"),
+            let ts = data.runs[0].sample_period_s;
+            let tol = tolerance::tolerance(name);
+            let unit = if name == "actuation_delay_s" {
+                "ms"
+            } else if t == 0.0 {
                 // A true value of zero (a closed contact gap): the value itself, SI units.
-                None if t == 0.0 => (v, None, "si"),
-                None => (v / t - 1.0, None, "%"),
+                "si"
+            } else {
+                "%"
             };
+            // Relative, the delay in samples (shown in ms), a zero truth as the value itself.
+            let err = if unit == "si" {
+                v
+            } else {
+                tolerance::error(name, v, t, ts)
+            };
+            let tol = tol.is_finite().then_some(tol);
             let ok = tol.map(|tl| err.abs() <= tl);
             let shown = match unit {
                 "%" => 100.0 * err,
-                "ms" => 1e3 * err,
+                "ms" => 1e3 * err * ts,
                 _ => err,
             };
             scored.push(format!(
@@ -248,7 +260,7 @@ fn main() {
         let mut a: Vec<f64> = errs.iter().map(|e| e.abs()).collect();
         a.sort_by(|x, y| x.total_cmp(y));
         let med = a.get(a.len() / 2).copied().unwrap_or(f64::NAN);
-        let unit = if matches!(tolerance(n, 1e-3), Some(Tol::Abs(_))) {
+        let unit = if n == "actuation_delay_s" {
             " ms"
         } else {
             " %"
@@ -270,30 +282,6 @@ fn main() {
          (all seeds): {wrong_names}; mean {:.1} s per diagnosis",
         total_s / seeds.max(1) as f64
     );
-}
-
-/// A tolerance of issue 5 (identify): relative, or absolute in the parameter's unit.
-enum Tol {
-    Rel(f64),
-    Abs(f64),
-}
-
-/// Issue 5's tolerance for a parameter: modal frequencies 1 %, damping ratios 20 %, static
-/// and Coulomb friction 10 %, sensor stiffness 3 %, delay half a sample, filter cut-off
-/// 15 %; `None` for the parameters the issue gives none (viscous friction, torque limit,
-/// contact gap and restitution, sensor damping).
-fn tolerance(name: &str, sample_period_s: f64) -> Option<Tol> {
-    match name {
-        "actuation_delay_s" => Some(Tol::Abs(0.5 * sample_period_s)),
-        "sensor_filter_hz" => Some(Tol::Rel(0.15)),
-        "sensor_stiffness_n_per_m" => Some(Tol::Rel(0.03)),
-        n if n.starts_with("friction_static") || n.starts_with("friction_coulomb") => {
-            Some(Tol::Rel(0.10))
-        }
-        n if n.starts_with("mode") && n.ends_with("_zeta") => Some(Tol::Rel(0.20)),
-        n if n.starts_with("mode") && n.ends_with("_hz") => Some(Tol::Rel(0.01)),
-        _ => None,
-    }
 }
 
 /// The effect names of a `--effects` spec (`E1:k=v,k=v,E2,..`: items before a `:` or

@@ -17,8 +17,6 @@ mod cli_args;
 mod oe_common;
 
 use flexarm_identify::fit::{fit_campaign, FitSettings};
-use flexarm_simulate::experiments::ExperimentKind;
-use flexarm_simulate::rng::Rng;
 use flexarm_simulate::Rig;
 
 fn main() {
@@ -33,22 +31,10 @@ fn main() {
         starts: get("--starts", 1),
         ..FitSettings::default()
     };
-    let effects = "joint_friction";
-    let nominal = oe_common::nominal(&Rig::rigid(), effects);
+    let nominal = oe_common::nominal(&Rig::rigid(), oe_common::RIGID_EFFECTS);
     let mut pass = 0;
     for seed in first..first + seeds {
-        let mut rig = Rig::rigid();
-        let mut rng = Rng::new(0x71 ^ seed);
-        rig.hub_inertia_kg_m2 *= rng.range(0.5, 2.0);
-        let (data, truth) = oe_common::campaign_with(
-            &rig,
-            effects,
-            seed,
-            vec![
-                (ExperimentKind::FreeRandom, 1),
-                (ExperimentKind::TorqueRamp, 1),
-            ],
-        );
+        let (data, truth) = oe_common::rigid_campaign(seed);
         let t0 = std::time::Instant::now();
         let fit = match fit_campaign(&nominal, &data, &settings) {
             Ok(f) => f,

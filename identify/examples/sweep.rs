@@ -17,39 +17,14 @@
 mod cli_args;
 #[path = "../tests/oe_common/mod.rs"]
 mod common;
+#[path = "tolerance/mod.rs"]
+mod tolerance;
 
 use flexarm_identify::fit::{fit_campaign, FitSettings};
 use flexarm_identify::problem::Method;
 use flexarm_simulate::rng::Rng;
 use flexarm_simulate::Rig;
-
-/// Issue-5 tolerance: relative, or (delay) absolute in samples.
-fn tolerance(name: &str) -> f64 {
-    if name == "actuation_delay_s" {
-        0.5
-    } else if name == "sensor_filter_hz" {
-        0.15
-    } else if name.ends_with("_hz") {
-        0.01
-    } else if name.ends_with("_zeta") {
-        0.2
-    } else if name.starts_with("friction_static") || name.starts_with("friction_coulomb") {
-        0.1
-    } else if name == "sensor_stiffness_n_per_m" {
-        0.03
-    } else {
-        f64::INFINITY
-    }
-}
-
-/// Error of an estimate: relative, the delay in samples.
-fn error(name: &str, v: f64, t: f64, ts: f64) -> f64 {
-    if name == "actuation_delay_s" {
-        (v - t) / ts
-    } else {
-        v / t - 1.0
-    }
-}
+use tolerance::{error, tolerance};
 
 fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() {

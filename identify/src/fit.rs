@@ -415,7 +415,7 @@ pub fn initial_estimates(
     // separate Coulomb friction from the offset (every run moves one way), the runs' own
     // estimates are pooled by rows instead, from the runs that move both ways if any.
     if is_rigid(model) {
-        let cfgs: Vec<_> = data
+        let runs: Vec<_> = data
             .runs
             .iter()
             .filter_map(|r| {
@@ -424,8 +424,7 @@ pub fn initial_estimates(
                 Some((th.as_slice(), r.tau_cmd.as_slice(), cfg))
             })
             .collect();
-        let stacked: Vec<_> = cfgs.iter().map(|(t, u, c)| (*t, *u, c)).collect();
-        let joint = crate::rigid::fit_rigid_joint_runs(&stacked)
+        let joint = crate::rigid::fit_rigid_joint_runs(&runs)
             .ok()
             .filter(|f| f.uncertainty.identifiable.iter().all(|&b| b));
         let (acc, rows) = match joint {
@@ -511,9 +510,9 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
 /// and from `starts − 1` models with every free parameter scaled by a factor drawn in
 /// [0.5, 1.5] (static friction kept above Coulomb), as robot-identification benchmarks
 /// perturb their starts. On the rigid rig, whose data-driven start sets every free
-/// parameter, the factors scale that start instead. Each fit re-estimates its own noise weights, so the optima are
-/// compared on one weighting, the data's third-difference noise levels
-/// ([`crate::problem::noise_sigma`]); the lowest is returned, with notes on how many
+/// parameter, the factors scale that start instead. Each fit re-estimates its own noise
+/// weights, so the optima are compared on one weighting, the data's third-difference noise
+/// levels ([`crate::problem::noise_sigma`]); the lowest is returned, with notes on how many
 /// starts reached it (within 1 %) and the others' costs. A start that fails is noted; the
 /// first start's error is returned when every start fails.
 fn multi_start(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Result<FitResult> {
@@ -602,6 +601,12 @@ pub fn perturbed_start(
     factor: &mut dyn FnMut() -> f64,
 ) -> Result<ArmModel> {
     let mut p = model.params();
+    perturb_params(&mut p, free, factor);
+    Ok(model.with_params(&p)?)
+}
+
+/// The parameter step of [`perturbed_start`], on a parameter set.
+fn perturb_params(p: &mut ParamSet, free: &[String], factor: &mut dyn FnMut() -> f64) {
     for name in free {
         if let Some(v) = p.get(name) {
             let _ = p.set(name, v * factor());
@@ -617,7 +622,6 @@ pub fn perturbed_start(
             }
         }
     }
-    Ok(model.with_params(&p)?)
 }
 
 /// `½‖r‖²` at `p` with the data's third-difference noise weights: one weighting for every
@@ -646,13 +650,12 @@ pub fn common_cost(
     }
 }
 
-/// One start of [`fit_campaign`].
 /// The built-in `rigid` kind of model: no link modes, no sensor.
 fn is_rigid(model: &ArmModel) -> bool {
     model.n_modes() == 0 && model.sensor.is_none()
 }
 
-/// `perturb`: factors applied to every free parameter after the data-driven initial
+/// One start of [`fit_campaign`]. `perturb`: factors applied to every free parameter after the data-driven initial
 /// estimates (a further start of [`multi_start`] on the rigid rig).
 fn fit_once(
     model: &ArmModel,
@@ -689,12 +692,7 @@ fn fit_once(
         Vec::new()
     };
     if let Some(factor) = perturb {
-        let q = perturbed_start(&model.with_params(&p)?, &free, factor)?.params();
-        for x in p.params.iter_mut() {
-            if let Some(v) = q.get(&x.name) {
-                x.value = v;
-            }
-        }
+        perturb_params(&mut p, &free, factor);
         notes.push(format!(
             "start perturbed after the data-driven estimates: {}",
             summary(&p, &free)

@@ -257,7 +257,7 @@ pub fn fit_rigid_joint(theta: &[f64], tau: &[f64], cfg: &RigidConfig) -> Result<
 /// A one-way slide (a torque ramp) cannot tell Coulomb friction from the offset on its own,
 /// and a position loop that sticks at most reversals leaves few rows; together they can.
 /// `min_speed` of the result is the largest threshold applied.
-pub fn fit_rigid_joint_runs(runs: &[(&[f64], &[f64], &RigidConfig)]) -> Result<RigidFit> {
+pub fn fit_rigid_joint_runs(runs: &[(&[f64], &[f64], RigidConfig)]) -> Result<RigidFit> {
     let (mut x, mut y, mut min_speed) = (Vec::new(), Vec::new(), 0.0f64);
     let mut covariance = None;
     for (theta, tau, cfg) in runs {

@@ -257,8 +257,11 @@ fn stacked_runs_separate_coulomb_from_offset() {
             !(ramp_alone.uncertainty.identifiable[2] && ramp_alone.uncertainty.identifiable[3]),
             "seed {seed}: a one-way ramp claims to separate Coulomb and offset"
         );
-        let both =
-            fit_rigid_joint_runs(&[(&theta, &tau, &cfg), (&log.theta, &log.tau, &cfg)]).unwrap();
+        let both = fit_rigid_joint_runs(&[
+            (&theta, &tau, cfg.clone()),
+            (&log.theta, &log.tau, cfg.clone()),
+        ])
+        .unwrap();
         let pd = fit_rigid_joint(&log.theta, &log.tau, &cfg).unwrap();
         assert_eq!(both.rows, ramp_alone.rows + pd.rows);
         let want = [truth.inertia, truth.viscous, truth.coulomb, truth.offset];

@@ -7,8 +7,6 @@
 mod oe_common;
 
 use flexarm_identify::fit::{fit_campaign, FitSettings};
-use flexarm_simulate::experiments::ExperimentKind;
-use flexarm_simulate::rng::Rng;
 use flexarm_simulate::Rig;
 
 /// Seeds 1–8: the inertia within 2 %, Coulomb and static friction within 10 % on at least
@@ -18,23 +16,11 @@ use flexarm_simulate::Rig;
 /// Before the regression rows of all runs were stacked, 1 of these 8 passed.
 #[test]
 fn rigid_rig_output_error_from_inverse_dynamics_recovers_inertia_and_friction() {
-    let effects = "joint_friction";
-    let nominal = oe_common::nominal(&Rig::rigid(), effects);
+    let nominal = oe_common::nominal(&Rig::rigid(), oe_common::RIGID_EFFECTS);
     let mut within = Vec::new();
     let mut report = String::new();
     for seed in 1..=8u64 {
-        let mut rig = Rig::rigid();
-        let mut rng = Rng::new(0x71 ^ seed);
-        rig.hub_inertia_kg_m2 *= rng.range(0.5, 2.0);
-        let (data, truth) = oe_common::campaign_with(
-            &rig,
-            effects,
-            seed,
-            vec![
-                (ExperimentKind::FreeRandom, 1),
-                (ExperimentKind::TorqueRamp, 1),
-            ],
-        );
+        let (data, truth) = oe_common::rigid_campaign(seed);
         let fr = data
             .runs
             .iter()
@@ -95,21 +81,9 @@ fn rigid_rig_output_error_from_inverse_dynamics_recovers_inertia_and_friction() 
 /// seeds: the lowest cost is not always the optimum nearest the truth; identify/README.md.)
 #[test]
 fn rigid_rig_further_starts_scale_the_inverse_dynamics_start() {
-    let effects = "joint_friction";
-    let nominal = oe_common::nominal(&Rig::rigid(), effects);
+    let nominal = oe_common::nominal(&Rig::rigid(), oe_common::RIGID_EFFECTS);
     let seed = 1u64;
-    let mut rig = Rig::rigid();
-    let mut rng = Rng::new(0x71 ^ seed);
-    rig.hub_inertia_kg_m2 *= rng.range(0.5, 2.0);
-    let (data, truth) = oe_common::campaign_with(
-        &rig,
-        effects,
-        seed,
-        vec![
-            (ExperimentKind::FreeRandom, 1),
-            (ExperimentKind::TorqueRamp, 1),
-        ],
-    );
+    let (data, truth) = oe_common::rigid_campaign(seed);
     let settings = FitSettings {
         starts: 4,
         ..FitSettings::default()

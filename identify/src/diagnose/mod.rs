@@ -747,6 +747,49 @@ fn force_fit(st: &StageFit, held: &[String]) -> f64 {
 /// longer passed and went unnamed. The greedy *path* therefore stays on the overall gain;
 /// which cause is the strongest is decided afterwards, on the final model, by
 /// [`rank_strongest_first`].
+/// A refit of the final model, kept when it lowers the estimation BIC without losing more
+/// than `min_gain` points of held-out fit: the current model, fit and stage and the
+/// accepted effects' values then become the refit's. `what` names it in the notes.
+fn keep_refit_if_better(
+    what: &str,
+    refit: Result<(ArmModel, FitResult, StageFit)>,
+    min_gain: f64,
+    cur: (&mut ArmModel, &mut FitResult, &mut StageFit),
+    accepted: &mut [AcceptedEffect],
+    notes: &mut Vec<String>,
+) {
+    let (cur_model, cur_fit, cur_stage) = cur;
+    match refit {
+        Ok((m, f, st))
+            if st.bic < cur_stage.bic && st.fit_percent >= cur_stage.fit_percent - min_gain =>
+        {
+            notes.push(format!(
+                "{what}: kept: held-out {:.2} → {:.2} %, estimation BIC {:+.1}",
+                cur_stage.fit_percent,
+                st.fit_percent,
+                st.bic - cur_stage.bic
+            ));
+            for a in accepted.iter_mut() {
+                for (n, v) in a.params.iter_mut() {
+                    if let Some(x) = f.params.get(n) {
+                        *v = x;
+                    }
+                }
+            }
+            *cur_model = m;
+            *cur_fit = f;
+            *cur_stage = st;
+        }
+        Ok((_, _, st)) => notes.push(format!(
+            "{what}: not kept: held-out {:.2} → {:.2} %, estimation BIC {:+.1}",
+            cur_stage.fit_percent,
+            st.fit_percent,
+            st.bic - cur_stage.bic
+        )),
+        Err(e) => notes.push(format!("{what}: failed ({e})")),
+    }
+}
+
 fn pick_best(passing: Vec<Screen>) -> Option<Screen> {
     passing.into_iter().max_by(|a, b| a.gain.total_cmp(&b.gain))
 }
@@ -1173,40 +1216,14 @@ pub fn diagnose(
                 let st = stage(&m, data, &val_i, method, b)?;
                 Ok((m, f, st))
             };
-            match polish() {
-                Ok((m, f, st))
-                    if st.bic < cur_stage.bic
-                        && st.fit_percent >= cur_stage.fit_percent - settings.min_gain_percent =>
-                {
-                    notes.push(format!(
-                        "re-seeded refit ({}): kept: held-out {:.2} → {:.2} %, estimation BIC \
-                         {:+.1}",
-                        reseeded.join(", "),
-                        cur_stage.fit_percent,
-                        st.fit_percent,
-                        st.bic - cur_stage.bic
-                    ));
-                    for a in accepted.iter_mut() {
-                        for (n, v) in a.params.iter_mut() {
-                            if let Some(x) = f.params.get(n) {
-                                *v = x;
-                            }
-                        }
-                    }
-                    cur_model = m;
-                    cur_fit = f;
-                    cur_stage = st;
-                }
-                Ok((_, _, st)) => notes.push(format!(
-                    "re-seeded refit ({}): not kept: held-out {:.2} → {:.2} %, estimation BIC \
-                     {:+.1}",
-                    reseeded.join(", "),
-                    cur_stage.fit_percent,
-                    st.fit_percent,
-                    st.bic - cur_stage.bic
-                )),
-                Err(e) => notes.push(format!("re-seeded refit: failed ({e})")),
-            }
+            keep_refit_if_better(
+                &format!("re-seeded refit ({})", reseeded.join(", ")),
+                polish(),
+                settings.min_gain_percent,
+                (&mut cur_model, &mut cur_fit, &mut cur_stage),
+                &mut accepted,
+                &mut notes,
+            );
             lap(&mut stages, "re-seeded refit");
         }
     }
@@ -1228,38 +1245,14 @@ pub fn diagnose(
             let st = stage(&m, data, &val_i, method, b)?;
             Ok((m, f, st))
         };
-        match polished() {
-            Ok((m, f, st))
-                if st.bic < cur_stage.bic
-                    && st.fit_percent >= cur_stage.fit_percent - settings.min_gain_percent =>
-            {
-                notes.push(format!(
-                    "identify-grade final fit: kept: held-out {:.2} → {:.2} %, estimation BIC \
-                     {:+.1}",
-                    cur_stage.fit_percent,
-                    st.fit_percent,
-                    st.bic - cur_stage.bic
-                ));
-                for a in accepted.iter_mut() {
-                    for (n, v) in a.params.iter_mut() {
-                        if let Some(x) = f.params.get(n) {
-                            *v = x;
-                        }
-                    }
-                }
-                cur_model = m;
-                cur_fit = f;
-                cur_stage = st;
-            }
-            Ok((_, _, st)) => notes.push(format!(
-                "identify-grade final fit: not kept: held-out {:.2} → {:.2} %, estimation BIC \
-                 {:+.1}",
-                cur_stage.fit_percent,
-                st.fit_percent,
-                st.bic - cur_stage.bic
-            )),
-            Err(e) => notes.push(format!("identify-grade final fit: failed ({e})")),
-        }
+        keep_refit_if_better(
+            "identify-grade final fit",
+            polished(),
+            settings.min_gain_percent,
+            (&mut cur_model, &mut cur_fit, &mut cur_stage),
+            &mut accepted,
+            &mut notes,
+        );
         lap(&mut stages, "identify-grade final fit");
     }
     // Strongest first (cli.md): the greedy order depends on what was in the model when each

@@ -92,6 +92,27 @@ pub fn campaign_with(
     (data, c.truth)
 }
 
+/// Effects of the rigid-rig campaigns ([`rigid_campaign`]).
+pub const RIGID_EFFECTS: &str = "joint_friction";
+
+/// The rigid-rig campaign of a seed (`tests/rigid_oe.rs`, `examples/rigid_sweep.rs`): the
+/// built-in `rigid` rig with its hub inertia drawn ×0.5–2, joint friction drawn by the
+/// generator, one position-loop `free_random` run and one `torque_ramp`.
+pub fn rigid_campaign(seed: u64) -> (FitData, Truth) {
+    let mut rig = Rig::rigid();
+    let mut rng = flexarm_simulate::rng::Rng::new(0x71 ^ seed);
+    rig.hub_inertia_kg_m2 *= rng.range(0.5, 2.0);
+    campaign_with(
+        &rig,
+        RIGID_EFFECTS,
+        seed,
+        vec![
+            (ExperimentKind::FreeRandom, 1),
+            (ExperimentKind::TorqueRamp, 1),
+        ],
+    )
+}
+
 /// The parameters of `model` with the values of the truth where it has them (the others,
 /// e.g. inertia and sensor mass, are the model's own): a start at the truth.
 pub fn truth_params(model: &ArmModel, truth: &Truth) -> ParamSet {
