@@ -40,6 +40,8 @@ fn main() {
     let settings = DiagnoseSettings {
         stability: None,
         leave_out_unsettled: args.iter().any(|a| a == "--leave-out-unsettled"),
+        staged_baseline: args.iter().any(|a| a == "--staged-baseline"),
+        screen_pairs: !args.iter().any(|a| a == "--no-pairs"),
         ..DiagnoseSettings::default()
     };
     // confusion[true][named]; "none" row for clean campaigns, "none" column for nothing named.
@@ -74,6 +76,9 @@ fn main() {
         let dt = t0.elapsed().as_secs_f64();
         total_s += dt;
         if args.iter().any(|a| a == "--verbose") {
+            // The generator's truth, for reading the notes against (printed after the
+            // diagnosis, which never sees it).
+            println!("    truth: {:?}", truth.params);
             for s in &d.signatures {
                 println!(
                     "    {} {} {:.4} / {:.4}: {}",

@@ -159,3 +159,44 @@ fn accepted_parameters_meet_the_identify_tolerances() {
     }
     assert!(failures.is_empty(), "{failures:#?}\n{:#?}", d.notes);
 }
+
+/// A delay and a missing mode that neither passes alone are named together (sweep seed 47:
+/// the true rig's modes at 23.7, 82.5 and 224 Hz; with the delay missing, the third mode's
+/// screening fit moves the other two away, and without the third mode the delay's does).
+/// Without the pair screening this campaign was diagnosed as `modal_damping` +
+/// `unmodeled_mode`, with mode 2 off by 5 %.
+#[test]
+fn a_delay_and_a_missing_mode_that_fail_alone_are_named_as_a_pair() {
+    let seed = 47;
+    let (names, spec) = common::draw(seed);
+    assert_eq!(names, ["actuation_delay", "unmodeled_mode"]);
+    let rig = Rig::paper();
+    let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
+    let (data, truth) = common::campaign_with_truth(seed, spec);
+    let settings = DiagnoseSettings {
+        stability: None,
+        ..DiagnoseSettings::default()
+    };
+    let d = diagnose(&base, &rig, &data, &settings).unwrap();
+    let mut n = named(&d);
+    n.sort();
+    assert_eq!(n, ["actuation_delay", "unmodeled_mode"], "{:#?}", d.notes);
+    assert!(
+        d.effects
+            .iter()
+            .all(|e| e.evidence.contains("accepted together with")),
+        "{:#?}",
+        d.effects
+    );
+    let fin = flexarm_identify::diagnose::final_param_set(&d);
+    for name in ["mode1_hz", "mode2_hz", "mode3_hz"] {
+        let (v, t) = (fin.get(name).unwrap(), truth.params[name]);
+        assert!((v / t - 1.0).abs() < 0.01, "{name}: {v} against {t}");
+    }
+    let ts = data.runs[0].sample_period_s;
+    let delay = fin.get("actuation_delay_s").unwrap();
+    assert!(
+        (delay - truth.params["actuation_delay_s"]).abs() < 0.5 * ts,
+        "delay {delay}"
+    );
+}

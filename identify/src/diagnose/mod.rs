@@ -27,7 +27,10 @@
 //!    held-out fit % rises by at least `min_gain_percent` **and** the BIC of the estimation
 //!    residuals falls. The passing one with the largest held-out gain is accepted and the
 //!    model refitted fully; the signatures are recomputed against the new model; repeat
-//!    until none passes. The final model is then refitted from its values twice: with the
+//!    until none passes. While the held-out fit is poor and no single candidate gains much,
+//!    pairs with a member that fails alone are screened too, and a pair far ahead of every
+//!    single candidate is accepted as two effects (`screen_pairs`, [`PAIR_TRIGGER_POINTS`]:
+//!    a delay and a missing mode mask each other). The final model is then refitted from its values twice: with the
 //!    data's own estimates of the accepted effects put back (the re-seeded refit), and as
 //!    `flexarm identify` fits it (staged start, noise re-estimation, static-friction scan;
 //!    `identify_final`); each is kept when it lowers the estimation BIC without losing
@@ -123,7 +126,23 @@ pub struct DiagnoseSettings {
     /// without losing held-out fit (default true).
     #[serde(default = "default_identify_final")]
     pub identify_final: bool,
+    /// Start the baseline fit from the staged grids of `flexarm identify` (modes ×0.5–1.6,
+    /// sensor stiffness) instead of LM from the spectral estimates alone.
+    #[serde(default)]
+    pub staged_baseline: bool,
+    /// Screen pairs of candidates when no single one gains [`PAIR_TRIGGER_POINTS`]
+    /// (default true).
+    #[serde(default = "default_identify_final")]
+    pub screen_pairs: bool,
 }
+
+/// Below this best single-candidate held-out gain (points), pairs are screened.
+pub const PAIR_TRIGGER_POINTS: f64 = 20.0;
+/// A pair is accepted when it gains this many points more than the best single candidate.
+pub const PAIR_MARGIN_POINTS: f64 = 10.0;
+/// Pairs are screened only while the model's held-out fit is below this (%): effects that
+/// mask each other leave most of the held-out variance unexplained.
+pub const PAIR_BELOW_FIT_PERCENT: f64 = 50.0;
 
 fn default_identify_final() -> bool {
     true
@@ -145,6 +164,8 @@ impl Default for DiagnoseSettings {
             stability: Some((0.05, 1.0)),
             leave_out_unsettled: false,
             identify_final: default_identify_final(),
+            staged_baseline: false,
+            screen_pairs: default_identify_final(),
         }
     }
 }
@@ -693,6 +714,8 @@ fn signatures_of(model: &ArmModel, data: &FitData, method: Method) -> Result<Vec
 
 struct Screen {
     name: String,
+    /// The second effect of a pair accepted together ([`PAIR_TRIGGER_POINTS`]).
+    partner: Option<String>,
     model: ArmModel,
     gain: f64,
     bic_delta: f64,
@@ -790,6 +813,13 @@ fn keep_refit_if_better(
     }
 }
 
+fn pick_best_name(passing: &[Screen]) -> Option<String> {
+    passing
+        .iter()
+        .max_by(|a, b| a.gain.total_cmp(&b.gain))
+        .map(|s| s.name.clone())
+}
+
 fn pick_best(passing: Vec<Screen>) -> Option<Screen> {
     passing.into_iter().max_by(|a, b| a.gain.total_cmp(&b.gain))
 }
@@ -876,7 +906,10 @@ pub fn diagnose(
     };
 
     // Baseline.
-    let fs0 = fixed_weight_settings(None, method, settings.baseline_lm_iters, true);
+    let fs0 = FitSettings {
+        staged_start: settings.staged_baseline,
+        ..fixed_weight_settings(None, method, settings.baseline_lm_iters, true)
+    };
     let baseline_fit = fit_campaign(&base, &est, &fs0)?;
     let baseline_model = base.with_params(&baseline_fit.params)?;
     let baseline_bic = bic_of(&baseline_model, &est.runs, method, baseline_fit.criteria.k)?;
@@ -924,6 +957,8 @@ pub fn diagnose(
         let before = criteria_of(&cur_model, &screen.runs, method, cur_k)?;
         let bic_before = before.bic;
         let mut passing: Vec<Screen> = Vec::new();
+        // The candidates whose screening fit passed alone (for the pairs below).
+        let mut passed_alone: Vec<String> = Vec::new();
         for name in &cands {
             screened_any += 1;
             let effects = candidates::with_effect(&base, &cur_model.effects, name);
@@ -1048,8 +1083,10 @@ pub fn diagnose(
                 bic_delta,
             };
             if gain >= settings.min_gain_percent && bic_delta < 0.0 {
+                passed_alone.push(name.clone());
                 passing.push(Screen {
                     name: name.clone(),
+                    partner: None,
                     model: m1,
                     gain,
                     bic_delta,
@@ -1082,6 +1119,106 @@ pub fn diagnose(
                         screened: Some(g),
                     },
                 );
+            }
+        }
+        // Pairs: an effect that misfits the data alone can fit it together with another (a
+        // delay and a missing mode both change the closed loops' phase; either alone moves
+        // the other modes to the wrong place). When no single candidate gains
+        // PAIR_TRIGGER_POINTS and the held-out fit is still below PAIR_BELOW_FIT_PERCENT,
+        // the pairs of the candidates the signatures point to with at least one member that
+        // does not pass alone are screened as well, and a pair whose gain beats the best
+        // single one by PAIR_MARGIN_POINTS is accepted as two effects.
+        let best_single = passing
+            .iter()
+            .map(|p| p.gain)
+            .fold(f64::NEG_INFINITY, f64::max);
+        if settings.screen_pairs
+            && best_single < PAIR_TRIGGER_POINTS
+            && cur_stage.fit_percent < PAIR_BELOW_FIT_PERCENT
+            && cands.len() >= 2
+        {
+            let mut best_pair: Option<Screen> = None;
+            for (i, a) in cands.iter().enumerate() {
+                for b in &cands[i + 1..] {
+                    // Only pairs with a member that does not pass alone: two effects that
+                    // each pass are the single-effect search's to take in turn.
+                    if passed_alone.contains(a) && passed_alone.contains(b) {
+                        continue;
+                    }
+                    let mut effects = candidates::with_effect(&base, &cur_model.effects, a);
+                    effects = candidates::with_effect(&base, &effects, b);
+                    let mut values = cur_values.clone();
+                    for s in sigs
+                        .iter()
+                        .filter(|s| s.points_to.contains(a) || s.points_to.contains(b))
+                    {
+                        for (k, v) in &s.initial {
+                            values.insert(k.clone(), *v);
+                        }
+                    }
+                    let screened = (|| -> Result<(ArmModel, f64, f64)> {
+                        let m0 = candidates::build(&base, rig, &effects, &values)?;
+                        let free = candidates::full_free(&m0);
+                        let fs = fixed_weight_settings(
+                            Some(free),
+                            method,
+                            settings.screen_lm_iters,
+                            false,
+                        );
+                        let fit = fit_campaign(&m0, &screen, &fs)?;
+                        let m1 = m0.with_params(&fit.params)?;
+                        let k = cur_k
+                            + candidates::effect_params(&m0, a, n_base_modes).len()
+                            + candidates::effect_params(&m0, b, n_base_modes).len();
+                        let bic = bic_of(&m1, &screen.runs, method, k)?;
+                        let st = stage(&m1, data, &val_i, method, f64::NAN)?;
+                        Ok((m1, st.fit_percent, bic - bic_before))
+                    })();
+                    let Ok((m1, held_out, bic_delta)) = screened else {
+                        continue;
+                    };
+                    let gain = held_out - cur_stage.fit_percent;
+                    notes.push(format!(
+                        "round {}: pair {a} + {b}: held-out {:.2} → {:.2} %, BIC {:+.1}",
+                        accepted.len() + 1,
+                        cur_stage.fit_percent,
+                        held_out,
+                        bic_delta
+                    ));
+                    let passes = gain >= settings.min_gain_percent
+                        && bic_delta < 0.0
+                        && gain >= best_single.max(0.0) + PAIR_MARGIN_POINTS;
+                    if passes && best_pair.as_ref().is_none_or(|p| gain > p.gain) {
+                        best_pair = Some(Screen {
+                            name: a.clone(),
+                            partner: Some(b.clone()),
+                            model: m1,
+                            gain,
+                            bic_delta,
+                            held_out,
+                        });
+                    }
+                }
+            }
+            // A best pair that holds the best single candidate agrees with the greedy step:
+            // that one is accepted alone and its partner judged in the next round, against
+            // the model that then has it.
+            let best_name = pick_best_name(&passing);
+            if let Some(p) = best_pair {
+                let agrees = best_name
+                    .as_ref()
+                    .is_some_and(|b| *b == p.name || p.partner.as_ref() == Some(b));
+                if agrees {
+                    notes.push(format!(
+                        "round {}: the best pair ({} + {}) holds the best single candidate: \
+                         that one alone is accepted",
+                        accepted.len() + 1,
+                        p.name,
+                        p.partner.as_deref().unwrap_or("")
+                    ));
+                } else {
+                    passing = vec![p];
+                }
             }
         }
         let Some(best) = pick_best(passing) else {
@@ -1131,42 +1268,59 @@ pub fn diagnose(
                 continue;
             }
         };
-        let evidence = sigs
-            .iter()
-            .filter(|s| s.fired && s.points_to.contains(&best.name))
-            .map(|s| {
-                format!(
-                    "{} ({}: {:.4} > {:.4} {})",
-                    s.detail, s.name, s.value, s.threshold, s.unit
-                )
-            })
-            .collect::<Vec<_>>()
-            .join("; ");
-        let evidence = if evidence.is_empty() {
-            format!(
-                "no signature; screened: held-out fit {:+.2} points, BIC {:+.1}",
-                best.gain, best.bic_delta
-            )
-        } else {
-            evidence
-        };
-        let pnames = candidates::effect_params(&new_model, &best.name, n_base_modes);
-        let params = pnames
-            .iter()
-            .filter_map(|n| new_fit.params.get(n).map(|v| (n.clone(), v)))
+        let names: Vec<String> = std::iter::once(best.name.clone())
+            .chain(best.partner.clone())
             .collect();
-        accepted.push(AcceptedEffect {
-            name: best.name.clone(),
-            evidence,
-            gain: Gain {
-                fit_percent_before: cur_stage.fit_percent,
-                fit_percent_after: new_stage.fit_percent,
-                bic_delta: new_stage.bic - cur_stage.bic,
-            },
-            params,
-            drop_one: None,
-        });
-        lap(&mut stages, &format!("screen + accept {}", best.name));
+        for (i, name) in names.iter().enumerate() {
+            let evidence = sigs
+                .iter()
+                .filter(|s| s.fired && s.points_to.contains(name))
+                .map(|s| {
+                    format!(
+                        "{} ({}: {:.4} > {:.4} {})",
+                        s.detail, s.name, s.value, s.threshold, s.unit
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join("; ");
+            let mut evidence = if evidence.is_empty() {
+                format!(
+                    "no signature; screened: held-out fit {:+.2} points, BIC {:+.1}",
+                    best.gain, best.bic_delta
+                )
+            } else {
+                evidence
+            };
+            if names.len() > 1 {
+                evidence.push_str(&format!(
+                    "; accepted together with `{}` (the pair gains {:+.2} held-out points, \
+                     no single effect {PAIR_TRIGGER_POINTS:.0})",
+                    names[1 - i],
+                    best.gain
+                ));
+            }
+            let pnames = candidates::effect_params(&new_model, name, n_base_modes);
+            let params = pnames
+                .iter()
+                .filter_map(|n| new_fit.params.get(n).map(|v| (n.clone(), v)))
+                .collect();
+            last_why.remove(name);
+            accepted.push(AcceptedEffect {
+                name: name.clone(),
+                evidence,
+                gain: Gain {
+                    fit_percent_before: cur_stage.fit_percent,
+                    fit_percent_after: new_stage.fit_percent,
+                    bic_delta: new_stage.bic - cur_stage.bic,
+                },
+                params,
+                drop_one: None,
+            });
+        }
+        lap(
+            &mut stages,
+            &format!("screen + accept {}", names.join(" + ")),
+        );
         cur_k = new_fit.criteria.k;
         cur_model = new_model;
         cur_fit = new_fit;
