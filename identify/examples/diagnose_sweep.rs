@@ -114,6 +114,17 @@ fn main() {
                 );
             }
             println!("    finding: {}", d.finding);
+            for e in &d.effects {
+                println!(
+                    "    accepted {}: {}",
+                    e.name,
+                    e.params
+                        .iter()
+                        .map(|(k, v)| format!("{k} {v:.4e}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
+            }
         }
         let named: Vec<String> = d.effects.iter().map(|e| e.name.clone()).collect();
         println!(
