@@ -188,6 +188,14 @@ fn a_delay_and_a_missing_mode_that_fail_alone_are_named_as_a_pair() {
         "{:#?}",
         d.effects
     );
+    let mut with: Vec<&str> = d
+        .effects
+        .iter()
+        .filter_map(|e| e.accepted_with.as_deref())
+        .collect();
+    with.sort();
+    assert_eq!(with, ["actuation_delay", "unmodeled_mode"]);
+    assert!(d.finding.contains("together"), "{}", d.finding);
     let fin = flexarm_identify::diagnose::final_param_set(&d);
     for name in ["mode1_hz", "mode2_hz", "mode3_hz"] {
         let (v, t) = (fin.get(name).unwrap(), truth.params[name]);

@@ -145,16 +145,23 @@ pub fn to_json(d: &Diagnosis, files: &CampaignFiles) -> Value {
             "per_experiment": d.baseline.per_experiment,
             "params": d.baseline_fit.params_map(),
         },
-        "effects": d.effects.iter().map(|e| json!({
-            "name": e.name,
-            "evidence": e.evidence,
-            "gain": {
-                "fit_percent_before": e.gain.fit_percent_before,
-                "fit_percent_after": e.gain.fit_percent_after,
-                "bic_delta": e.gain.bic_delta,
-            },
-            "params": e.params,
-        })).collect::<Vec<_>>(),
+        "effects": d.effects.iter().map(|e| {
+            let mut v = json!({
+                "name": e.name,
+                "evidence": e.evidence,
+                "gain": {
+                    "fit_percent_before": e.gain.fit_percent_before,
+                    "fit_percent_after": e.gain.fit_percent_after,
+                    "bic_delta": e.gain.bic_delta,
+                },
+                "params": e.params,
+            });
+            // An extension of cli.md: the partner of an effect accepted as a pair.
+            if let Some(w) = &e.accepted_with {
+                v["accepted_with"] = json!(w);
+            }
+            v
+        }).collect::<Vec<_>>(),
         "final": {
             "fit_percent": d.final_fit.fit_percent,
             "nrmse": d.final_fit.nrmse,

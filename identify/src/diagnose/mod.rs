@@ -246,6 +246,10 @@ pub struct AcceptedEffect {
     pub params: BTreeMap<String, f64>,
     /// What removing it from the final model costs (when two or more were accepted).
     pub drop_one: Option<DropOne>,
+    /// The effect it was accepted together with, as a pair (at least one of the two did not
+    /// pass alone).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub accepted_with: Option<String>,
 }
 
 /// The held-out cost of removing one accepted effect from the final model (the others kept,
@@ -1293,8 +1297,8 @@ pub fn diagnose(
             };
             if names.len() > 1 {
                 evidence.push_str(&format!(
-                    "; accepted together with `{}` (the pair gains {:+.2} held-out points, \
-                     no single effect {PAIR_TRIGGER_POINTS:.0})",
+                    "; accepted together with `{}` (the pair gains {:+.2} held-out points \
+                     in screening; no single candidate gained {PAIR_TRIGGER_POINTS:.0})",
                     names[1 - i],
                     best.gain
                 ));
@@ -1315,6 +1319,7 @@ pub fn diagnose(
                 },
                 params,
                 drop_one: None,
+                accepted_with: (names.len() > 1).then(|| names[1 - i].clone()),
             });
         }
         lap(
@@ -1603,16 +1608,29 @@ fn finding_text(
                 .fit_percent_before
                 .total_cmp(&b.gain.fit_percent_before)
         });
+        // A pair accepted together is one step: "`a` and `b` together (…)".
+        let mut steps: Vec<String> = Vec::new();
+        let mut done: Vec<&str> = Vec::new();
+        for a in &order {
+            if done.contains(&a.name.as_str()) {
+                continue;
+            }
+            done.push(&a.name);
+            let names = match &a.accepted_with {
+                Some(b) => {
+                    done.push(b);
+                    format!("`{}` and `{b}` together", a.name)
+                }
+                None => format!("`{}`", a.name),
+            };
+            steps.push(format!(
+                "{names} ({:.1} → {:.1} %, BIC {:+.0})",
+                a.gain.fit_percent_before, a.gain.fit_percent_after, a.gain.bic_delta
+            ));
+        }
         s.push_str(&format!(
             ". Accepted one at a time as {}",
-            order
-                .iter()
-                .map(|a| format!(
-                    "`{}` ({:.1} → {:.1} %, BIC {:+.0})",
-                    a.name, a.gain.fit_percent_before, a.gain.fit_percent_after, a.gain.bic_delta
-                ))
-                .collect::<Vec<_>>()
-                .join(", then ")
+            steps.join(", then ")
         ));
     } else {
         s.push_str(&format!(
