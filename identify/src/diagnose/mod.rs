@@ -30,9 +30,9 @@
 //!    until none passes. While the held-out fit is poor and no single candidate gains much,
 //!    pairs with a member that fails alone are screened too, and a pair far ahead of every
 //!    single candidate is accepted as two effects (`screen_pairs`, [`PAIR_TRIGGER_POINTS`]:
-//!    a delay and a missing mode mask each other). The final model is then refitted from its values twice: with the
-//!    data's own estimates of the accepted effects put back (the re-seeded refit), and as
-//!    `flexarm identify` fits it (staged start, noise re-estimation, static-friction scan;
+//!    a delay and a missing mode mask each other). The final model is then refitted from
+//!    its values twice: with the data's own estimates of the accepted effects put back (the
+//!    re-seeded refit), and as `flexarm identify` fits it (staged start, noise re-estimation, static-friction scan;
 //!    `identify_final`); each is kept when it lowers the estimation BIC without losing
 //!    held-out fit.
 //! 5. **Strongest first**: with two or more accepted, each is removed from the final model in
@@ -132,7 +132,7 @@ pub struct DiagnoseSettings {
     pub staged_baseline: bool,
     /// Screen pairs of candidates when no single one gains [`PAIR_TRIGGER_POINTS`]
     /// (default true).
-    #[serde(default = "default_identify_final")]
+    #[serde(default = "default_true")]
     pub screen_pairs: bool,
 }
 
@@ -145,6 +145,10 @@ pub const PAIR_MARGIN_POINTS: f64 = 10.0;
 pub const PAIR_BELOW_FIT_PERCENT: f64 = 50.0;
 
 fn default_identify_final() -> bool {
+    true
+}
+
+fn default_true() -> bool {
     true
 }
 
@@ -165,7 +169,7 @@ impl Default for DiagnoseSettings {
             leave_out_unsettled: false,
             identify_final: default_identify_final(),
             staged_baseline: false,
-            screen_pairs: default_identify_final(),
+            screen_pairs: default_true(),
         }
     }
 }
@@ -1140,6 +1144,7 @@ pub fn diagnose(
             && best_single < PAIR_TRIGGER_POINTS
             && cur_stage.fit_percent < PAIR_BELOW_FIT_PERCENT
             && cands.len() >= 2
+            && accepted.len() + 2 <= settings.max_effects
         {
             let mut best_pair: Option<Screen> = None;
             for (i, a) in cands.iter().enumerate() {
@@ -1256,11 +1261,15 @@ pub fn diagnose(
         let (new_model, new_fit, new_stage) = match refit() {
             Ok(x) => x,
             Err(e) => {
+                let what = match &best.partner {
+                    Some(p) => format!("passed screening together with `{p}`"),
+                    None => "passed screening".to_string(),
+                };
                 last_why.insert(
                     best.name.clone(),
                     RejectedEffect {
                         name: best.name.clone(),
-                        why: format!("passed screening but the full refit failed: {e}"),
+                        why: format!("{what} but the full refit failed: {e}"),
                         screened: Some(Gain {
                             fit_percent_before: cur_stage.fit_percent,
                             fit_percent_after: best.held_out,
