@@ -42,6 +42,7 @@ fn main() {
         leave_out_unsettled: args.iter().any(|a| a == "--leave-out-unsettled"),
         staged_baseline: args.iter().any(|a| a == "--staged-baseline"),
         screen_pairs: !args.iter().any(|a| a == "--no-pairs"),
+        rescreen_passed: !args.iter().any(|a| a == "--no-rescreen"),
         ..DiagnoseSettings::default()
     };
     // confusion[true][named]; "none" row for clean campaigns, "none" column for nothing named.

@@ -94,6 +94,53 @@ pub fn svd(a: &[Vec<f64>]) -> Svd {
     Svd { u, s, v }
 }
 
+/// Singular values (descending) and right singular vectors of a tall `m × n` matrix, for
+/// the uses that need no `U` (rank, null-space shares, `(AᵀA)⁺`). For `m > 2n` the matrix is
+/// first reduced to its `n × n` triangular factor `R` by Householder QR (`A = QR`, the same
+/// singular values and `V`), and [`svd`] runs on `R`: O(m n²) once instead of Jacobi
+/// sweeps over `m`-long columns (QR-preconditioned Jacobi, Drmač & Veselić 2008, which
+/// keeps the small singular values accurate).
+pub fn svd_sv(a: &[Vec<f64>]) -> (Vec<f64>, Matrix) {
+    let n = a.first().map_or(0, |r| r.len());
+    let m = a.len();
+    if m <= 2 * n {
+        let d = svd(a);
+        return (d.s, d.v);
+    }
+    // Columns of A.
+    let mut w: Vec<Vec<f64>> = (0..n).map(|j| a.iter().map(|r| r[j]).collect()).collect();
+    for j in 0..n {
+        let norm = w[j][j..].iter().map(|x| x * x).sum::<f64>().sqrt();
+        if norm == 0.0 {
+            continue;
+        }
+        let alpha = if w[j][j] > 0.0 { -norm } else { norm };
+        // Householder vector v = x − α e₁ (stored in place of column j below the diagonal).
+        let mut v: Vec<f64> = w[j][j..].to_vec();
+        v[0] -= alpha;
+        let vv: f64 = v.iter().map(|x| x * x).sum();
+        if vv == 0.0 {
+            continue;
+        }
+        w[j][j] = alpha;
+        for x in w[j][j + 1..].iter_mut() {
+            *x = 0.0;
+        }
+        for col in w.iter_mut().skip(j + 1) {
+            let dot: f64 = col[j..].iter().zip(&v).map(|(x, y)| x * y).sum();
+            let f = 2.0 * dot / vv;
+            for (x, y) in col[j..].iter_mut().zip(&v) {
+                *x -= f * y;
+            }
+        }
+    }
+    let r: Matrix = (0..n)
+        .map(|i| (0..n).map(|j| if i <= j { w[j][i] } else { 0.0 }).collect())
+        .collect();
+    let d = svd(&r);
+    (d.s, d.v)
+}
+
 /// Solves the symmetric positive definite system `A x = b` by Cholesky; `None` if `A` is
 /// not numerically positive definite.
 pub fn cholesky_solve(a: &[Vec<f64>], b: &[f64]) -> Option<Vec<f64>> {
@@ -192,6 +239,42 @@ mod tests {
                 }
             }
             assert!(d.s.windows(2).all(|w| w[0] >= w[1]));
+        }
+    }
+
+    /// The QR-reduced path gives the singular values and the right subspaces of the
+    /// direct Jacobi SVD, for well-conditioned, badly scaled and rank-deficient columns.
+    #[test]
+    fn svd_sv_matches_svd_on_tall_matrices() {
+        let mut rng = SplitMix64::new(11);
+        for (m, n, case) in [(200, 6, 0), (500, 12, 1), (300, 5, 2), (40, 6, 0)] {
+            let mut a: Matrix = (0..m).map(|_| rng.normal_vec(n, 1.0)).collect();
+            for row in a.iter_mut() {
+                match case {
+                    1 => row[3] *= 1e-7,
+                    2 => row[2] = row[0] + row[1],
+                    _ => {}
+                }
+            }
+            let d = svd(&a);
+            let (s, v) = svd_sv(&a);
+            let smax = d.s[0];
+            for k in 0..n {
+                assert!((s[k] - d.s[k]).abs() <= 1e-10 * smax, "{m}x{n} s[{k}]");
+            }
+            // The projector onto each well-separated singular vector agrees (signs aside).
+            for k in 0..n {
+                if d.s[k] < 1e-8 * smax {
+                    continue;
+                }
+                for i in 0..n {
+                    for j in 0..n {
+                        let p1 = d.v[i][k] * d.v[j][k];
+                        let p2 = v[i][k] * v[j][k];
+                        assert!((p1 - p2).abs() < 1e-8, "{m}x{n} v[{k}]");
+                    }
+                }
+            }
         }
     }
 

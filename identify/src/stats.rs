@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dist::{chi2_cdf, chi2_quantile, normal_quantile, student_t_quantile};
 use crate::error::{check_finite, check_same_len, IdentifyError, Result};
-use crate::linalg::{at_b, cholesky_solve, svd, Matrix};
+use crate::linalg::{at_b, cholesky_solve, svd, svd_sv, Matrix};
 
 fn mean(x: &[f64]) -> f64 {
     x.iter().sum::<f64>() / x.len() as f64
@@ -468,7 +468,13 @@ pub fn parameter_uncertainty(
                 .collect()
         })
         .collect();
-    let s = svd(&scaled);
+    // U is not needed here (rank, null-space shares and (JᵀJ)⁺ take S and V only).
+    let (s_vals, v_right) = svd_sv(&scaled);
+    let s = crate::linalg::Svd {
+        u: Vec::new(),
+        s: s_vals,
+        v: v_right,
+    };
     let smax = s.s.first().copied().unwrap_or(0.0);
     let rank = s.s.iter().filter(|&&v| v > cfg.rcond * smax).count();
     let mut identifiable: Vec<bool> = (0..k)

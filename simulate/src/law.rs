@@ -78,6 +78,10 @@ impl TorqueProfile {
     /// `1/duration` from `1/duration` to `bandwidth_hz` with random phases (flat spectrum up
     /// to the band edge, as the paper's "white noise with 100 Hz flat range"), scaled to
     /// standard deviation `std_nm`. Deterministic per seed.
+    ///
+    /// The samples cost O(n · n_f) (10⁷ operations for a 20 s run); a fit rebuilds the
+    /// replay law of every free-motion run for each problem it sets up, so the last few
+    /// profiles made are kept and handed out again (same arguments, same bits).
     pub fn band_limited_noise(
         std_nm: f64,
         bandwidth_hz: f64,
@@ -85,6 +89,49 @@ impl TorqueProfile {
         sample_period_s: f64,
         seed: u64,
     ) -> Self {
+        use std::sync::{Mutex, OnceLock};
+        type Key = [u64; 5];
+        type Memo = Mutex<Vec<(Key, Vec<f64>)>>;
+        const KEEP: usize = 16;
+        static MEMO: OnceLock<Memo> = OnceLock::new();
+        let key: Key = [
+            std_nm.to_bits(),
+            bandwidth_hz.to_bits(),
+            duration_s.to_bits(),
+            sample_period_s.to_bits(),
+            seed,
+        ];
+        let memo = MEMO.get_or_init(|| Mutex::new(Vec::new()));
+        if let Ok(m) = memo.lock() {
+            if let Some((_, v)) = m.iter().find(|(k, _)| *k == key) {
+                return TorqueProfile::Samples {
+                    torque_nm: v.clone(),
+                };
+            }
+        }
+        let out = Self::band_limited_noise_samples(
+            std_nm,
+            bandwidth_hz,
+            duration_s,
+            sample_period_s,
+            seed,
+        );
+        if let Ok(mut m) = memo.lock() {
+            if m.len() >= KEEP {
+                m.remove(0);
+            }
+            m.push((key, out.clone()));
+        }
+        TorqueProfile::Samples { torque_nm: out }
+    }
+
+    fn band_limited_noise_samples(
+        std_nm: f64,
+        bandwidth_hz: f64,
+        duration_s: f64,
+        sample_period_s: f64,
+        seed: u64,
+    ) -> Vec<f64> {
         let n = (duration_s / sample_period_s).round() as usize;
         let df = 1.0 / duration_s.max(sample_period_s);
         let n_f = ((bandwidth_hz / df).floor() as usize).max(1);
@@ -112,7 +159,7 @@ impl TorqueProfile {
                 }
             }
         }
-        TorqueProfile::Samples { torque_nm: out }
+        out
     }
 }
 
@@ -186,6 +233,34 @@ impl Law {
         match self {
             Law::Explicit { law } | Law::HoldThenClose { law, .. } => Some(law),
             _ => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TorqueProfile;
+
+    /// The kept profiles are the same bits as a fresh computation, for repeated and
+    /// interleaved arguments (more than the memo keeps).
+    #[test]
+    fn band_limited_noise_memo_returns_the_same_bits() {
+        for round in 0..2 {
+            for seed in 0..20u64 {
+                let TorqueProfile::Samples { torque_nm: got } =
+                    TorqueProfile::band_limited_noise(0.05, 100.0, 2.0, 1e-3, seed)
+                else {
+                    panic!("not samples");
+                };
+                let fresh = TorqueProfile::band_limited_noise_samples(0.05, 100.0, 2.0, 1e-3, seed);
+                assert_eq!(got.len(), 2000);
+                assert!(
+                    got.iter()
+                        .zip(&fresh)
+                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "round {round}, seed {seed}"
+                );
+            }
         }
     }
 }

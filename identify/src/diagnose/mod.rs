@@ -134,6 +134,10 @@ pub struct DiagnoseSettings {
     /// (default true).
     #[serde(default = "default_true")]
     pub screen_pairs: bool,
+    /// Keep screening, in later rounds, every candidate that passed a screening in an
+    /// earlier one, also when its signature no longer fires (default true).
+    #[serde(default = "default_true")]
+    pub rescreen_passed: bool,
 }
 
 /// Below this best single-candidate held-out gain (points), pairs are screened.
@@ -170,6 +174,7 @@ impl Default for DiagnoseSettings {
             identify_final: default_identify_final(),
             staged_baseline: false,
             screen_pairs: default_true(),
+            rescreen_passed: default_true(),
         }
     }
 }
@@ -937,6 +942,8 @@ pub fn diagnose(
     let mut last_why: BTreeMap<String, RejectedEffect> = BTreeMap::new();
     let mut screened_any = 0usize;
     let mut excluded: Vec<String> = Vec::new();
+    // Every candidate that has passed a screening (held-out gain and BIC) in some round.
+    let mut ever_passed: Vec<String> = Vec::new();
     while accepted.len() < settings.max_effects {
         let on = cur_model.effects.names();
         let mut cands: Vec<String> = Vec::new();
@@ -947,6 +954,17 @@ pub fn diagnose(
                     && !on.contains(&e.as_str())
                     && !cands.contains(e)
                 {
+                    cands.push(e.clone());
+                }
+            }
+        }
+        // A candidate that passed an earlier round stays one after its signature stops
+        // firing: the signature gates the screening, but once the data has shown the effect
+        // helps, the effect accepted instead may only have hidden its signature (a delay
+        // absorbs a filter's lag in the lag signature, not in the fit).
+        if settings.rescreen_passed {
+            for e in &ever_passed {
+                if !on.contains(&e.as_str()) && !cands.contains(e) && !excluded.contains(e) {
                     cands.push(e.clone());
                 }
             }
@@ -1092,6 +1110,9 @@ pub fn diagnose(
             };
             if gain >= settings.min_gain_percent && bic_delta < 0.0 {
                 passed_alone.push(name.clone());
+                if !ever_passed.contains(name) {
+                    ever_passed.push(name.clone());
+                }
                 passing.push(Screen {
                     name: name.clone(),
                     partner: None,
