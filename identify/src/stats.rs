@@ -468,18 +468,13 @@ pub fn parameter_uncertainty(
                 .collect()
         })
         .collect();
-    // U is not needed here (rank, null-space shares and (JᵀJ)⁺ take S and V only).
-    let (s_vals, v_right) = svd_sv(&scaled);
-    let s = crate::linalg::Svd {
-        u: Vec::new(),
-        s: s_vals,
-        v: v_right,
-    };
-    let smax = s.s.first().copied().unwrap_or(0.0);
-    let rank = s.s.iter().filter(|&&v| v > cfg.rcond * smax).count();
+    // Rank, null-space shares and (JᵀJ)⁺ take the singular values and V only.
+    let (sv, vr) = svd_sv(&scaled);
+    let smax = sv.first().copied().unwrap_or(0.0);
+    let rank = sv.iter().filter(|&&v| v > cfg.rcond * smax).count();
     let mut identifiable: Vec<bool> = (0..k)
         .map(|j| {
-            let share: f64 = (rank..k).map(|i| s.v[j][i] * s.v[j][i]).sum();
+            let share: f64 = (rank..k).map(|i| vr[j][i] * vr[j][i]).sum();
             d[j] > 0.0 && share <= cfg.null_share
         })
         .collect();
@@ -495,7 +490,7 @@ pub fn parameter_uncertainty(
             (0..k)
                 .map(|b| {
                     (0..rank)
-                        .map(|i| s.v[a][i] * s.v[b][i] / (s.s[i] * s.s[i]))
+                        .map(|i| vr[a][i] * vr[b][i] / (sv[i] * sv[i]))
                         .sum()
                 })
                 .collect()
@@ -552,7 +547,7 @@ pub fn parameter_uncertainty(
     let intervals = (0..k)
         .map(|j| std_err[j].map(|se| (params[j] - tq * se, params[j] + tq * se)))
         .collect();
-    let smin = s.s.last().copied().unwrap_or(0.0);
+    let smin = sv.last().copied().unwrap_or(0.0);
     Ok(ParameterUncertainty {
         sigma2,
         dof,
@@ -562,7 +557,7 @@ pub fn parameter_uncertainty(
         } else {
             f64::INFINITY
         },
-        scaled_singular_values: s.s,
+        scaled_singular_values: sv,
         covariance,
         std_err,
         relative_std_err,

@@ -4,6 +4,8 @@
 mod diagnose_common;
 use diagnose_common as common;
 
+use flexarm_datasets::Truth;
+use flexarm_identify::campaign::FitData;
 use flexarm_identify::diagnose::{diagnose, list_campaign_dir, DiagnoseSettings, Diagnosis};
 use flexarm_simulate::{ArmModel, ModeSource, Rig};
 
@@ -21,6 +23,25 @@ fn run_with(spec: Option<String>, seed: u64, leave_out_unsettled: bool) -> Diagn
         ..DiagnoseSettings::default()
     };
     diagnose(&base, &rig, &data, &settings).unwrap()
+}
+
+/// The sweep's campaign of `seed` (its hidden effects checked to be `hidden`), diagnosed
+/// with the default settings; with the runs and the generator's truth for scoring.
+fn run_drawn(seed: u64, hidden: &[&str]) -> (Diagnosis, FitData, Truth) {
+    let (names, spec) = common::draw(seed);
+    assert_eq!(names, hidden);
+    let rig = Rig::paper();
+    let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
+    let (data, truth) = common::campaign_with_truth(seed, spec);
+    let settings = DiagnoseSettings {
+        stability: None,
+        ..DiagnoseSettings::default()
+    };
+    (
+        diagnose(&base, &rig, &data, &settings).unwrap(),
+        data,
+        truth,
+    )
 }
 
 fn named(d: &Diagnosis) -> Vec<&str> {
@@ -121,17 +142,7 @@ fn unsettled_force_loops_can_be_left_out_and_the_filter_is_then_named() {
 /// +11.4 %.)
 #[test]
 fn accepted_parameters_meet_the_identify_tolerances() {
-    let seed = 7;
-    let (names, spec) = common::draw(seed);
-    assert_eq!(names, ["joint_friction", "actuation_delay"]);
-    let rig = Rig::paper();
-    let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
-    let (data, truth) = common::campaign_with_truth(seed, spec);
-    let settings = DiagnoseSettings {
-        stability: None,
-        ..DiagnoseSettings::default()
-    };
-    let d = diagnose(&base, &rig, &data, &settings).unwrap();
+    let (d, data, truth) = run_drawn(7, &["joint_friction", "actuation_delay"]);
     let mut n = named(&d);
     n.sort();
     assert_eq!(n, ["actuation_delay", "joint_friction"]);
@@ -167,17 +178,7 @@ fn accepted_parameters_meet_the_identify_tolerances() {
 /// `unmodeled_mode`, with mode 2 off by 5 %.
 #[test]
 fn a_delay_and_a_missing_mode_that_fail_alone_are_named_as_a_pair() {
-    let seed = 47;
-    let (names, spec) = common::draw(seed);
-    assert_eq!(names, ["actuation_delay", "unmodeled_mode"]);
-    let rig = Rig::paper();
-    let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
-    let (data, truth) = common::campaign_with_truth(seed, spec);
-    let settings = DiagnoseSettings {
-        stability: None,
-        ..DiagnoseSettings::default()
-    };
-    let d = diagnose(&base, &rig, &data, &settings).unwrap();
+    let (d, data, truth) = run_drawn(47, &["actuation_delay", "unmodeled_mode"]);
     let mut n = named(&d);
     n.sort();
     assert_eq!(n, ["actuation_delay", "unmodeled_mode"], "{:#?}", d.notes);

@@ -826,11 +826,23 @@ fn keep_refit_if_better(
     }
 }
 
-fn pick_best_name(passing: &[Screen]) -> Option<String> {
-    passing
-        .iter()
-        .max_by(|a, b| a.gain.total_cmp(&b.gain))
-        .map(|s| s.name.clone())
+/// What a screening fit of `model` (the current effects plus `names`) moves: every
+/// parameter a full refit moves (`full`, [`DiagnoseSettings::screen_full`]), or the modal
+/// frequencies, the sensor stiffness and the new effects' own parameters.
+fn screening_free(
+    model: &ArmModel,
+    names: &[&String],
+    n_base_modes: usize,
+    full: bool,
+) -> Vec<String> {
+    if full {
+        return candidates::full_free(model);
+    }
+    let mut f = candidates::core_free(model, n_base_modes);
+    for n in names {
+        f.extend(candidates::effect_params(model, n, n_base_modes));
+    }
+    f
 }
 
 fn pick_best(passing: Vec<Screen>) -> Option<Screen> {
@@ -983,8 +995,6 @@ pub fn diagnose(
         let before = criteria_of(&cur_model, &screen.runs, method, cur_k)?;
         let bic_before = before.bic;
         let mut passing: Vec<Screen> = Vec::new();
-        // The candidates whose screening fit passed alone (for the pairs below).
-        let mut passed_alone: Vec<String> = Vec::new();
         for name in &cands {
             screened_any += 1;
             let effects = candidates::with_effect(&base, &cur_model.effects, name);
@@ -1010,14 +1020,7 @@ pub fn diagnose(
             let from_signature = values != cur_values;
             let screen_from = |values: &BTreeMap<String, f64>| -> Result<(ArmModel, FitResult)> {
                 let m0 = candidates::build(&base, rig, &effects, values)?;
-                let extra = candidates::effect_params(&m0, name, n_base_modes);
-                let free = if settings.screen_full {
-                    candidates::full_free(&m0)
-                } else {
-                    let mut f = candidates::core_free(&m0, n_base_modes);
-                    f.extend(extra.iter().cloned());
-                    f
-                };
+                let free = screening_free(&m0, &[name], n_base_modes, settings.screen_full);
                 let fs = fixed_weight_settings(Some(free), method, settings.screen_lm_iters, false);
                 let fit = fit_campaign(&m0, &screen, &fs)?;
                 Ok((m0, fit))
@@ -1109,7 +1112,6 @@ pub fn diagnose(
                 bic_delta,
             };
             if gain >= settings.min_gain_percent && bic_delta < 0.0 {
-                passed_alone.push(name.clone());
                 if !ever_passed.contains(name) {
                     ever_passed.push(name.clone());
                 }
@@ -1157,10 +1159,9 @@ pub fn diagnose(
         // the pairs of the candidates the signatures point to with at least one member that
         // does not pass alone are screened as well, and a pair whose gain beats the best
         // single one by PAIR_MARGIN_POINTS is accepted as two effects.
-        let best_single = passing
-            .iter()
-            .map(|p| p.gain)
-            .fold(f64::NEG_INFINITY, f64::max);
+        let best_alone = passing.iter().max_by(|a, b| a.gain.total_cmp(&b.gain));
+        let best_single = best_alone.map_or(f64::NEG_INFINITY, |p| p.gain);
+        let best_name = best_alone.map(|p| p.name.clone());
         if settings.screen_pairs
             && best_single < PAIR_TRIGGER_POINTS
             && cur_stage.fit_percent < PAIR_BELOW_FIT_PERCENT
@@ -1172,7 +1173,8 @@ pub fn diagnose(
                 for b in &cands[i + 1..] {
                     // Only pairs with a member that does not pass alone: two effects that
                     // each pass are the single-effect search's to take in turn.
-                    if passed_alone.contains(a) && passed_alone.contains(b) {
+                    let passed_alone = |n: &String| passing.iter().any(|p| &p.name == n);
+                    if passed_alone(a) && passed_alone(b) {
                         continue;
                     }
                     let mut effects = candidates::with_effect(&base, &cur_model.effects, a);
@@ -1188,7 +1190,7 @@ pub fn diagnose(
                     }
                     let screened = (|| -> Result<(ArmModel, f64, f64)> {
                         let m0 = candidates::build(&base, rig, &effects, &values)?;
-                        let free = candidates::full_free(&m0);
+                        let free = screening_free(&m0, &[a, b], n_base_modes, settings.screen_full);
                         let fs = fixed_weight_settings(
                             Some(free),
                             method,
@@ -1233,7 +1235,6 @@ pub fn diagnose(
             // A best pair that holds the best single candidate agrees with the greedy step:
             // that one is accepted alone and its partner judged in the next round, against
             // the model that then has it.
-            let best_name = pick_best_name(&passing);
             if let Some(p) = best_pair {
                 let agrees = best_name
                     .as_ref()
