@@ -142,7 +142,7 @@ fn unsettled_force_loops_can_be_left_out_and_the_filter_is_then_named() {
 /// +11.4 %.)
 #[test]
 fn accepted_parameters_meet_the_identify_tolerances() {
-    let (d, data, truth) = run_drawn(7, &["joint_friction", "actuation_delay"]);
+    let (d, _, truth) = run_drawn(7, &["joint_friction", "actuation_delay"]);
     let mut n = named(&d);
     n.sort();
     assert_eq!(n, ["actuation_delay", "joint_friction"]);
