@@ -43,6 +43,12 @@ fn main() {
         staged_baseline: args.iter().any(|a| a == "--staged-baseline"),
         screen_pairs: !args.iter().any(|a| a == "--no-pairs"),
         rescreen_passed: !args.iter().any(|a| a == "--no-rescreen"),
+        prune: !args.iter().any(|a| a == "--no-prune"),
+        always_screen: match cli_args::flag(&args, "--always-screen") {
+            Some(s) if s == "none" => Vec::new(),
+            Some(s) => s.split(',').map(String::from).collect(),
+            None => DiagnoseSettings::default().always_screen,
+        },
         ..DiagnoseSettings::default()
     };
     // confusion[true][named]; "none" row for clean campaigns, "none" column for nothing named.

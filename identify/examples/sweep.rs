@@ -180,6 +180,10 @@ fn main() {
     );
 }
 
+fn args_notes() -> bool {
+    std::env::args().any(|a| a == "--notes")
+}
+
 /// 25-start robustness on one campaign: every free parameter of the nominal model scaled by
 /// a factor drawn uniformly in [0.5, 1.5] (within its bounds), then the full procedure.
 fn robustness(rig: &Rig, effects: &str, seed: u64, starts: usize, settings: &FitSettings) {
@@ -196,12 +200,25 @@ fn robustness(rig: &Rig, effects: &str, seed: u64, starts: usize, settings: &Fit
         // The whole procedure (data-driven estimates, staged grids, LM) from a perturbed
         // nominal model: what a user with a wrong rig description would get.
         let st = settings.clone();
+        let sp = start.params();
+        let start_of = |n: &str| sp.get(n).map_or(f64::NAN, |v| v / truth.params[n]);
         match fit_campaign(&start, &data, &st) {
             Ok(f) => {
                 println!(
-                    "start {i:>2}: {:?} cost {:.1} {:.1}s",
-                    f.status, f.cost[2], f.elapsed_s
+                    "start {i:>2}: {:?} cost {:.1} {:.1}s (start ×truth: mode1 {:.2}, mode2 {:.2}, \
+                     stiffness {:.2})",
+                    f.status,
+                    f.cost[2],
+                    f.elapsed_s,
+                    start_of("mode1_hz"),
+                    start_of("mode2_hz"),
+                    start_of("sensor_stiffness_n_per_m")
                 );
+                if args_notes() {
+                    for n in &f.notes {
+                        println!("    {n}");
+                    }
+                }
                 results.push(Some(f));
             }
             Err(e) => {

@@ -209,3 +209,51 @@ fn a_delay_and_a_missing_mode_that_fail_alone_are_named_as_a_pair() {
         "delay {delay}"
     );
 }
+
+/// A hidden delay alone is named alone (sweep seed 27: 2.7 ms). A sensor filter passed its
+/// screening in round 2 (a screening fit moves every parameter, so part of any candidate's
+/// gain is those parameters' extra iterations); the backward step finds that removing it
+/// from the final model costs less than the acceptance threshold and takes it out again.
+#[test]
+fn an_effect_the_final_model_does_not_need_is_taken_out_again() {
+    let (d, data, truth) = run_drawn(27, &["actuation_delay"]);
+    assert_eq!(named(&d), ["actuation_delay"], "{:#?}", d.notes);
+    let fin = flexarm_identify::diagnose::final_param_set(&d);
+    let ts = data.runs[0].sample_period_s;
+    let delay = fin.get("actuation_delay_s").unwrap();
+    assert!(
+        (delay - truth.params["actuation_delay_s"]).abs() < 0.5 * ts,
+        "delay {delay}"
+    );
+    assert!(fin.get("sensor_filter_hz").is_none(), "{fin:?}");
+    // Every effect not named says why, with its screening numbers where it was screened.
+    let filter = d
+        .rejected
+        .iter()
+        .find(|r| r.name == "sensor_filter")
+        .expect("the filter is reported");
+    assert!(filter.screened.is_some(), "{filter:?}");
+    assert!(
+        d.final_fit.fit_percent > 90.0,
+        "{}",
+        d.final_fit.fit_percent
+    );
+}
+
+/// A filter near the Nyquist frequency with a missing mode (sweep seed 20: 367 Hz at 1 kHz,
+/// the beam's third mode). The filter's lag signature stays silent (half a sample of lag,
+/// under the mode's residual), so the filter is screened every round anyway, from a grid
+/// of cut-offs; both are named.
+#[test]
+fn a_filter_without_a_signature_is_screened_and_named() {
+    let (d, _, truth) = run_drawn(20, &["sensor_filter", "unmodeled_mode"]);
+    let mut n = named(&d);
+    n.sort();
+    assert_eq!(n, ["sensor_filter", "unmodeled_mode"], "{:#?}", d.notes);
+    let lag = d.signatures.iter().find(|s| s.name == "filter").unwrap();
+    assert!(!lag.fired, "{lag:?}");
+    let fin = flexarm_identify::diagnose::final_param_set(&d);
+    let (v, t) = (fin.get("mode3_hz").unwrap(), truth.params["mode3_hz"]);
+    assert!((v / t - 1.0).abs() < 0.01, "mode 3: {v} against {t}");
+    assert!(d.final_fit.fit_percent > d.baseline.fit_percent + 20.0);
+}

@@ -138,6 +138,17 @@ pub struct DiagnoseSettings {
     /// earlier one, also when its signature no longer fires (default true).
     #[serde(default = "default_true")]
     pub rescreen_passed: bool,
+    /// Candidates screened in every round whether or not a signature points to them
+    /// (default: `sensor_filter`, whose lag signature cannot see a cut-off near the Nyquist
+    /// frequency: a 370 Hz filter at 1 kHz lags the force by half a sample, and any other
+    /// missing effect's residual hides that; `docs/diagnose.md`, section 15).
+    #[serde(default = "default_always_screen")]
+    pub always_screen: Vec<String>,
+    /// Backward step after the drop-one ranking: take out again, one at a time, an accepted
+    /// effect whose removal costs less than `min_gain_percent` held-out points (default
+    /// true).
+    #[serde(default = "default_true")]
+    pub prune: bool,
 }
 
 /// Below this best single-candidate held-out gain (points), pairs are screened.
@@ -154,6 +165,10 @@ fn default_identify_final() -> bool {
 
 fn default_true() -> bool {
     true
+}
+
+fn default_always_screen() -> Vec<String> {
+    vec!["sensor_filter".into()]
 }
 
 impl Default for DiagnoseSettings {
@@ -175,6 +190,8 @@ impl Default for DiagnoseSettings {
             staged_baseline: false,
             screen_pairs: default_true(),
             rescreen_passed: default_true(),
+            always_screen: default_always_screen(),
+            prune: default_true(),
         }
     }
 }
@@ -584,6 +601,45 @@ fn gap_start(
     Ok(v)
 }
 
+/// Cut-offs (Hz) of the sensor filter's screening start grid: log-spaced from well below the
+/// modes a force loop excites to past the rig's default, so the start lands in the basin of
+/// a filter near the Nyquist frequency as well as of one at a few hundred Hz.
+pub const FILTER_GRID_HZ: [f64; 13] = [
+    120.0, 150.0, 190.0, 240.0, 300.0, 380.0, 480.0, 600.0, 800.0, 1000.0, 1600.0, 2500.0, 4000.0,
+];
+
+/// The sensor filter's screening start: `values` with the cut-off of [`FILTER_GRID_HZ`] (or
+/// the value `values` already holds, from the filter signature or the default) whose model
+/// has the least weighted residual sum on `runs`. The output-error cost of a cut-off has a
+/// basin per phase lobe of the force loop: LM from the rig's 1600 Hz reaches a filter at
+/// 370 Hz only when the grid places it there (sweep seed 20: from 1600 Hz the screening
+/// ended at 8.7 kHz, a 26 µs lag that only nudges the sensor mode).
+fn filter_start(
+    base: &ArmModel,
+    rig: &Rig,
+    effects: &Effects,
+    values: BTreeMap<String, f64>,
+    runs: &[FitRun],
+    method: Method,
+) -> Result<BTreeMap<String, f64>> {
+    let m0 = candidates::build(base, rig, effects, &values)?;
+    let p0 = m0.params();
+    let name = "sensor_filter_hz".to_string();
+    let Some(v0) = p0.get(&name) else {
+        return Ok(values);
+    };
+    let prob = OeProblem::new(&m0, &p0, std::slice::from_ref(&name), runs, method)?;
+    let mut best = prob.cost_below(&p0, f64::INFINITY);
+    let p = crate::fit::grid2(&prob, &p0, (&name, &FILTER_GRID_HZ), None, &mut best);
+    let mut v = values;
+    if let Some(hz) = p.get(&name) {
+        if hz != v0 {
+            v.insert(name, hz);
+        }
+    }
+    Ok(v)
+}
+
 /// Mean fit % (a failed simulation counts as −1000 %).
 fn mean_fit(blocks: &[&BlockFit]) -> (f64, f64) {
     if blocks.is_empty() {
@@ -981,6 +1037,15 @@ pub fn diagnose(
                 }
             }
         }
+        for e in &settings.always_screen {
+            if settings.candidates.contains(e)
+                && !on.contains(&e.as_str())
+                && !cands.contains(e)
+                && !excluded.contains(e)
+            {
+                cands.push(e.clone());
+            }
+        }
         if settings.screen_all {
             for e in &settings.candidates {
                 if !on.contains(&e.as_str()) && !cands.contains(e) && !excluded.contains(e) {
@@ -1016,6 +1081,21 @@ pub fn diagnose(
                         .copied()
                         .unwrap_or(f64::NAN)
                 ));
+            }
+            if name == "sensor_filter" {
+                let before_hz = values.get("sensor_filter_hz").copied();
+                values = filter_start(&base, rig, &effects, values, &screen.runs, method)?;
+                let after_hz = values.get("sensor_filter_hz").copied();
+                if after_hz != before_hz {
+                    notes.push(format!(
+                        "round {}: {name}: screening starts at {:.0} Hz (the best of a grid of \
+                         {:.0}–{:.0} Hz)",
+                        accepted.len() + 1,
+                        after_hz.unwrap_or(f64::NAN),
+                        FILTER_GRID_HZ[0],
+                        FILTER_GRID_HZ[FILTER_GRID_HZ.len() - 1]
+                    ));
+                }
             }
             let from_signature = values != cur_values;
             let screen_from = |values: &BTreeMap<String, f64>| -> Result<(ArmModel, FitResult)> {
@@ -1449,9 +1529,18 @@ pub fn diagnose(
     // effect was screened (separation cannot help an undamped, frictionless model whose
     // force rings and drifts), so the accepted effects are ranked by what removing each one
     // from the final model costs on the held-out runs, the others kept and refitted.
-    if accepted.len() >= 2 {
+    //
+    // Backward step: an accepted effect whose removal (the rest refitted) costs less than
+    // `min_gain_percent` held-out points fails the acceptance test against the final model,
+    // and is removed (the weakest first, then the ranking is redone). An effect the greedy
+    // search took while the model still lacked others can lose its use once they are in;
+    // and a screening fit moves every parameter, so part of a candidate's gain is only
+    // those parameters' extra iterations (sweep seed 27: a 22 kHz "filter" gained 6 points
+    // in screening, 0.2 of them its own).
+    while accepted.len() >= 2 {
         let values = cur_model.params().to_map();
         let force_now = force_fit(&cur_stage, &split.held_out);
+        let mut withouts: Vec<Option<(ArmModel, FitResult, StageFit)>> = Vec::new();
         for i in 0..accepted.len() {
             let mut effects = Effects::default();
             for (j, a) in accepted.iter().enumerate() {
@@ -1459,8 +1548,8 @@ pub fn diagnose(
                     effects = candidates::with_effect(&base, &effects, &a.name);
                 }
             }
-            let without = || -> Result<StageFit> {
-                let (m1, _) = fit_all_free(
+            let without = || -> Result<(ArmModel, FitResult, StageFit)> {
+                let (m1, f1) = fit_all_free(
                     &base,
                     rig,
                     &effects,
@@ -1469,10 +1558,11 @@ pub fn diagnose(
                     method,
                     settings.screen_lm_iters,
                 )?;
-                stage(&m1, data, &val_i, method, f64::NAN)
+                let st = stage(&m1, data, &val_i, method, f64::NAN)?;
+                Ok((m1, f1, st))
             };
             match without() {
-                Ok(st) => {
+                Ok((m1, f1, st)) => {
                     let d = DropOne {
                         force_fit_loss: force_now - force_fit(&st, &split.held_out),
                         fit_loss: cur_stage.fit_percent - st.fit_percent,
@@ -1487,15 +1577,120 @@ pub fn diagnose(
                         d.force_fit_loss
                     ));
                     accepted[i].drop_one = Some(d);
+                    withouts.push(Some((m1, f1, st)));
                 }
-                Err(e) => notes.push(format!(
-                    "drop-one: without {}: the refit failed ({e}); ranked by its acceptance gain",
-                    accepted[i].name
-                )),
+                Err(e) => {
+                    notes.push(format!(
+                        "drop-one: without {}: the refit failed ({e}); ranked by its acceptance \
+                         gain",
+                        accepted[i].name
+                    ));
+                    withouts.push(None);
+                }
             }
         }
-        rank_strongest_first(&mut accepted, settings.min_gain_percent);
-        lap(&mut stages, "drop-one ranking");
+        let weakest = accepted
+            .iter()
+            .enumerate()
+            .filter_map(|(i, a)| Some((i, a.drop_one?.fit_loss)))
+            .filter(|(i, loss)| {
+                loss.is_finite() && *loss < settings.min_gain_percent && withouts[*i].is_some()
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        let pruned = match (settings.prune, weakest) {
+            (true, Some((i, loss))) => {
+                let (m1, f1, mut st) = withouts[i].take().expect("filtered on is_some");
+                match bic_of(&m1, &est.runs, method, f1.criteria.k) {
+                    Ok(b) => {
+                        st.bic = b;
+                        let gone = accepted.remove(i);
+                        notes.push(format!(
+                            "backward step: {} removed: without it the refitted model loses \
+                             {loss:+.2} held-out points (needs ≥ {:.2}); held-out {:.2} → \
+                             {:.2} %",
+                            gone.name,
+                            settings.min_gain_percent,
+                            cur_stage.fit_percent,
+                            st.fit_percent
+                        ));
+                        last_why.insert(
+                            gone.name.clone(),
+                            RejectedEffect {
+                                name: gone.name.clone(),
+                                why: format!(
+                                    "accepted as cause {} (held-out {:.2} → {:.2} %), but \
+                                     removing it from the final model and refitting the rest \
+                                     loses only {loss:+.2} held-out points (needs ≥ {:.2}): \
+                                     taken out again",
+                                    i + 1,
+                                    gone.gain.fit_percent_before,
+                                    gone.gain.fit_percent_after,
+                                    settings.min_gain_percent
+                                ),
+                                screened: Some(gone.gain),
+                            },
+                        );
+                        for a in accepted.iter_mut() {
+                            a.drop_one = None;
+                            for (n, v) in a.params.iter_mut() {
+                                if let Some(x) = f1.params.get(n) {
+                                    *v = x;
+                                }
+                            }
+                            if a.accepted_with.as_deref() == Some(gone.name.as_str()) {
+                                a.accepted_with = None;
+                                a.evidence.push_str(&format!(
+                                    " (`{}`, accepted with it, was taken out again by the \
+                                     backward step)",
+                                    gone.name
+                                ));
+                            }
+                        }
+                        cur_model = m1;
+                        cur_fit = f1;
+                        cur_stage = st;
+                        true
+                    }
+                    Err(e) => {
+                        notes.push(format!(
+                            "backward step: {} not removed: the model without it has no BIC \
+                             ({e})",
+                            accepted[i].name
+                        ));
+                        false
+                    }
+                }
+            }
+            _ => false,
+        };
+        if !pruned {
+            rank_strongest_first(&mut accepted, settings.min_gain_percent);
+            lap(&mut stages, "drop-one ranking");
+            break;
+        }
+        lap(&mut stages, "drop-one ranking and backward step");
+        if settings.identify_final {
+            let fs = FitSettings {
+                method,
+                ..FitSettings::default()
+            };
+            let polished = || -> Result<(ArmModel, FitResult, StageFit)> {
+                let f = fit_campaign(&cur_model, &est, &fs)?;
+                let m = cur_model.with_params(&f.params)?;
+                let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
+                let st = stage(&m, data, &val_i, method, b)?;
+                Ok((m, f, st))
+            };
+            keep_refit_if_better(
+                "identify-grade fit after the backward step",
+                polished(),
+                settings.min_gain_percent,
+                (&mut cur_model, &mut cur_fit, &mut cur_stage),
+                &mut accepted,
+                &mut notes,
+            );
+            lap(&mut stages, "identify-grade fit after the backward step");
+        }
     }
     // Rejected: screened and never accepted, or never proposed.
     let on = cur_model.effects.names();
