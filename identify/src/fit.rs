@@ -1282,8 +1282,17 @@ fn staged_start(
                     }
                 }
             };
-        for pass in 0..3 {
+        // A wide grid whose best point is its edge has not bracketed the minimum (a start
+        // with mode 2 at half its value reaches only ×1.6 of it, and mode 1 then moves off
+        // to make up for it: 6 of 25 starts of the robustness report stopped there). The
+        // wide pass is then run again from where it ended, at most WIDE_REPEATS more times.
+        const WIDE_REPEATS: usize = 2;
+        let (k_lo, k_hi) = (-139i32, 94i32);
+        let mut wide_repeats = 0;
+        let mut pass = 0;
+        while pass < 3 {
             let prob = if pass < 2 { &grid_win } else { &grid_full };
+            let mut at_edge: Vec<String> = Vec::new();
             let mut best = cost(prob, &p);
             if stage1.iter().any(|n| n == "actuation_delay_s") {
                 for i in 0..=16 {
@@ -1323,8 +1332,14 @@ fn staged_start(
                 match pass {
                     // ×0.5 … ×1.6 of the rig's value in 0.5 % (log) steps.
                     0 => {
-                        for k in (-139..=94).filter(|k| *k != 0) {
+                        for k in (k_lo..=k_hi).filter(|k| *k != 0) {
                             try_value(prob, &mut p, &mut best, name, v0 * (0.005 * k as f64).exp());
+                        }
+                        let v = p.get(name).unwrap_or(v0);
+                        let edge =
+                            |k: i32| (v / (v0 * (0.005 * k as f64).exp()) - 1.0).abs() < 1e-9;
+                        if edge(k_lo) || edge(k_hi) {
+                            at_edge.push(format!("{name}={v:.4e}"));
                         }
                     }
                     // ±2 % in 0.1 % steps (the last pass on the whole records).
@@ -1341,6 +1356,16 @@ fn staged_start(
                     }
                 }
             }
+            if pass == 0 && !at_edge.is_empty() && wide_repeats < WIDE_REPEATS {
+                wide_repeats += 1;
+                notes.push(format!(
+                    "stage 1 grids: {} at the edge of the ×0.5–1.6 grid; the wide pass runs \
+                     again from there",
+                    at_edge.join(", ")
+                ));
+                continue;
+            }
+            pass += 1;
         }
     }
     prof.lap("stage 1 grids", notes);
