@@ -1247,16 +1247,16 @@ fn staged_start(
     if !modes.is_empty() {
         // The broadband runs carry the modes; the torque ramps (long slides, friction
         // dominated) would only blur the grid.
-        let grid_runs: Vec<_> = {
+        let (grid_runs, broadband): (Vec<_>, bool) = {
             let fr: Vec<_> = free_runs
                 .iter()
                 .filter(|r| r.experiment == "free_random")
                 .cloned()
                 .collect();
             if fr.is_empty() {
-                free_runs.clone()
+                (free_runs.clone(), false)
             } else {
-                fr
+                (fr, true)
             }
         };
         let ts = model.sample_period_s;
@@ -1285,8 +1285,11 @@ fn staged_start(
         // A wide grid whose best point is its edge has not bracketed the minimum (a start
         // with mode 2 at half its value reaches only ×1.6 of it, and mode 1 then moves off
         // to make up for it: 6 of 25 starts of the robustness report stopped there). The
-        // wide pass is then run again from where it ended, at most WIDE_REPEATS more times.
-        const WIDE_REPEATS: usize = 2;
+        // wide pass is then run again from where it ended, at most twice more
+        // — on broadband runs only: on torque ramps alone (no `free_random` run) the modes
+        // are barely excited, the grid's edge is noise, and repeating walked mode 1 from 39
+        // to 118 Hz (`tests/cli_identify.rs`, the step-and-ramp campaign of seed 5).
+        let wide_repeats_max: usize = if broadband { 2 } else { 0 };
         let (k_lo, k_hi) = (-139i32, 94i32);
         let mut wide_repeats = 0;
         let mut pass = 0;
@@ -1356,7 +1359,7 @@ fn staged_start(
                     }
                 }
             }
-            if pass == 0 && !at_edge.is_empty() && wide_repeats < WIDE_REPEATS {
+            if pass == 0 && !at_edge.is_empty() && wide_repeats < wide_repeats_max {
                 wide_repeats += 1;
                 notes.push(format!(
                     "stage 1 grids: {} at the edge of the ×0.5–1.6 grid; the wide pass runs \
