@@ -44,6 +44,7 @@ fn main() {
         screen_pairs: !args.iter().any(|a| a == "--no-pairs"),
         rescreen_passed: !args.iter().any(|a| a == "--no-rescreen"),
         prune: !args.iter().any(|a| a == "--no-prune"),
+        floor_diverged: !args.iter().any(|a| a == "--no-floor-diverged"),
         always_screen: match cli_args::flag(&args, "--always-screen") {
             Some(s) if s == "none" => Vec::new(),
             Some(s) => s.split(',').map(String::from).collect(),

@@ -257,3 +257,36 @@ fn a_filter_without_a_signature_is_screened_and_named() {
     assert!((v / t - 1.0).abs() < 0.01, "mode 3: {v} against {t}");
     assert!(d.final_fit.fit_percent > d.baseline.fit_percent + 20.0);
 }
+
+/// A 150 Hz sensor filter alone destabilises the force loops (seed 3): the measured loops
+/// diverge and are cut at the onset, and the model with the filter predicts the divergence
+/// with another phase. Scored as they are, those runs cost the filter 43 points of its
+/// closed-loop fit (−0.0 → −42.9 %) and it failed on held-out fit despite a BIC 5430
+/// lower; with the blocks of diverged runs scored no lower than 0 % (the default) it is
+/// named, its cut-off within the identify tolerance (15 %).
+#[test]
+fn a_filter_that_destabilises_the_force_loops_is_named_when_diverged_runs_are_floored() {
+    let spec = Some("sensor_filter:hz=150".to_string());
+    let rig = Rig::paper();
+    let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
+    let data = common::campaign(3, spec);
+    let with = |floor_diverged: bool| {
+        let settings = DiagnoseSettings {
+            stability: None,
+            floor_diverged,
+            ..DiagnoseSettings::default()
+        };
+        diagnose(&base, &rig, &data, &settings).unwrap()
+    };
+    let d = with(true);
+    assert!(
+        d.notes.iter().any(|n| n.contains("force loop diverged")),
+        "{:#?}",
+        d.notes
+    );
+    assert_eq!(named(&d), ["sensor_filter"], "{:#?}", d.notes);
+    let hz = d.final_params()["sensor_filter_hz"];
+    assert!((hz / 150.0 - 1.0).abs() < 0.15, "cut-off {hz} Hz");
+    let raw = with(false);
+    assert!(named(&raw).is_empty(), "{:?}", named(&raw));
+}

@@ -149,6 +149,13 @@ pub struct DiagnoseSettings {
     /// true).
     #[serde(default = "default_true")]
     pub prune: bool,
+    /// Score the blocks of a force-controlled run whose measured loop diverged (cut at the
+    /// onset, see [`FitData::cut_divergent`]) no lower than 0 % in the held-out means: a
+    /// model that predicts the divergence with another phase is no worse there than one
+    /// that predicts none, and output error cannot follow the phase of a growing
+    /// oscillation (`docs/diagnose.md`, section 16). Default true.
+    #[serde(default = "default_true")]
+    pub floor_diverged: bool,
 }
 
 /// Below this best single-candidate held-out gain (points), pairs are screened.
@@ -192,6 +199,7 @@ impl Default for DiagnoseSettings {
             rescreen_passed: default_true(),
             always_screen: default_always_screen(),
             prune: default_true(),
+            floor_diverged: default_true(),
         }
     }
 }
@@ -640,15 +648,22 @@ fn filter_start(
     Ok(v)
 }
 
-/// Mean fit % (a failed simulation counts as −1000 %).
-fn mean_fit(blocks: &[&BlockFit]) -> (f64, f64) {
+/// Mean fit % (a failed simulation counts as −1000 %; a block of a run in `floor`, whose
+/// measured force loop diverged, as no lower than 0 %).
+fn mean_fit(blocks: &[&BlockFit], floor: &[String]) -> (f64, f64) {
     if blocks.is_empty() {
         return (f64::NAN, f64::NAN);
     }
     let n = blocks.len() as f64;
     let f = blocks
         .iter()
-        .map(|b| b.fit_percent.max(-1000.0))
+        .map(|b| {
+            if floor.contains(&b.run_id) {
+                b.fit_percent.max(0.0)
+            } else {
+                b.fit_percent.max(-1000.0)
+            }
+        })
         .sum::<f64>()
         / n;
     let e = blocks.iter().map(|b| b.nrmse.min(11.0)).sum::<f64>() / n;
@@ -662,15 +677,16 @@ fn stage(
     val: &[usize],
     method: Method,
     bic: f64,
+    floor: &[String],
 ) -> Result<StageFit> {
     let blocks = evaluate(model, &data.runs, method)?;
     let held: Vec<&str> = val.iter().map(|&i| data.runs[i].run_id.as_str()).collect();
     let is_val = |b: &BlockFit| held.contains(&b.run_id.as_str());
     let vb: Vec<&BlockFit> = blocks.iter().filter(|b| is_val(b)).collect();
     let (fit_percent, nrmse) = if vb.is_empty() {
-        mean_fit(&blocks.iter().collect::<Vec<_>>())
+        mean_fit(&blocks.iter().collect::<Vec<_>>(), floor)
     } else {
-        mean_fit(&vb)
+        mean_fit(&vb, floor)
     };
     let mut exps: Vec<String> = data.runs.iter().map(|r| r.experiment.clone()).collect();
     exps.sort();
@@ -695,7 +711,7 @@ fn stage(
         runs.dedup();
         per_experiment.push(ExperimentFit {
             experiment: x,
-            fit_percent: mean_fit(&use_).0,
+            fit_percent: mean_fit(&use_, floor).0,
             held_out,
             runs,
         });
@@ -821,13 +837,13 @@ fn rank_strongest_first(accepted: &mut [AcceptedEffect], min_gain: f64) {
 }
 
 /// Mean fit % of the contact-force blocks of the held-out runs (NaN when there are none).
-fn force_fit(st: &StageFit, held: &[String]) -> f64 {
+fn force_fit(st: &StageFit, held: &[String], floor: &[String]) -> f64 {
     let b: Vec<&BlockFit> = st
         .blocks
         .iter()
         .filter(|b| b.signal == "force" && held.contains(&b.run_id))
         .collect();
-    mean_fit(&b).0
+    mean_fit(&b, floor).0
 }
 
 /// The candidate accepted among those that pass (held-out gain and BIC): the one with the
@@ -926,6 +942,15 @@ pub fn diagnose(
     // Force loops that diverged are used up to the onset only (see `FitData::cut_divergent`).
     let (mut cut, cut_notes) = data.cut_divergent();
     notes.extend(cut_notes);
+    let floor_ids: Vec<String> = if settings.floor_diverged {
+        data.runs
+            .iter()
+            .filter(|r| r.divergence_onset().is_some())
+            .map(|r| r.run_id.clone())
+            .collect()
+    } else {
+        Vec::new()
+    };
     if settings.leave_out_unsettled {
         let out = unsettled_runs(base, &cut);
         if out.len() < cut.runs.len() {
@@ -994,7 +1019,14 @@ pub fn diagnose(
     let baseline_fit = fit_campaign(&base, &est, &fs0)?;
     let baseline_model = base.with_params(&baseline_fit.params)?;
     let baseline_bic = bic_of(&baseline_model, &est.runs, method, baseline_fit.criteria.k)?;
-    let baseline = stage(&baseline_model, data, &val_i, method, baseline_bic)?;
+    let baseline = stage(
+        &baseline_model,
+        data,
+        &val_i,
+        method,
+        baseline_bic,
+        &floor_ids,
+    )?;
     lap(&mut stages, "baseline fit");
     let residual_tests = residual_tests(&baseline_model, &est, method)?;
     let baseline_signatures = signatures_of(&baseline_model, data, method)?;
@@ -1165,10 +1197,10 @@ pub fn diagnose(
             let extra = candidates::effect_params(&m0, name, n_base_modes);
             let k_after = cur_k + extra.len();
             let bic_after = bic_of(&m1, &screen.runs, method, k_after)?;
-            let st = stage(&m1, data, &val_i, method, f64::NAN)?;
+            let st = stage(&m1, data, &val_i, method, f64::NAN, &floor_ids)?;
             let gain = st.fit_percent - cur_stage.fit_percent;
-            let cur_force = force_fit(&cur_stage, &split.held_out);
-            let new_force = force_fit(&st, &split.held_out);
+            let cur_force = force_fit(&cur_stage, &split.held_out, &floor_ids);
+            let new_force = force_fit(&st, &split.held_out, &floor_ids);
             let bic_delta = bic_after - bic_before;
             let per_exp = st
                 .per_experiment
@@ -1283,7 +1315,7 @@ pub fn diagnose(
                             + candidates::effect_params(&m0, a, n_base_modes).len()
                             + candidates::effect_params(&m0, b, n_base_modes).len();
                         let bic = bic_of(&m1, &screen.runs, method, k)?;
-                        let st = stage(&m1, data, &val_i, method, f64::NAN)?;
+                        let st = stage(&m1, data, &val_i, method, f64::NAN, &floor_ids)?;
                         Ok((m1, st.fit_percent, bic - bic_before))
                     })();
                     let Ok((m1, held_out, bic_delta)) = screened else {
@@ -1342,7 +1374,7 @@ pub fn diagnose(
             let f = fit_campaign(&best.model, &est, &fs)?;
             let m = best.model.with_params(&f.params)?;
             let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
-            let st = stage(&m, data, &val_i, method, b)?;
+            let st = stage(&m, data, &val_i, method, b, &floor_ids)?;
             if st.fit_percent + 1e-9 >= best.held_out {
                 return Ok((m, f, st));
             }
@@ -1357,7 +1389,7 @@ pub fn diagnose(
             )?;
             let m = best.model.with_params(&f.params)?;
             let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
-            let st = stage(&m, data, &val_i, method, b)?;
+            let st = stage(&m, data, &val_i, method, b, &floor_ids)?;
             Ok((m, f, st))
         };
         let (new_model, new_fit, new_stage) = match refit() {
@@ -1483,7 +1515,7 @@ pub fn diagnose(
                     settings.refit_lm_iters,
                 )?;
                 let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
-                let st = stage(&m, data, &val_i, method, b)?;
+                let st = stage(&m, data, &val_i, method, b, &floor_ids)?;
                 Ok((m, f, st))
             };
             keep_refit_if_better(
@@ -1512,7 +1544,7 @@ pub fn diagnose(
             let f = fit_campaign(&cur_model, &est, &fs)?;
             let m = cur_model.with_params(&f.params)?;
             let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
-            let st = stage(&m, data, &val_i, method, b)?;
+            let st = stage(&m, data, &val_i, method, b, &floor_ids)?;
             Ok((m, f, st))
         };
         keep_refit_if_better(
@@ -1539,7 +1571,7 @@ pub fn diagnose(
     // in screening, 0.2 of them its own).
     while accepted.len() >= 2 {
         let values = cur_model.params().to_map();
-        let force_now = force_fit(&cur_stage, &split.held_out);
+        let force_now = force_fit(&cur_stage, &split.held_out, &floor_ids);
         let mut withouts: Vec<Option<(ArmModel, FitResult, StageFit)>> = Vec::new();
         for i in 0..accepted.len() {
             let mut effects = Effects::default();
@@ -1558,13 +1590,13 @@ pub fn diagnose(
                     method,
                     settings.screen_lm_iters,
                 )?;
-                let st = stage(&m1, data, &val_i, method, f64::NAN)?;
+                let st = stage(&m1, data, &val_i, method, f64::NAN, &floor_ids)?;
                 Ok((m1, f1, st))
             };
             match without() {
                 Ok((m1, f1, st)) => {
                     let d = DropOne {
-                        force_fit_loss: force_now - force_fit(&st, &split.held_out),
+                        force_fit_loss: force_now - force_fit(&st, &split.held_out, &floor_ids),
                         fit_loss: cur_stage.fit_percent - st.fit_percent,
                     };
                     notes.push(format!(
@@ -1678,7 +1710,7 @@ pub fn diagnose(
                 let f = fit_campaign(&cur_model, &est, &fs)?;
                 let m = cur_model.with_params(&f.params)?;
                 let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
-                let st = stage(&m, data, &val_i, method, b)?;
+                let st = stage(&m, data, &val_i, method, b, &floor_ids)?;
                 Ok((m, f, st))
             };
             keep_refit_if_better(
