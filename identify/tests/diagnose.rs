@@ -284,6 +284,13 @@ fn a_filter_that_destabilises_the_force_loops_is_named_when_diverged_runs_are_fl
         "{:#?}",
         d.notes
     );
+    assert!(
+        d.notes
+            .iter()
+            .any(|n| n.contains("counts as no lower than 0 %")),
+        "{:#?}",
+        d.notes
+    );
     assert_eq!(named(&d), ["sensor_filter"], "{:#?}", d.notes);
     let hz = d.final_params()["sensor_filter_hz"];
     assert!((hz / 150.0 - 1.0).abs() < 0.15, "cut-off {hz} Hz");

@@ -951,6 +951,16 @@ pub fn diagnose(
     } else {
         Vec::new()
     };
+    if !floor_ids.is_empty() {
+        notes.push(format!(
+            "run{} {}: the measured force loop diverged; in the held-out fit % each of {} \
+             blocks counts as no lower than 0 % (a model that predicts the divergence with \
+             another phase is no worse there than one that predicts none)",
+            if floor_ids.len() > 1 { "s" } else { "" },
+            floor_ids.join(", "),
+            if floor_ids.len() > 1 { "their" } else { "its" }
+        ));
+    }
     if settings.leave_out_unsettled {
         let out = unsettled_runs(base, &cut);
         if out.len() < cut.runs.len() {
