@@ -159,3 +159,56 @@ fn diagnose_bad_input_names_the_file() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("run-01.csv"), "{err}");
 }
+
+/// A 150 Hz sensor filter alone (seed 3) destabilises the force loops: by default the
+/// diverged runs' blocks count as no lower than 0 % and the filter is named; with
+/// `--raw-diverged-scores` they are scored as they are and the filter's screening loses
+/// held-out fit on them, so nothing is named (`docs/diagnose.md`, section 16).
+#[test]
+fn diverged_force_loops_are_floored_unless_raw_scores_are_asked_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let camp = dir.path().join("camp");
+    ok(&flexarm()
+        .args(["datasets", "generate", "--rig", "paper", "--format", "csv"])
+        .args(["--effects", "sensor_filter:hz=150", "--seed", "3", "--out"])
+        .arg(&camp)
+        .arg("--truth-out")
+        .arg(dir.path().join("truth.json"))
+        .output()
+        .unwrap());
+    let named = |extra: &[&str]| -> (Vec<String>, Vec<String>) {
+        let o = flexarm()
+            .arg("diagnose")
+            .arg(&camp)
+            .args(["--rig", "paper", "--json", "--no-stability"])
+            .args(extra)
+            .output()
+            .unwrap();
+        ok(&o);
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let names = v["effects"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["name"].as_str().unwrap().to_string())
+            .collect();
+        let notes = v["notes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|n| n.as_str().unwrap().to_string())
+            .collect();
+        (names, notes)
+    };
+    let (names, notes) = named(&[]);
+    assert_eq!(names, ["sensor_filter"], "{notes:#?}");
+    assert!(
+        notes
+            .iter()
+            .any(|n| n.contains("counts as no lower than 0 %")),
+        "{notes:#?}"
+    );
+    let (raw, raw_notes) = named(&["--raw-diverged-scores"]);
+    assert!(raw.is_empty(), "{raw:?}");
+    assert!(!raw_notes.iter().any(|n| n.contains("no lower than 0 %")));
+}

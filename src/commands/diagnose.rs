@@ -40,6 +40,12 @@ pub struct Args {
     /// to a divergence's onset).
     #[arg(long)]
     pub leave_out_unsettled: bool,
+    /// Score the blocks of runs whose measured force loop diverged as they are, below 0 %
+    /// too (by default they count as no lower than 0 % in the held-out fit: a model that
+    /// predicts the divergence with another phase is no worse there than one that predicts
+    /// none).
+    #[arg(long)]
+    pub raw_diverged_scores: bool,
     /// Minimum held-out fit % gain to accept an effect (percentage points).
     #[arg(long, default_value_t = 0.5)]
     pub min_gain_percent: f64,
@@ -85,6 +91,7 @@ pub fn run(args: Args) -> Result<()> {
     let mut settings = DiagnoseSettings {
         screen_all: args.screen_all,
         leave_out_unsettled: args.leave_out_unsettled,
+        floor_diverged: !args.raw_diverged_scores,
         min_gain_percent: args.min_gain_percent,
         stability: (!args.no_stability).then_some((args.kv, args.fd)),
         ..DiagnoseSettings::default()
