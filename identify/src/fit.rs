@@ -845,6 +845,46 @@ fn fit_once(
             identifiable: ident,
         });
     }
+    // What the data bound only loosely: an estimate on its bound (the optimiser could go no
+    // further: the data do not tell it from the limit), or an interval that spans a decade
+    // or more (log-scaled parameters) or holds zero (linear ones). Such a parameter is
+    // identifiable in the rank sense but not in practice (sweep seed 14: a 1.76 kHz filter
+    // at 1 kHz sampling ran to the 100 kHz bound, interval ×10¹⁶ wide).
+    for e in &estimates {
+        let Some(q) = fitted.params.iter().find(|q| q.name == e.name) else {
+            continue;
+        };
+        let near = |b: f64| (e.value - b).abs() <= 1e-6 * b.abs().max(f64::MIN_POSITIVE);
+        if near(q.upper) || near(q.lower) {
+            notes.push(format!(
+                "{} ended on its {} bound ({:.4e} {}): the data do not tell it from the \
+                 limit; not identified in practice",
+                e.name,
+                if near(q.upper) { "upper" } else { "lower" },
+                e.value,
+                e.unit
+            ));
+            continue;
+        }
+        let Some((lo, hi)) = e.interval_95 else {
+            continue;
+        };
+        if q.log_scale && lo > 0.0 && hi / lo >= 10.0 {
+            notes.push(format!(
+                "{}: its 95 % interval [{lo:.4e}, {hi:.4e}] {} spans a factor of {:.3e}: the \
+                 data bound it only loosely",
+                e.name,
+                e.unit,
+                hi / lo
+            ));
+        } else if !q.log_scale && lo < 0.0 && hi > 0.0 {
+            notes.push(format!(
+                "{}: its 95 % interval [{lo:.4e}, {hi:.4e}] {} holds zero: the data do not \
+                 fix its sign",
+                e.name, e.unit
+            ));
+        }
+    }
     let row = |i: usize| (grads[i].1.as_slice(), grads[i].2);
     let mut correlated = Vec::new();
     for i in 0..grads.len() {
