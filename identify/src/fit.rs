@@ -1602,6 +1602,14 @@ fn weight_by_residuals_at(problem: &mut OeProblem<'_>, x: &[f64]) -> Result<()> 
     Ok(())
 }
 
+/// Whether a note of [`fit_campaign`] says that the data bound an estimate only loosely (on
+/// its bound, an interval spanning a decade or more, or one holding zero).
+pub fn is_loose_estimate_note(note: &str) -> bool {
+    note.contains("not identified in practice")
+        || note.contains("bound it only loosely")
+        || note.contains("do not fix its sign")
+}
+
 fn half_sq(r: &[f64]) -> f64 {
     0.5 * r.iter().map(|v| v * v).sum::<f64>()
 }

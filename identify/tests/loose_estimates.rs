@@ -7,7 +7,7 @@
 
 mod oe_common;
 
-use flexarm_identify::fit::{fit_campaign, FitSettings};
+use flexarm_identify::fit::{fit_campaign, is_loose_estimate_note, FitSettings};
 use flexarm_simulate::Rig;
 
 fn loose_notes(seed: u64) -> Vec<String> {
@@ -17,11 +17,7 @@ fn loose_notes(seed: u64) -> Vec<String> {
     // Every note is about a parameter that does have a (wide) interval or sits on a bound.
     fit.notes
         .into_iter()
-        .filter(|n| {
-            n.contains("bound it only loosely")
-                || n.contains("not identified in practice")
-                || n.contains("do not fix its sign")
-        })
+        .filter(|n| is_loose_estimate_note(n))
         .collect()
 }
 

@@ -1768,6 +1768,14 @@ pub fn diagnose(
         });
     }
 
+    // What the data bound only loosely in the final model (its fit's notes).
+    for n in cur_fit
+        .notes
+        .iter()
+        .filter(|n| crate::fit::is_loose_estimate_note(n))
+    {
+        notes.push(format!("final model: {n}"));
+    }
     // Stability.
     let critical_kf = match settings.stability {
         Some((kv, fd)) if base.sensor.is_some() => {
