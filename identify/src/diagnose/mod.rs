@@ -670,6 +670,37 @@ fn mean_fit(blocks: &[&BlockFit], floor: &[String]) -> (f64, f64) {
     (f, e)
 }
 
+/// What every refit of diagnose is scored on: the estimation runs (BIC) and the held-out
+/// runs of `data` (fit %), with the diverged runs' floor.
+struct Scoring<'a> {
+    est: &'a FitData,
+    data: &'a FitData,
+    val: &'a [usize],
+    method: Method,
+    floor: &'a [String],
+}
+
+impl Scoring<'_> {
+    /// `start` with the fit's values, the fit, and the model's held-out stage (with its
+    /// estimation BIC).
+    fn score(&self, start: &ArmModel, f: FitResult) -> Result<(ArmModel, FitResult, StageFit)> {
+        let m = start.with_params(&f.params)?;
+        let b = bic_of(&m, &self.est.runs, self.method, f.criteria.k)?;
+        let st = stage(&m, self.data, self.val, self.method, b, self.floor)?;
+        Ok((m, f, st))
+    }
+
+    /// `model` refitted on the estimation runs as `flexarm identify` fits (staged start, LM
+    /// with noise re-estimation, static-friction scan), scored.
+    fn identify_grade(&self, model: &ArmModel) -> Result<(ArmModel, FitResult, StageFit)> {
+        let fs = FitSettings {
+            method: self.method,
+            ..FitSettings::default()
+        };
+        self.score(model, fit_campaign(model, self.est, &fs)?)
+    }
+}
+
 /// Held-out quality of a model: every run evaluated, the held-out ones averaged.
 fn stage(
     model: &ArmModel,
@@ -1021,6 +1052,13 @@ pub fn diagnose(
         held_out: val_i.iter().map(|&i| data.runs[i].run_id.clone()).collect(),
     };
 
+    let scoring = Scoring {
+        est: &est,
+        data,
+        val: &val_i,
+        method,
+        floor: &floor_ids,
+    };
     // Baseline.
     let fs0 = FitSettings {
         staged_start: settings.staged_baseline,
@@ -1381,10 +1419,7 @@ pub fn diagnose(
         let free = candidates::full_free(&best.model);
         let fs = fixed_weight_settings(Some(free.clone()), method, settings.refit_lm_iters, false);
         let refit = || -> Result<(ArmModel, FitResult, StageFit)> {
-            let f = fit_campaign(&best.model, &est, &fs)?;
-            let m = best.model.with_params(&f.params)?;
-            let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
-            let st = stage(&m, data, &val_i, method, b, &floor_ids)?;
+            let (m, f, st) = scoring.score(&best.model, fit_campaign(&best.model, &est, &fs)?)?;
             if st.fit_percent + 1e-9 >= best.held_out {
                 return Ok((m, f, st));
             }
@@ -1397,10 +1432,7 @@ pub fn diagnose(
                     ..fs.clone()
                 },
             )?;
-            let m = best.model.with_params(&f.params)?;
-            let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
-            let st = stage(&m, data, &val_i, method, b, &floor_ids)?;
-            Ok((m, f, st))
+            scoring.score(&best.model, f)
         };
         let (new_model, new_fit, new_stage) = match refit() {
             Ok(x) => x,
@@ -1546,20 +1578,9 @@ pub fn diagnose(
     // from the final values on the estimation runs; it is kept when it lowers the
     // estimation BIC without losing held-out fit.
     if settings.identify_final && !accepted.is_empty() {
-        let fs = FitSettings {
-            method,
-            ..FitSettings::default()
-        };
-        let polished = || -> Result<(ArmModel, FitResult, StageFit)> {
-            let f = fit_campaign(&cur_model, &est, &fs)?;
-            let m = cur_model.with_params(&f.params)?;
-            let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
-            let st = stage(&m, data, &val_i, method, b, &floor_ids)?;
-            Ok((m, f, st))
-        };
         keep_refit_if_better(
             "identify-grade final fit",
-            polished(),
+            scoring.identify_grade(&cur_model),
             settings.min_gain_percent,
             (&mut cur_model, &mut cur_fit, &mut cur_stage),
             &mut accepted,
@@ -1712,20 +1733,9 @@ pub fn diagnose(
         }
         lap(&mut stages, "drop-one ranking and backward step");
         if settings.identify_final {
-            let fs = FitSettings {
-                method,
-                ..FitSettings::default()
-            };
-            let polished = || -> Result<(ArmModel, FitResult, StageFit)> {
-                let f = fit_campaign(&cur_model, &est, &fs)?;
-                let m = cur_model.with_params(&f.params)?;
-                let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
-                let st = stage(&m, data, &val_i, method, b, &floor_ids)?;
-                Ok((m, f, st))
-            };
             keep_refit_if_better(
                 "identify-grade fit after the backward step",
-                polished(),
+                scoring.identify_grade(&cur_model),
                 settings.min_gain_percent,
                 (&mut cur_model, &mut cur_fit, &mut cur_stage),
                 &mut accepted,
