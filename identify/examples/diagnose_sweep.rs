@@ -45,10 +45,18 @@ fn main() {
         rescreen_passed: !args.iter().any(|a| a == "--no-rescreen"),
         prune: !args.iter().any(|a| a == "--no-prune"),
         floor_diverged: !args.iter().any(|a| a == "--no-floor-diverged"),
+        swap_runner_up: !args.iter().any(|a| a == "--no-swap"),
+        repeat_identify: !args.iter().any(|a| a == "--no-repeat"),
         always_screen: match cli_args::flag(&args, "--always-screen") {
             Some(s) if s == "none" => Vec::new(),
             Some(s) => s.split(',').map(String::from).collect(),
             None => DiagnoseSettings::default().always_screen,
+        },
+        // `--candidates E1,E2,..`: screen only these effects (to see what the greedy search
+        // reaches when the choice is narrowed, e.g. to the hidden set).
+        candidates: match cli_args::flag(&args, "--candidates") {
+            Some(s) => s.split(',').map(String::from).collect(),
+            None => DiagnoseSettings::default().candidates,
         },
         ..DiagnoseSettings::default()
     };

@@ -297,3 +297,64 @@ fn a_filter_that_destabilises_the_force_loops_is_named_when_diverged_runs_are_fl
     let raw = with(false);
     assert!(named(&raw).is_empty(), "{:?}", named(&raw));
 }
+
+/// Sweep seed 48 hides friction, modal damping and a 3 ms delay. After friction, the
+/// separating contact beats the damping in its round by 11 held-out points: its sensor
+/// damping stands in for the modes' damping in a short screening fit. The final model
+/// then fits the held-out runs at only 47 %. The runner-up swap refits it with the damping
+/// in the contact's place, as `flexarm identify` fits (63 %, a lower BIC), and that fit,
+/// repeated from its own optimum, reaches 88 %. The hidden set is named, with every
+/// parameter within the identify tolerances, and the separation is reported as rejected,
+/// with why.
+#[test]
+fn a_runner_up_that_fits_better_in_an_accepted_effects_place_replaces_it() {
+    let (d, _, truth) = run_drawn(48, &["joint_friction", "modal_damping", "actuation_delay"]);
+    let mut n = named(&d);
+    n.sort();
+    assert_eq!(
+        n,
+        ["actuation_delay", "joint_friction", "modal_damping"],
+        "{:#?}",
+        d.notes
+    );
+    assert!(
+        d.notes
+            .iter()
+            .any(|n| n == "runner-up swap: kept modal_damping in place of contact_separation"),
+        "{:#?}",
+        d.notes
+    );
+    assert!(
+        d.notes
+            .iter()
+            .any(|n| n.starts_with("identify-grade fit repeated (1): kept")),
+        "{:#?}",
+        d.notes
+    );
+    let sep = d
+        .rejected
+        .iter()
+        .find(|r| r.name == "contact_separation")
+        .expect("separation is reported");
+    assert!(sep.why.contains("fits better in its place"), "{sep:?}");
+    assert!(
+        d.final_fit.fit_percent > 80.0,
+        "{}",
+        d.final_fit.fit_percent
+    );
+    let fin = flexarm_identify::diagnose::final_param_set(&d);
+    let delay = fin.get("actuation_delay_s").unwrap();
+    assert!(
+        (delay - truth.params["actuation_delay_s"]).abs() < 0.5e-3,
+        "delay {delay}"
+    );
+    for (p, tol) in [
+        ("mode1_zeta", 0.2),
+        ("mode2_zeta", 0.2),
+        ("friction_static_nm", 0.1),
+        ("friction_coulomb_nm", 0.1),
+    ] {
+        let (v, t) = (fin.get(p).unwrap(), truth.params[p]);
+        assert!((v / t - 1.0).abs() < tol, "{p}: {v} against {t}");
+    }
+}

@@ -156,7 +156,30 @@ pub struct DiagnoseSettings {
     /// oscillation (`docs/diagnose.md`, section 16). Default true.
     #[serde(default = "default_true")]
     pub floor_diverged: bool,
+    /// Runner-up swap: when the final model still predicts the held-out runs below
+    /// [`SWAP_BELOW_FIT_PERCENT`], each accepted effect is replaced in turn by the
+    /// candidate that came second in the round it was accepted, the model refitted as
+    /// `flexarm identify` fits it; the best replacement is kept when it gains
+    /// [`SWAP_MARGIN_POINTS`] held-out points and lowers the estimation BIC (default true;
+    /// `docs/diagnose.md`, section 17).
+    #[serde(default = "default_true")]
+    pub swap_runner_up: bool,
+    /// Below [`SWAP_BELOW_FIT_PERCENT`], repeat a kept identify-grade fit from its own
+    /// optimum, at most [`IDENTIFY_REPEATS`] times, while it gains held-out fit and lowers
+    /// the estimation BIC (default true; `docs/diagnose.md`, section 17).
+    #[serde(default = "default_true")]
+    pub repeat_identify: bool,
 }
+
+/// At most this many repetitions of a kept identify-grade fit
+/// ([`DiagnoseSettings::repeat_identify`]).
+pub const IDENTIFY_REPEATS: usize = 2;
+
+/// The runner-up swap runs while the final model's held-out fit is below this (%).
+pub const SWAP_BELOW_FIT_PERCENT: f64 = 80.0;
+/// A runner-up replaces an accepted effect when the identify-grade refit gains this many
+/// held-out points.
+pub const SWAP_MARGIN_POINTS: f64 = 5.0;
 
 /// Below this best single-candidate held-out gain (points), pairs are screened.
 pub const PAIR_TRIGGER_POINTS: f64 = 20.0;
@@ -200,6 +223,8 @@ impl Default for DiagnoseSettings {
             always_screen: default_always_screen(),
             prune: default_true(),
             floor_diverged: default_true(),
+            swap_runner_up: default_true(),
+            repeat_identify: default_true(),
         }
     }
 }
@@ -889,6 +914,7 @@ fn force_fit(st: &StageFit, held: &[String], floor: &[String]) -> f64 {
 /// A refit of the final model, kept when it lowers the estimation BIC without losing more
 /// than `min_gain` points of held-out fit: the current model, fit and stage and the
 /// accepted effects' values then become the refit's. `what` names it in the notes.
+/// Returns whether the refit was kept.
 fn keep_refit_if_better(
     what: &str,
     refit: Result<(ArmModel, FitResult, StageFit)>,
@@ -896,7 +922,7 @@ fn keep_refit_if_better(
     cur: (&mut ArmModel, &mut FitResult, &mut StageFit),
     accepted: &mut [AcceptedEffect],
     notes: &mut Vec<String>,
-) {
+) -> bool {
     let (cur_model, cur_fit, cur_stage) = cur;
     match refit {
         Ok((m, f, st))
@@ -918,14 +944,21 @@ fn keep_refit_if_better(
             *cur_model = m;
             *cur_fit = f;
             *cur_stage = st;
+            true
         }
-        Ok((_, _, st)) => notes.push(format!(
-            "{what}: not kept: held-out {:.2} → {:.2} %, estimation BIC {:+.1}",
-            cur_stage.fit_percent,
-            st.fit_percent,
-            st.bic - cur_stage.bic
-        )),
-        Err(e) => notes.push(format!("{what}: failed ({e})")),
+        Ok((_, _, st)) => {
+            notes.push(format!(
+                "{what}: not kept: held-out {:.2} → {:.2} %, estimation BIC {:+.1}",
+                cur_stage.fit_percent,
+                st.fit_percent,
+                st.bic - cur_stage.bic
+            ));
+            false
+        }
+        Err(e) => {
+            notes.push(format!("{what}: failed ({e})"));
+            false
+        }
     }
 }
 
@@ -948,8 +981,12 @@ fn screening_free(
     f
 }
 
-fn pick_best(passing: Vec<Screen>) -> Option<Screen> {
-    passing.into_iter().max_by(|a, b| a.gain.total_cmp(&b.gain))
+fn pick_best(passing: &[Screen]) -> Option<usize> {
+    passing
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.gain.total_cmp(&b.1.gain))
+        .map(|(i, _)| i)
 }
 
 /// Diagnoses a campaign: see the module docs. `base` is the rig's model without effects
@@ -1092,6 +1129,9 @@ pub fn diagnose(
     let mut excluded: Vec<String> = Vec::new();
     // Every candidate that has passed a screening (held-out gain and BIC) in some round.
     let mut ever_passed: Vec<String> = Vec::new();
+    // Per accepted single effect: the candidate that came second in its round, with the
+    // values of its screening fit (for the runner-up swap after the final fit).
+    let mut runner_ups: Vec<(String, String, BTreeMap<String, f64>)> = Vec::new();
     while accepted.len() < settings.max_effects {
         let on = cur_model.effects.names();
         let mut cands: Vec<String> = Vec::new();
@@ -1412,8 +1452,18 @@ pub fn diagnose(
                 }
             }
         }
-        let Some(best) = pick_best(passing) else {
+        let Some(best_i) = pick_best(&passing) else {
             break;
+        };
+        let best = passing.remove(best_i);
+        let runner_up = if best.partner.is_none() {
+            passing
+                .iter()
+                .filter(|p| p.partner.is_none())
+                .max_by(|a, b| a.gain.total_cmp(&b.gain))
+                .map(|p| (p.name.clone(), p.model.params().to_map()))
+        } else {
+            None
         };
         // Full refit of the model with the accepted effect.
         let free = candidates::full_free(&best.model);
@@ -1507,6 +1557,9 @@ pub fn diagnose(
                 accepted_with: (names.len() > 1).then(|| names[1 - i].clone()),
             });
         }
+        if let Some((r, values)) = runner_up {
+            runner_ups.push((best.name.clone(), r, values));
+        }
         lap(
             &mut stages,
             &format!("screen + accept {}", names.join(" + ")),
@@ -1560,7 +1613,7 @@ pub fn diagnose(
                 let st = stage(&m, data, &val_i, method, b, &floor_ids)?;
                 Ok((m, f, st))
             };
-            keep_refit_if_better(
+            let _ = keep_refit_if_better(
                 &format!("re-seeded refit ({})", reseeded.join(", ")),
                 polish(),
                 settings.min_gain_percent,
@@ -1577,8 +1630,10 @@ pub fn diagnose(
     // identify fit (staged start, LM with noise re-estimation, static-friction scan) starts
     // from the final values on the estimation runs; it is kept when it lowers the
     // estimation BIC without losing held-out fit.
+    // Whether the current fit is an identify-grade fit's (for its repetition below).
+    let mut identify_kept = false;
     if settings.identify_final && !accepted.is_empty() {
-        keep_refit_if_better(
+        identify_kept = keep_refit_if_better(
             "identify-grade final fit",
             scoring.identify_grade(&cur_model),
             settings.min_gain_percent,
@@ -1587,6 +1642,134 @@ pub fn diagnose(
             &mut notes,
         );
         lap(&mut stages, "identify-grade final fit");
+    }
+    // Runner-up swap. Two effects can stand in for each other in a short screening fit
+    // (the sensor damping of a separating contact for the modes' damping: sweep seed 48,
+    // where separation beat the hidden damping by 11 points in its round, but the model
+    // with damping in its place, fitted as `flexarm identify` fits it, predicts the
+    // held-out runs 21 points better). While the final model still fits poorly, each
+    // accepted effect is replaced by its round's runner-up and refitted identify-grade.
+    if settings.swap_runner_up
+        && cur_stage.fit_percent < SWAP_BELOW_FIT_PERCENT
+        && !runner_ups.is_empty()
+    {
+        let mut best_swap: Option<(usize, String, ArmModel, FitResult, StageFit)> = None;
+        for (x, y, y_values) in &runner_ups {
+            let Some(i) = accepted.iter().position(|a| &a.name == x) else {
+                continue;
+            };
+            if accepted.iter().any(|a| &a.name == y) {
+                continue;
+            }
+            let mut effects = Effects::default();
+            for a in accepted.iter().filter(|a| &a.name != x) {
+                effects = candidates::with_effect(&base, &effects, &a.name);
+            }
+            effects = candidates::with_effect(&base, &effects, y);
+            let swapped = || -> Result<(ArmModel, FitResult, StageFit)> {
+                let mut values = cur_model.params().to_map();
+                let m0 = candidates::build(&base, rig, &effects, &values)?;
+                for n in candidates::effect_params(&m0, y, n_base_modes) {
+                    if let Some(v) = y_values.get(&n) {
+                        values.insert(n, *v);
+                    }
+                }
+                let m0 = candidates::build(&base, rig, &effects, &values)?;
+                scoring.identify_grade(&m0)
+            };
+            match swapped() {
+                Ok((m, f, st)) => {
+                    notes.push(format!(
+                        "runner-up swap: {y} in place of {x}: held-out {:.2} → {:.2} %, \
+                         estimation BIC {:+.1}",
+                        cur_stage.fit_percent,
+                        st.fit_percent,
+                        st.bic - cur_stage.bic
+                    ));
+                    let passes = st.fit_percent >= cur_stage.fit_percent + SWAP_MARGIN_POINTS
+                        && st.bic < cur_stage.bic;
+                    if passes
+                        && best_swap
+                            .as_ref()
+                            .is_none_or(|b| st.fit_percent > b.4.fit_percent)
+                    {
+                        best_swap = Some((i, y.clone(), m, f, st));
+                    }
+                }
+                Err(e) => notes.push(format!(
+                    "runner-up swap: {y} in place of {x}: the refit failed ({e})"
+                )),
+            }
+        }
+        if let Some((i, y, m, f, st)) = best_swap {
+            let gone = accepted.remove(i);
+            let pnames = candidates::effect_params(&m, &y, n_base_modes);
+            let params = pnames
+                .iter()
+                .filter_map(|n| f.params.get(n).map(|v| (n.clone(), v)))
+                .collect();
+            let evidence = format!(
+                "came second to `{}` in the round it was accepted; the final model with it in \
+                 place of `{}`, refitted as `flexarm identify` fits it, predicts the held-out \
+                 runs better ({:.2} → {:.2} %) and lowers the estimation BIC by {:.1}",
+                gone.name,
+                gone.name,
+                cur_stage.fit_percent,
+                st.fit_percent,
+                cur_stage.bic - st.bic
+            );
+            last_why.remove(&y);
+            last_why.insert(
+                gone.name.clone(),
+                RejectedEffect {
+                    name: gone.name.clone(),
+                    why: format!(
+                        "accepted as cause {} (held-out {:.2} → {:.2} %), but `{y}`, second \
+                         in that round, fits better in its place: the final model with `{y}` \
+                         instead predicts the held-out runs at {:.2} % against {:.2} % \
+                         (estimation BIC {:+.1})",
+                        i + 1,
+                        gone.gain.fit_percent_before,
+                        gone.gain.fit_percent_after,
+                        st.fit_percent,
+                        cur_stage.fit_percent,
+                        st.bic - cur_stage.bic
+                    ),
+                    screened: Some(gone.gain),
+                },
+            );
+            for a in accepted.iter_mut() {
+                for (n, v) in a.params.iter_mut() {
+                    if let Some(x) = f.params.get(n) {
+                        *v = x;
+                    }
+                }
+            }
+            accepted.insert(
+                i,
+                AcceptedEffect {
+                    name: y.clone(),
+                    evidence,
+                    gain: Gain {
+                        fit_percent_before: gone.gain.fit_percent_before,
+                        fit_percent_after: st.fit_percent,
+                        bic_delta: st.bic - cur_stage.bic,
+                    },
+                    params,
+                    drop_one: None,
+                    accepted_with: None,
+                },
+            );
+            notes.push(format!(
+                "runner-up swap: kept {y} in place of {}",
+                gone.name
+            ));
+            cur_model = m;
+            cur_fit = f;
+            cur_stage = st;
+            identify_kept = true;
+        }
+        lap(&mut stages, "runner-up swap");
     }
     // Strongest first (cli.md): the greedy order depends on what was in the model when each
     // effect was screened (separation cannot help an undamped, frictionless model whose
@@ -1600,148 +1783,196 @@ pub fn diagnose(
     // and a screening fit moves every parameter, so part of a candidate's gain is only
     // those parameters' extra iterations (sweep seed 27: a 22 kHz "filter" gained 6 points
     // in screening, 0.2 of them its own).
-    while accepted.len() >= 2 {
-        let values = cur_model.params().to_map();
-        let force_now = force_fit(&cur_stage, &split.held_out, &floor_ids);
-        let mut withouts: Vec<Option<(ArmModel, FitResult, StageFit)>> = Vec::new();
-        for i in 0..accepted.len() {
-            let mut effects = Effects::default();
-            for (j, a) in accepted.iter().enumerate() {
-                if j != i {
-                    effects = candidates::with_effect(&base, &effects, &a.name);
-                }
-            }
-            let without = || -> Result<(ArmModel, FitResult, StageFit)> {
-                let (m1, f1) = fit_all_free(
-                    &base,
-                    rig,
-                    &effects,
-                    &values,
-                    &screen,
-                    method,
-                    settings.screen_lm_iters,
-                )?;
-                let st = stage(&m1, data, &val_i, method, f64::NAN, &floor_ids)?;
-                Ok((m1, f1, st))
+    //
+    // Pass 0 ranks and prunes; pass 1 (after a kept repetition of the identify-grade fit,
+    // below) only ranks again, against the repeated fit.
+    let mut rank_pass = 0;
+    loop {
+        while accepted.len() >= 2 {
+            let tag = if rank_pass == 0 {
+                ""
+            } else {
+                " (after the repeated fit)"
             };
-            match without() {
-                Ok((m1, f1, st)) => {
-                    let d = DropOne {
-                        force_fit_loss: force_now - force_fit(&st, &split.held_out, &floor_ids),
-                        fit_loss: cur_stage.fit_percent - st.fit_percent,
-                    };
-                    notes.push(format!(
-                        "drop-one: without {}: held-out {:.2} % (−{:.2}), contact force {:.1} % \
-                         (−{:.2})",
-                        accepted[i].name,
-                        st.fit_percent,
-                        d.fit_loss,
-                        force_now - d.force_fit_loss,
-                        d.force_fit_loss
-                    ));
-                    accepted[i].drop_one = Some(d);
-                    withouts.push(Some((m1, f1, st)));
+            let values = cur_model.params().to_map();
+            let force_now = force_fit(&cur_stage, &split.held_out, &floor_ids);
+            let mut withouts: Vec<Option<(ArmModel, FitResult, StageFit)>> = Vec::new();
+            for i in 0..accepted.len() {
+                let mut effects = Effects::default();
+                for (j, a) in accepted.iter().enumerate() {
+                    if j != i {
+                        effects = candidates::with_effect(&base, &effects, &a.name);
+                    }
                 }
-                Err(e) => {
-                    notes.push(format!(
+                let without = || -> Result<(ArmModel, FitResult, StageFit)> {
+                    let (m1, f1) = fit_all_free(
+                        &base,
+                        rig,
+                        &effects,
+                        &values,
+                        &screen,
+                        method,
+                        settings.screen_lm_iters,
+                    )?;
+                    let st = stage(&m1, data, &val_i, method, f64::NAN, &floor_ids)?;
+                    Ok((m1, f1, st))
+                };
+                match without() {
+                    Ok((m1, f1, st)) => {
+                        let d = DropOne {
+                            force_fit_loss: force_now - force_fit(&st, &split.held_out, &floor_ids),
+                            fit_loss: cur_stage.fit_percent - st.fit_percent,
+                        };
+                        notes.push(format!(
+                            "drop-one{tag}: without {}: held-out {:.2} % (−{:.2}), contact force \
+                         {:.1} % (−{:.2})",
+                            accepted[i].name,
+                            st.fit_percent,
+                            d.fit_loss,
+                            force_now - d.force_fit_loss,
+                            d.force_fit_loss
+                        ));
+                        accepted[i].drop_one = Some(d);
+                        withouts.push(Some((m1, f1, st)));
+                    }
+                    Err(e) => {
+                        notes.push(format!(
                         "drop-one: without {}: the refit failed ({e}); ranked by its acceptance \
                          gain",
                         accepted[i].name
                     ));
-                    withouts.push(None);
+                        withouts.push(None);
+                    }
                 }
             }
-        }
-        let weakest = accepted
-            .iter()
-            .enumerate()
-            .filter_map(|(i, a)| Some((i, a.drop_one?.fit_loss)))
-            .filter(|(i, loss)| {
-                loss.is_finite() && *loss < settings.min_gain_percent && withouts[*i].is_some()
-            })
-            .min_by(|a, b| a.1.total_cmp(&b.1));
-        let pruned = match (settings.prune, weakest) {
-            (true, Some((i, loss))) => {
-                let (m1, f1, mut st) = withouts[i].take().expect("filtered on is_some");
-                match bic_of(&m1, &est.runs, method, f1.criteria.k) {
-                    Ok(b) => {
-                        st.bic = b;
-                        let gone = accepted.remove(i);
-                        notes.push(format!(
-                            "backward step: {} removed: without it the refitted model loses \
+            let weakest = accepted
+                .iter()
+                .enumerate()
+                .filter_map(|(i, a)| Some((i, a.drop_one?.fit_loss)))
+                .filter(|(i, loss)| {
+                    loss.is_finite() && *loss < settings.min_gain_percent && withouts[*i].is_some()
+                })
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            let pruned = match (settings.prune && rank_pass == 0, weakest) {
+                (true, Some((i, loss))) => {
+                    let (m1, f1, mut st) = withouts[i].take().expect("filtered on is_some");
+                    match bic_of(&m1, &est.runs, method, f1.criteria.k) {
+                        Ok(b) => {
+                            st.bic = b;
+                            let gone = accepted.remove(i);
+                            notes.push(format!(
+                                "backward step: {} removed: without it the refitted model loses \
                              {loss:+.2} held-out points (needs ≥ {:.2}); held-out {:.2} → \
                              {:.2} %",
-                            gone.name,
-                            settings.min_gain_percent,
-                            cur_stage.fit_percent,
-                            st.fit_percent
-                        ));
-                        last_why.insert(
-                            gone.name.clone(),
-                            RejectedEffect {
-                                name: gone.name.clone(),
-                                why: format!(
-                                    "accepted as cause {} (held-out {:.2} → {:.2} %), but \
+                                gone.name,
+                                settings.min_gain_percent,
+                                cur_stage.fit_percent,
+                                st.fit_percent
+                            ));
+                            last_why.insert(
+                                gone.name.clone(),
+                                RejectedEffect {
+                                    name: gone.name.clone(),
+                                    why: format!(
+                                        "accepted as cause {} (held-out {:.2} → {:.2} %), but \
                                      removing it from the final model and refitting the rest \
                                      loses only {loss:+.2} held-out points (needs ≥ {:.2}): \
                                      taken out again",
-                                    i + 1,
-                                    gone.gain.fit_percent_before,
-                                    gone.gain.fit_percent_after,
-                                    settings.min_gain_percent
-                                ),
-                                screened: Some(gone.gain),
-                            },
-                        );
-                        for a in accepted.iter_mut() {
-                            a.drop_one = None;
-                            for (n, v) in a.params.iter_mut() {
-                                if let Some(x) = f1.params.get(n) {
-                                    *v = x;
+                                        i + 1,
+                                        gone.gain.fit_percent_before,
+                                        gone.gain.fit_percent_after,
+                                        settings.min_gain_percent
+                                    ),
+                                    screened: Some(gone.gain),
+                                },
+                            );
+                            for a in accepted.iter_mut() {
+                                a.drop_one = None;
+                                for (n, v) in a.params.iter_mut() {
+                                    if let Some(x) = f1.params.get(n) {
+                                        *v = x;
+                                    }
+                                }
+                                if a.accepted_with.as_deref() == Some(gone.name.as_str()) {
+                                    a.accepted_with = None;
+                                    a.evidence.push_str(&format!(
+                                        " (`{}`, accepted with it, was taken out again by the \
+                                     backward step)",
+                                        gone.name
+                                    ));
                                 }
                             }
-                            if a.accepted_with.as_deref() == Some(gone.name.as_str()) {
-                                a.accepted_with = None;
-                                a.evidence.push_str(&format!(
-                                    " (`{}`, accepted with it, was taken out again by the \
-                                     backward step)",
-                                    gone.name
-                                ));
-                            }
+                            cur_model = m1;
+                            cur_fit = f1;
+                            cur_stage = st;
+                            true
                         }
-                        cur_model = m1;
-                        cur_fit = f1;
-                        cur_stage = st;
-                        true
-                    }
-                    Err(e) => {
-                        notes.push(format!(
-                            "backward step: {} not removed: the model without it has no BIC \
+                        Err(e) => {
+                            notes.push(format!(
+                                "backward step: {} not removed: the model without it has no BIC \
                              ({e})",
-                            accepted[i].name
-                        ));
-                        false
+                                accepted[i].name
+                            ));
+                            false
+                        }
                     }
                 }
+                _ => false,
+            };
+            if !pruned {
+                rank_strongest_first(&mut accepted, settings.min_gain_percent);
+                lap(&mut stages, "drop-one ranking");
+                break;
             }
-            _ => false,
-        };
-        if !pruned {
-            rank_strongest_first(&mut accepted, settings.min_gain_percent);
-            lap(&mut stages, "drop-one ranking");
+            lap(&mut stages, "drop-one ranking and backward step");
+            identify_kept = false;
+            if settings.identify_final {
+                identify_kept = keep_refit_if_better(
+                    "identify-grade fit after the backward step",
+                    scoring.identify_grade(&cur_model),
+                    settings.min_gain_percent,
+                    (&mut cur_model, &mut cur_fit, &mut cur_stage),
+                    &mut accepted,
+                    &mut notes,
+                );
+                lap(&mut stages, "identify-grade fit after the backward step");
+            }
+        }
+        if rank_pass == 1 {
             break;
         }
-        lap(&mut stages, "drop-one ranking and backward step");
-        if settings.identify_final {
-            keep_refit_if_better(
-                "identify-grade fit after the backward step",
-                scoring.identify_grade(&cur_model),
-                settings.min_gain_percent,
-                (&mut cur_model, &mut cur_fit, &mut cur_stage),
-                &mut accepted,
-                &mut notes,
-            );
-            lap(&mut stages, "identify-grade fit after the backward step");
+        rank_pass = 1;
+        // The identify-grade fit is not idempotent: its staged start re-runs the grids from
+        // the values it is given, so started again from its own optimum it can go further
+        // (sweep seed 48 after the swap: held-out 62.9 → 77.0 → 88.4 %, ζ₁ from −99 % to
+        // within 20 % of the truth). While the final model still fits poorly and the last
+        // identify-grade fit was kept, it is repeated from there, at most twice, for as long as
+        // it gains `min_gain_percent` held-out points and lowers the estimation BIC. It runs
+        // after the backward step: the drop-one refits are short, and against a repeated
+        // identify-grade fit they would keep effects the final model does not need (two
+        // single-separation floors kept a false damping that way).
+        let mut repeated = false;
+        if settings.repeat_identify {
+            for k in 0..IDENTIFY_REPEATS {
+                if !identify_kept || cur_stage.fit_percent >= SWAP_BELOW_FIT_PERCENT {
+                    break;
+                }
+                let before = cur_stage.fit_percent;
+                let kept = keep_refit_if_better(
+                    &format!("identify-grade fit repeated ({})", k + 1),
+                    scoring.identify_grade(&cur_model),
+                    settings.min_gain_percent,
+                    (&mut cur_model, &mut cur_fit, &mut cur_stage),
+                    &mut accepted,
+                    &mut notes,
+                );
+                repeated |= kept;
+                identify_kept = kept && cur_stage.fit_percent >= before + settings.min_gain_percent;
+                lap(&mut stages, "identify-grade fit repeated");
+            }
+        }
+        if !repeated {
+            break;
         }
     }
     // Rejected: screened and never accepted, or never proposed.
