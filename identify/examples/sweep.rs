@@ -3,7 +3,7 @@
 //! generator; the fitter never sees the truth.
 //!
 //! `cargo run -p flexarm-identify --example sweep -- --seeds 20 [--first 1] [--method direct]
-//! [--effects E1,E2] [--starts 25] [--multi-start K]`
+//! [--effects E1,E2] [--starts 25] [--multi-start K] [--restart N]`
 //!
 //! Prints per seed the relative errors (the delay: in samples) and whether the truth is
 //! inside the 95 % interval; then per parameter the median and maximum error, the share
@@ -12,6 +12,9 @@
 //! factor in [0.5, 1.5] per free parameter (full procedure), the share that diverged or
 //! stopped elsewhere (cost above the best by more than 1 %) and the spread of the estimates.
 //! With `--multi-start K`: every fit is `FitSettings::starts = K` (the best of K starts).
+//! With `--restart N`: each fit is run again from its own optimum, up to N times, while that
+//! lowers the cost on the data's third-difference weights (`fit::common_cost`); the
+//! restarts' costs are printed before the seed's line.
 
 #[path = "cli_args/mod.rs"]
 mod cli_args;
@@ -20,7 +23,7 @@ mod common;
 #[path = "tolerance/mod.rs"]
 mod tolerance;
 
-use flexarm_identify::fit::{fit_campaign, FitSettings};
+use flexarm_identify::fit::{common_cost, fit_campaign, FitSettings};
 use flexarm_identify::problem::Method;
 use flexarm_simulate::rng::Rng;
 use flexarm_simulate::Rig;
@@ -49,6 +52,7 @@ fn main() {
     let seeds: u64 = get("--seeds").and_then(|s| s.parse().ok()).unwrap_or(20);
     let first: u64 = get("--first").and_then(|s| s.parse().ok()).unwrap_or(1);
     let starts: usize = get("--starts").and_then(|s| s.parse().ok()).unwrap_or(0);
+    let restarts: usize = get("--restart").and_then(|s| s.parse().ok()).unwrap_or(0);
     let method = match get("--method").as_deref() {
         Some("direct") => Method::Direct,
         _ => Method::ClosedLoop,
@@ -74,7 +78,7 @@ fn main() {
     let (mut sims, mut sim_s, mut total_s, mut fails) = (0u64, 0.0, 0.0, 0usize);
     for seed in first..first + seeds {
         let (data, truth) = common::campaign(&common::rig_of_seed(seed), &effects, seed);
-        let fit = match fit_campaign(&nominal, &data, &settings) {
+        let mut fit = match fit_campaign(&nominal, &data, &settings) {
             Ok(f) => f,
             Err(e) => {
                 println!("seed {seed}: error {e}");
@@ -82,6 +86,32 @@ fn main() {
                 continue;
             }
         };
+        // `--restart N`: the whole fit again from its own optimum, up to N times, kept
+        // while it lowers the cost on the common (third-difference) weights.
+        let free = settings
+            .free
+            .clone()
+            .unwrap_or_else(|| flexarm_identify::fit::default_free(&nominal.params()));
+        for _ in 0..restarts {
+            let c0 = common_cost(&nominal, &data, &free, settings.method, &fit.params);
+            let Ok(m) = nominal.with_params(&fit.params) else {
+                break;
+            };
+            let Ok(again) = fit_campaign(&m, &data, &settings) else {
+                break;
+            };
+            let c1 = common_cost(&nominal, &data, &free, settings.method, &again.params);
+            print!("[restart {c0:.1} -> {c1:.1}] ");
+            if c1 < c0 {
+                let (sims, sim_s, el) = (fit.simulations, fit.simulate_s, fit.elapsed_s);
+                fit = again;
+                fit.simulations += sims;
+                fit.simulate_s += sim_s;
+                fit.elapsed_s += el;
+            } else {
+                break;
+            }
+        }
         sims += fit.simulations;
         sim_s += fit.simulate_s;
         total_s += fit.elapsed_s;
