@@ -35,10 +35,19 @@
 //!    re-seeded refit), and as `flexarm identify` fits it (staged start, noise re-estimation, static-friction scan;
 //!    `identify_final`); each is kept when it lowers the estimation BIC without losing
 //!    held-out fit.
+//!    While the final model still fits the held-out runs below [`SWAP_BELOW_FIT_PERCENT`],
+//!    each accepted effect is replaced in turn by the candidate that came second in its
+//!    round, refitted identify-grade, and the best replacement kept at
+//!    [`SWAP_MARGIN_POINTS`] held-out points and a lower BIC (`swap_runner_up`: two effects
+//!    can stand in for each other in a short screening fit); after the ranking and backward
+//!    step of 5, a kept identify-grade fit is repeated from its own optimum while it gains
+//!    (`repeat_identify`, at most [`IDENTIFY_REPEATS`] times; its staged start re-runs its
+//!    grids, so the fit is not idempotent), and the ranking is redone against it.
 //! 5. **Strongest first**: with two or more accepted, each is removed from the final model in
 //!    turn (the others kept, a screening refit) and the effects are ordered by the held-out
 //!    contact-force fit % that removal costs (all signals when no removal costs the force
-//!    anything): see `rank_strongest_first` for why the force.
+//!    anything): see `rank_strongest_first` for why the force. An effect whose removal
+//!    costs less than `min_gain_percent` is taken out (the backward step, `prune`).
 //! 6. **Gain**: held-out fit % and BIC before and after each accepted effect, the final
 //!    model's held-out fit % per experiment, and the critical `K_f` of the baseline (locked
 //!    linear, Eq. 8) and of the final model (closed-loop replay, cli.md `stability`).
