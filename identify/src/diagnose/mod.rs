@@ -920,6 +920,24 @@ fn force_fit(st: &StageFit, held: &[String], floor: &[String]) -> f64 {
 /// longer passed and went unnamed. The greedy *path* therefore stays on the overall gain;
 /// which cause is the strongest is decided afterwards, on the final model, by
 /// [`rank_strongest_first`].
+/// The accepted effects' reported values set to the fit's (`p`).
+fn take_fitted_values(accepted: &mut [AcceptedEffect], p: &ParamSet) {
+    for a in accepted.iter_mut() {
+        for (n, v) in a.params.iter_mut() {
+            if let Some(x) = p.get(n) {
+                *v = x;
+            }
+        }
+    }
+}
+
+/// The effects `names` switched on at their default magnitudes on `base`.
+fn effects_of<'a>(base: &ArmModel, names: impl IntoIterator<Item = &'a str>) -> Effects {
+    names.into_iter().fold(Effects::default(), |e, n| {
+        candidates::with_effect(base, &e, n)
+    })
+}
+
 /// A refit of the final model, kept when it lowers the estimation BIC without losing more
 /// than `min_gain` points of held-out fit: the current model, fit and stage and the
 /// accepted effects' values then become the refit's. `what` names it in the notes.
@@ -943,13 +961,7 @@ fn keep_refit_if_better(
                 st.fit_percent,
                 st.bic - cur_stage.bic
             ));
-            for a in accepted.iter_mut() {
-                for (n, v) in a.params.iter_mut() {
-                    if let Some(x) = f.params.get(n) {
-                        *v = x;
-                    }
-                }
-            }
+            take_fitted_values(accepted, &f.params);
             *cur_model = m;
             *cur_fit = f;
             *cur_stage = st;
@@ -1670,11 +1682,14 @@ pub fn diagnose(
             if accepted.iter().any(|a| &a.name == y) {
                 continue;
             }
-            let mut effects = Effects::default();
-            for a in accepted.iter().filter(|a| &a.name != x) {
-                effects = candidates::with_effect(&base, &effects, &a.name);
-            }
-            effects = candidates::with_effect(&base, &effects, y);
+            let effects = effects_of(
+                &base,
+                accepted
+                    .iter()
+                    .map(|a| a.name.as_str())
+                    .filter(|n| n != x)
+                    .chain([y.as_str()]),
+            );
             let swapped = || -> Result<(ArmModel, FitResult, StageFit)> {
                 let mut values = cur_model.params().to_map();
                 let m0 = candidates::build(&base, rig, &effects, &values)?;
@@ -1747,13 +1762,7 @@ pub fn diagnose(
                     screened: Some(gone.gain),
                 },
             );
-            for a in accepted.iter_mut() {
-                for (n, v) in a.params.iter_mut() {
-                    if let Some(x) = f.params.get(n) {
-                        *v = x;
-                    }
-                }
-            }
+            take_fitted_values(&mut accepted, &f.params);
             accepted.insert(
                 i,
                 AcceptedEffect {
@@ -1807,12 +1816,14 @@ pub fn diagnose(
             let force_now = force_fit(&cur_stage, &split.held_out, &floor_ids);
             let mut withouts: Vec<Option<(ArmModel, FitResult, StageFit)>> = Vec::new();
             for i in 0..accepted.len() {
-                let mut effects = Effects::default();
-                for (j, a) in accepted.iter().enumerate() {
-                    if j != i {
-                        effects = candidates::with_effect(&base, &effects, &a.name);
-                    }
-                }
+                let effects = effects_of(
+                    &base,
+                    accepted
+                        .iter()
+                        .enumerate()
+                        .filter(|(j, _)| *j != i)
+                        .map(|(_, a)| a.name.as_str()),
+                );
                 let without = || -> Result<(ArmModel, FitResult, StageFit)> {
                     let (m1, f1) = fit_all_free(
                         &base,
@@ -1895,13 +1906,9 @@ pub fn diagnose(
                                     screened: Some(gone.gain),
                                 },
                             );
+                            take_fitted_values(&mut accepted, &f1.params);
                             for a in accepted.iter_mut() {
                                 a.drop_one = None;
-                                for (n, v) in a.params.iter_mut() {
-                                    if let Some(x) = f1.params.get(n) {
-                                        *v = x;
-                                    }
-                                }
                                 if a.accepted_with.as_deref() == Some(gone.name.as_str()) {
                                     a.accepted_with = None;
                                     a.evidence.push_str(&format!(
