@@ -3,7 +3,7 @@
 //! generator; the fitter never sees the truth.
 //!
 //! `cargo run -p flexarm-identify --example sweep -- --seeds 20 [--first 1] [--method direct]
-//! [--effects E1,E2] [--starts 25] [--multi-start K] [--restart N]`
+//! [--effects E1,E2] [--starts 25] [--multi-start K] [--restart N] [--direct-start]`
 //!
 //! Prints per seed the relative errors (the delay: in samples) and whether the truth is
 //! inside the 95 % interval; then per parameter the median and maximum error, the share
@@ -14,7 +14,8 @@
 //! With `--multi-start K`: every fit is `FitSettings::starts = K` (the best of K starts).
 //! With `--restart N`: each fit is run again from its own optimum, up to N times, while that
 //! lowers the cost on the data's third-difference weights (`fit::common_cost`); the
-//! restarts' costs are printed before the seed's line.
+//! restarts' costs are printed before the seed's line. With `--direct-start`:
+//! `FitSettings::direct_start` (the direct-replay fit refined closed-loop, kept when cheaper).
 
 #[path = "cli_args/mod.rs"]
 mod cli_args;
@@ -66,6 +67,7 @@ fn main() {
         starts: get("--multi-start")
             .and_then(|s| s.parse().ok())
             .unwrap_or(1),
+        direct_start: args.iter().any(|a| a == "--direct-start"),
         ..FitSettings::default()
     };
     if starts > 0 {

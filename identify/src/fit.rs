@@ -58,6 +58,14 @@ pub struct FitSettings {
     /// Seed of the further starts' factors.
     #[serde(default = "default_start_seed")]
     pub start_seed: u64,
+    /// With the closed-loop replay: fit the campaign with the direct replay as well, refine
+    /// that optimum with the closed-loop replay (LM from there, no grids), and keep it when
+    /// its cost on the data's noise levels is below the closed-loop fit's. The direct
+    /// replay's cost is smooth where a replayed loop limit-cycles or goes unstable in the
+    /// model while the staged start is still far off, so its staged start reaches the
+    /// basin the closed-loop one misses (`docs/diagnose.md`, section 18).
+    #[serde(default)]
+    pub direct_start: bool,
 }
 
 fn default_starts() -> u64 {
@@ -98,6 +106,7 @@ impl Default for FitSettings {
             static_scan: default_static_scan(),
             starts: default_starts(),
             start_seed: default_start_seed(),
+            direct_start: false,
         }
     }
 }
@@ -500,10 +509,86 @@ pub fn initial_estimates(
 
 /// Fits `model` (its effects are those fitted; its values the fallback start) to `data`.
 pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Result<FitResult> {
+    if settings.direct_start && settings.method == Method::ClosedLoop && !is_rigid(model) {
+        return direct_started(model, data, settings);
+    }
     if settings.starts <= 1 {
         return fit_once(model, data, settings, None);
     }
     multi_start(model, data, settings)
+}
+
+/// [`fit_campaign`] with `settings.direct_start` (closed-loop replay): the closed-loop fit,
+/// and the direct-replay fit refined by closed-loop LM from its optimum; the lower cost on
+/// the data's third-difference noise levels is kept, with a note on both. When one of the
+/// two fails the other is returned; when both fail, the closed-loop fit's error.
+fn direct_started(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Result<FitResult> {
+    let t0 = std::time::Instant::now();
+    let closed = FitSettings {
+        direct_start: false,
+        ..settings.clone()
+    };
+    let free = settings
+        .free
+        .clone()
+        .unwrap_or_else(|| default_free(&model.params()));
+    let stock = fit_campaign(model, data, &closed);
+    let direct = fit_campaign(
+        model,
+        data,
+        &FitSettings {
+            method: Method::Direct,
+            ..closed.clone()
+        },
+    );
+    let refined = direct.and_then(|d| {
+        let m = model.with_params(&d.params)?;
+        let mut f = fit_campaign(
+            &m,
+            data,
+            &FitSettings {
+                initial_estimates: false,
+                staged_start: false,
+                nelder_mead_iters: 0,
+                starts: 1,
+                ..closed.clone()
+            },
+        )?;
+        f.simulations += d.simulations;
+        f.simulate_s += d.simulate_s;
+        Ok(f)
+    });
+    let cost_of = |f: &FitResult| common_cost(model, data, &free, Method::ClosedLoop, &f.params);
+    let (mut best, note) = match (stock, refined) {
+        (Ok(s), Ok(r)) => {
+            let (cs, cr) = (cost_of(&s), cost_of(&r));
+            let (sims, sim_s) = (s.simulations + r.simulations, s.simulate_s + r.simulate_s);
+            let (mut keep, what) = if cr < cs {
+                (r, "the direct-replay start")
+            } else {
+                (s, "the closed-loop fit")
+            };
+            keep.simulations = sims;
+            keep.simulate_s = sim_s;
+            let note = format!(
+                "direct start: closed-loop fit cost {cs:.6e}, direct-replay fit refined \
+                 closed-loop {cr:.6e} (data noise levels); kept {what}"
+            );
+            (keep, note)
+        }
+        (Ok(s), Err(e)) => (
+            s,
+            format!("direct start: the direct-replay fit failed ({e})"),
+        ),
+        (Err(e), Ok(r)) => (
+            r,
+            format!("direct start: the closed-loop fit failed ({e}); kept the direct-replay start"),
+        ),
+        (Err(e), Err(_)) => return Err(e),
+    };
+    best.notes.push(note);
+    best.elapsed_s = t0.elapsed().as_secs_f64();
+    Ok(best)
 }
 
 /// [`fit_campaign`] with `settings.starts > 1`: the whole procedure from the model given
@@ -1129,8 +1214,10 @@ pub(crate) fn grid2(
 }
 
 /// The torque limit on a grid over every run (its cost is flat above the largest command:
-/// LM from the rig's limit would never see it): 14 levels from 0.2 to 1.0 of the largest
+/// LM from the rig's limit would never see it): 22 levels from 0.05 to 1.0 of the largest
 /// `|tau_cmd|` of the campaign, log-spaced, and the start's own value; the cheapest kept.
+/// (From 0.2, as before, the grid could not reach a 0.34 N·m limit under force loops that
+/// command 1.9 N·m: diagnose sweep seed 38.) Stage 1's grids refine it on the broadband runs.
 fn torque_limit_grid(
     model: &ArmModel,
     data: &FitData,
@@ -1156,8 +1243,8 @@ fn torque_limit_grid(
         method,
     )?;
     let mut best = half_sq(&all.residuals_at(&p));
-    let levels: Vec<f64> = (0..14)
-        .map(|i| peak * (0.2f64.ln() * (1.0 - i as f64 / 13.0)).exp())
+    let levels: Vec<f64> = (0..22)
+        .map(|i| peak * (0.05f64.ln() * (1.0 - i as f64 / 21.0)).exp())
         .collect();
     Ok(grid2(
         &all,
@@ -1346,6 +1433,20 @@ fn staged_start(
                         "actuation_delay_s",
                         0.25 * ts * i as f64,
                     );
+                }
+            }
+            // The torque limit: it clips the broadband runs' excitation, which the modal
+            // grids below would otherwise make up for (×0.5–2 of its value in 5 % steps,
+            // then ±10 % in 1 % steps).
+            if stage1.iter().any(|n| n == "torque_limit_nm") {
+                let l0 = p.get("torque_limit_nm").unwrap_or(f64::NAN);
+                let ks: Vec<f64> = if pass == 0 {
+                    (-14..=14).map(|k| l0 * (0.05 * k as f64).exp()).collect()
+                } else {
+                    (-10..=10).map(|k| l0 * (1.0 + 0.01 * k as f64)).collect()
+                };
+                for v in ks {
+                    try_value(prob, &mut p, &mut best, "torque_limit_nm", v);
                 }
             }
             // Coulomb level (as a share of the breakaway) and viscous level, on every

@@ -63,6 +63,12 @@ pub struct Args {
     /// times slower; recovers fits that land in a wrong basin.
     #[arg(long, default_value_t = 1)]
     pub starts: u64,
+    /// With the closed-loop replay: also fit with the direct replay (the plant driven by the
+    /// logged torque), refine that optimum closed-loop, and keep it when its cost on the
+    /// data's noise levels is lower. About 2–3 times slower; recovers fits whose replayed
+    /// loops limit-cycle or go unstable while the start is still far off.
+    #[arg(long)]
+    pub direct_start: bool,
     /// Write the fitted parameter file (JSON) here.
     #[arg(long)]
     pub params_out: Option<PathBuf>,
@@ -114,6 +120,7 @@ pub fn run(args: Args) -> Result<()> {
         lm_iters: args.lm_iters,
         initial_estimates: true,
         starts: args.starts,
+        direct_start: args.direct_start,
         ..FitSettings::default()
     };
     if settings.lm_iters == 0 {
