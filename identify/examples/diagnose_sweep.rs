@@ -23,6 +23,7 @@ mod common;
 mod tolerance;
 
 use flexarm_identify::diagnose::{diagnose, DiagnoseSettings};
+use flexarm_identify::problem::Method;
 use flexarm_simulate::{ArmModel, ModeSource, Rig};
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -47,6 +48,7 @@ fn main() {
         floor_diverged: !args.iter().any(|a| a == "--no-floor-diverged"),
         swap_runner_up: !args.iter().any(|a| a == "--no-swap"),
         repeat_identify: !args.iter().any(|a| a == "--no-repeat"),
+        direct_start: !args.iter().any(|a| a == "--no-direct-start"),
         always_screen: match cli_args::flag(&args, "--always-screen") {
             Some(s) if s == "none" => Vec::new(),
             Some(s) => s.split(',').map(String::from).collect(),
@@ -57,6 +59,13 @@ fn main() {
         candidates: match cli_args::flag(&args, "--candidates") {
             Some(s) => s.split(',').map(String::from).collect(),
             None => DiagnoseSettings::default().candidates,
+        },
+        // `--method direct`: every fit of the diagnosis drives the plant with the logged
+        // torque command instead of replaying the run's controller.
+        method: match cli_args::flag(&args, "--method").as_deref() {
+            Some("direct") => Method::Direct,
+            Some("closed-loop") | None => Method::ClosedLoop,
+            Some(other) => panic!("--method {other}: expected direct or closed-loop"),
         },
         ..DiagnoseSettings::default()
     };

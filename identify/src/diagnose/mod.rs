@@ -178,6 +178,11 @@ pub struct DiagnoseSettings {
     /// the estimation BIC (default true; `docs/diagnose.md`, section 17).
     #[serde(default = "default_true")]
     pub repeat_identify: bool,
+    /// The identify-grade fits (final model, swap, repeats) with
+    /// [`FitSettings::direct_start`]: the direct-replay fit refined closed-loop kept when it
+    /// is cheaper (`docs/diagnose.md`, section 18).
+    #[serde(default = "default_true")]
+    pub direct_start: bool,
 }
 
 /// At most this many repetitions of a kept identify-grade fit
@@ -234,6 +239,7 @@ impl Default for DiagnoseSettings {
             floor_diverged: default_true(),
             swap_runner_up: default_true(),
             repeat_identify: default_true(),
+            direct_start: default_true(),
         }
     }
 }
@@ -712,6 +718,7 @@ struct Scoring<'a> {
     val: &'a [usize],
     method: Method,
     floor: &'a [String],
+    direct_start: bool,
 }
 
 impl Scoring<'_> {
@@ -729,6 +736,7 @@ impl Scoring<'_> {
     fn identify_grade(&self, model: &ArmModel) -> Result<(ArmModel, FitResult, StageFit)> {
         let fs = FitSettings {
             method: self.method,
+            direct_start: self.direct_start,
             ..FitSettings::default()
         };
         self.score(model, fit_campaign(model, self.est, &fs)?)
@@ -1116,6 +1124,7 @@ pub fn diagnose(
         val: &val_i,
         method,
         floor: &floor_ids,
+        direct_start: settings.direct_start,
     };
     // Baseline.
     let fs0 = FitSettings {
@@ -1865,14 +1874,55 @@ pub fn diagnose(
                     }
                 }
             }
+            // What taking each effect out costs with every other value kept (no refit): an
+            // effect whose fitted magnitude does nothing in the final model costs nothing
+            // then, while the short drop-one refit can cost more than the effect itself
+            // (sweep seed 27 with the direct start: a 38 kHz "filter" cost 1.06 points
+            // through the refit, 0.02 outright). The backward step prunes on the smaller.
+            let outright: Vec<Option<f64>> = if settings.prune && rank_pass == 0 {
+                (0..accepted.len())
+                    .map(|i| {
+                        let effects = effects_of(
+                            &base,
+                            accepted
+                                .iter()
+                                .enumerate()
+                                .filter(|(j, _)| *j != i)
+                                .map(|(_, a)| a.name.as_str()),
+                        );
+                        let m = candidates::build(&base, rig, &effects, &values).ok()?;
+                        let st = stage(&m, data, &val_i, method, f64::NAN, &floor_ids).ok()?;
+                        let loss = cur_stage.fit_percent - st.fit_percent;
+                        notes.push(format!(
+                            "drop-one: without {}, nothing refitted: held-out {:.2} % (−{loss:.2})",
+                            accepted[i].name, st.fit_percent
+                        ));
+                        Some(loss).filter(|l| l.is_finite())
+                    })
+                    .collect()
+            } else {
+                vec![None; accepted.len()]
+            };
             let weakest = accepted
                 .iter()
                 .enumerate()
-                .filter_map(|(i, a)| Some((i, a.drop_one?.fit_loss)))
+                .filter_map(|(i, a)| {
+                    let refit = a.drop_one?.fit_loss;
+                    Some((i, refit.min(outright[i].unwrap_or(refit))))
+                })
                 .filter(|(i, loss)| {
                     loss.is_finite() && *loss < settings.min_gain_percent && withouts[*i].is_some()
                 })
                 .min_by(|a, b| a.1.total_cmp(&b.1));
+            // The state before a removal, to undo it when the identify-grade refit without
+            // the effect fits worse than the model with it (below).
+            let before_prune = (
+                accepted.clone(),
+                cur_model.clone(),
+                cur_fit.clone(),
+                cur_stage.clone(),
+                identify_kept,
+            );
             let pruned = match (settings.prune && rank_pass == 0, weakest) {
                 (true, Some((i, loss))) => {
                     let (m1, f1, mut st) = withouts[i].take().expect("filtered on is_some");
@@ -1881,9 +1931,9 @@ pub fn diagnose(
                             st.bic = b;
                             let gone = accepted.remove(i);
                             notes.push(format!(
-                                "backward step: {} removed: without it the refitted model loses \
-                             {loss:+.2} held-out points (needs ≥ {:.2}); held-out {:.2} → \
-                             {:.2} %",
+                                "backward step: {} removed: without it the model loses \
+                                 {loss:+.2} held-out points, refitted or not (needs ≥ {:.2}); \
+                                 held-out {:.2} → {:.2} % (refitted)",
                                 gone.name,
                                 settings.min_gain_percent,
                                 cur_stage.fit_percent,
@@ -1895,9 +1945,9 @@ pub fn diagnose(
                                     name: gone.name.clone(),
                                     why: format!(
                                         "accepted as cause {} (held-out {:.2} → {:.2} %), but \
-                                     removing it from the final model and refitting the rest \
-                                     loses only {loss:+.2} held-out points (needs ≥ {:.2}): \
-                                     taken out again",
+                                     removing it from the final model loses only {loss:+.2} \
+                                     held-out points, the rest refitted or not \
+                                     (needs ≥ {:.2}): taken out again",
                                         i + 1,
                                         gone.gain.fit_percent_before,
                                         gone.gain.fit_percent_after,
@@ -1952,6 +2002,39 @@ pub fn diagnose(
                     &mut notes,
                 );
                 lap(&mut stages, "identify-grade fit after the backward step");
+                // The removal was decided on screening-grade refits (or on none); checked
+                // with the fitter the final model was fitted with. When the model without
+                // the effect, refitted as `flexarm identify` fits, still loses
+                // `min_gain_percent` held-out points against the model with it, the effect
+                // goes back in (sweep seed 17: a separation whose removal cost 0.37 points
+                // outright lost 0.91 after the identify-grade refit).
+                let (acc0, m0, f0, st0, kept0) = before_prune;
+                if cur_stage.fit_percent < st0.fit_percent - settings.min_gain_percent {
+                    let gone: Vec<String> = acc0
+                        .iter()
+                        .filter(|a| !accepted.iter().any(|b| b.name == a.name))
+                        .map(|a| a.name.clone())
+                        .collect();
+                    for g in &gone {
+                        last_why.remove(g);
+                    }
+                    notes.push(format!(
+                        "backward step undone: without {} the model refitted as `flexarm \
+                         identify` fits predicts the held-out runs at {:.2} % against {:.2} % \
+                         with it (a loss above {:.2} points); it stays",
+                        gone.join(", "),
+                        cur_stage.fit_percent,
+                        st0.fit_percent,
+                        settings.min_gain_percent
+                    ));
+                    accepted = acc0;
+                    cur_model = m0;
+                    cur_fit = f0;
+                    cur_stage = st0;
+                    identify_kept = kept0;
+                    rank_strongest_first(&mut accepted, settings.min_gain_percent);
+                    break;
+                }
             }
         }
         if rank_pass == 1 {
