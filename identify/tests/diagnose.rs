@@ -358,3 +358,48 @@ fn a_runner_up_that_fits_better_in_an_accepted_effects_place_replaces_it() {
         assert!((v / t - 1.0).abs() < tol, "{p}: {v} against {t}");
     }
 }
+
+/// Sweep seed 38 hides a 1.9 ms delay, the beam's third mode and a 0.34 N·m torque limit.
+/// The force loops command up to 1.94 N·m and their replays limit-cycle: the closed-loop
+/// cost is rough, and the identify-grade fit of the hidden set from the rig's values alone
+/// stops at 27 % held-out (the true model: 99 %). With the identify-grade fits' direct-replay
+/// start (the plant driven by the logged torque, then closed-loop LM) and the torque-limit
+/// grids that reach the limit, the hidden set is named (before: saturation, a false damping
+/// and the delay, 38 % held-out; with the grids alone: the same), and the delay and the
+/// torque limit are fitted within half a sample and 2 % (`docs/diagnose.md`, section 18).
+#[test]
+fn a_limit_cycling_campaign_is_fitted_from_the_direct_replays_start() {
+    let (d, data, truth) = run_drawn(
+        38,
+        &["actuation_delay", "unmodeled_mode", "torque_saturation"],
+    );
+    let mut n = named(&d);
+    n.sort();
+    assert_eq!(
+        n,
+        ["actuation_delay", "torque_saturation", "unmodeled_mode"],
+        "{:#?}",
+        d.notes
+    );
+    assert!(
+        d.final_fit.fit_percent > 60.0,
+        "{}",
+        d.final_fit.fit_percent
+    );
+    let fin = flexarm_identify::diagnose::final_param_set(&d);
+    let ts = data.runs[0].sample_period_s;
+    let delay = fin.get("actuation_delay_s").unwrap();
+    assert!(
+        (delay - truth.params["actuation_delay_s"]).abs() < 0.5 * ts,
+        "delay {delay}"
+    );
+    let limit = fin.get("torque_limit_nm").unwrap();
+    assert!(
+        (limit / truth.params["torque_limit_nm"] - 1.0).abs() < 0.02,
+        "limit {limit}"
+    );
+    for p in ["mode1_hz", "mode2_hz"] {
+        let (v, t) = (fin.get(p).unwrap(), truth.params[p]);
+        assert!((v / t - 1.0).abs() < 0.01, "{p}: {v} against {t}");
+    }
+}
