@@ -946,6 +946,18 @@ fn effects_of<'a>(base: &ArmModel, names: impl IntoIterator<Item = &'a str>) -> 
     })
 }
 
+/// The accepted effects but the `i`-th, switched on.
+fn effects_without(base: &ArmModel, accepted: &[AcceptedEffect], i: usize) -> Effects {
+    effects_of(
+        base,
+        accepted
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != i)
+            .map(|(_, a)| a.name.as_str()),
+    )
+}
+
 /// A refit of the final model, kept when it lowers the estimation BIC without losing more
 /// than `min_gain` points of held-out fit: the current model, fit and stage and the
 /// accepted effects' values then become the refit's. `what` names it in the notes.
@@ -1825,14 +1837,7 @@ pub fn diagnose(
             let force_now = force_fit(&cur_stage, &split.held_out, &floor_ids);
             let mut withouts: Vec<Option<(ArmModel, FitResult, StageFit)>> = Vec::new();
             for i in 0..accepted.len() {
-                let effects = effects_of(
-                    &base,
-                    accepted
-                        .iter()
-                        .enumerate()
-                        .filter(|(j, _)| *j != i)
-                        .map(|(_, a)| a.name.as_str()),
-                );
+                let effects = effects_without(&base, &accepted, i);
                 let without = || -> Result<(ArmModel, FitResult, StageFit)> {
                     let (m1, f1) = fit_all_free(
                         &base,
@@ -1878,18 +1883,11 @@ pub fn diagnose(
             // effect whose fitted magnitude does nothing in the final model costs nothing
             // then, while the short drop-one refit can cost more than the effect itself
             // (sweep seed 27 with the direct start: a 38 kHz "filter" cost 1.06 points
-            // through the refit, 0.02 outright). The backward step prunes on the smaller.
+            // through the refit, 0.15 outright). The backward step prunes on the smaller.
             let outright: Vec<Option<f64>> = if settings.prune && rank_pass == 0 {
                 (0..accepted.len())
                     .map(|i| {
-                        let effects = effects_of(
-                            &base,
-                            accepted
-                                .iter()
-                                .enumerate()
-                                .filter(|(j, _)| *j != i)
-                                .map(|(_, a)| a.name.as_str()),
-                        );
+                        let effects = effects_without(&base, &accepted, i);
                         let m = candidates::build(&base, rig, &effects, &values).ok()?;
                         let st = stage(&m, data, &val_i, method, f64::NAN, &floor_ids).ok()?;
                         let loss = cur_stage.fit_percent - st.fit_percent;
