@@ -65,8 +65,9 @@ pub struct Args {
     pub starts: u64,
     /// With the closed-loop replay: also fit with the direct replay (the plant driven by the
     /// logged torque), refine that optimum closed-loop, and keep it when its cost on the
-    /// data's noise levels is lower. About 2–3 times slower; recovers fits whose replayed
-    /// loops limit-cycle or go unstable while the start is still far off.
+    /// data's noise levels is lower. It runs a second whole fit and a closed-loop LM, so it
+    /// takes twice as long or more; it recovers fits whose replayed loops limit-cycle or go
+    /// unstable while the start is still far off.
     #[arg(long)]
     pub direct_start: bool,
     /// Write the fitted parameter file (JSON) here.

@@ -1913,14 +1913,19 @@ pub fn diagnose(
                 })
                 .min_by(|a, b| a.1.total_cmp(&b.1));
             // The state before a removal, to undo it when the identify-grade refit without
-            // the effect fits worse than the model with it (below).
-            let before_prune = (
-                accepted.clone(),
-                cur_model.clone(),
-                cur_fit.clone(),
-                cur_stage.clone(),
-                identify_kept,
-            );
+            // the effect fits worse than the model with it (below); kept only when a removal
+            // follows and that refit runs.
+            let before_prune =
+                (settings.prune && rank_pass == 0 && weakest.is_some() && settings.identify_final)
+                    .then(|| {
+                        (
+                            accepted.clone(),
+                            cur_model.clone(),
+                            cur_fit.clone(),
+                            cur_stage.clone(),
+                            identify_kept,
+                        )
+                    });
             let pruned = match (settings.prune && rank_pass == 0, weakest) {
                 (true, Some((i, loss))) => {
                     let (m1, f1, mut st) = withouts[i].take().expect("filtered on is_some");
@@ -2006,8 +2011,9 @@ pub fn diagnose(
                 // `min_gain_percent` held-out points against the model with it, the effect
                 // goes back in (sweep seed 17: a separation whose removal cost 0.37 points
                 // outright lost 0.91 after the identify-grade refit).
-                let (acc0, m0, f0, st0, kept0) = before_prune;
-                if cur_stage.fit_percent < st0.fit_percent - settings.min_gain_percent {
+                if let Some((acc0, m0, f0, st0, kept0)) = before_prune
+                    .filter(|b| cur_stage.fit_percent < b.3.fit_percent - settings.min_gain_percent)
+                {
                     let gone: Vec<String> = acc0
                         .iter()
                         .filter(|a| !accepted.iter().any(|b| b.name == a.name))
