@@ -3,10 +3,11 @@
 //! With `--fit`, also the identify-grade fits of the true effects (magnitudes not given) on
 //! the estimation runs, from the rig's values and from the truth, with each replay, their
 //! estimates against the truth and their held-out fit; `--direct-start` adds the fit with
-//! `FitSettings::direct_start`; `--notes` prints the fits' notes.
+//! `FitSettings::direct_start`; `--notes` prints the fits' notes. `--subsets` also scores the
+//! truth's values with only a proper subset of the true effects on.
 //!
 //! `cargo run --release -p flexarm-identify --example diagnose_truth -- --seed 38 [--seeds N]
-//! [--fit] [--direct-start] [--notes]`
+//! [--fit] [--direct-start] [--notes] [--subsets]`
 
 #[path = "cli_args/mod.rs"]
 mod cli_args;
@@ -42,6 +43,23 @@ fn main() {
             notes: Vec::new(),
         };
         let mut models = vec![("truth".to_string(), true_model.clone())];
+        if has("--subsets") {
+            // Every proper subset of the true effects, at the truth's values: which effect
+            // the others need (a mode the filter attenuates, say).
+            for mask in 0..(1usize << names.len()) - 1 {
+                let on: Vec<&str> = names
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| mask & (1 << i) != 0)
+                    .map(|(_, n)| *n)
+                    .collect();
+                let e = on.iter().fold(Effects::default(), |e, n| {
+                    candidates::with_effect(&base, &e, n)
+                });
+                let m = candidates::build(&base, &rig, &e, &truth.params).unwrap();
+                models.push((format!("truth, only {on:?}"), m));
+            }
+        }
         if has("--fit") {
             let mut fits: Vec<(String, &ArmModel, FitSettings)> = Vec::new();
             for (from, m0) in [("stock", &stock), ("truth", &true_model)] {
@@ -63,7 +81,20 @@ fn main() {
             for (label, m0, fs) in fits {
                 match fit_campaign(m0, &est, &fs) {
                     Ok(f) => {
-                        println!("  {label}: {:?}", f.status);
+                        let free: Vec<String> =
+                            f.estimates.iter().map(|q| q.name.clone()).collect();
+                        let cost = |m: Method, q: &flexarm_simulate::ParamSet| {
+                            flexarm_identify::fit::common_cost(m0, &est, &free, m, q)
+                        };
+                        println!(
+                            "  {label}: {:?}; estimation cost (noise weights) closed-loop {:.1} \
+                             (truth {:.1}), direct {:.1} (truth {:.1})",
+                            f.status,
+                            cost(Method::ClosedLoop, &f.params),
+                            cost(Method::ClosedLoop, &true_model.params()),
+                            cost(Method::Direct, &f.params),
+                            cost(Method::Direct, &true_model.params()),
+                        );
                         for q in &f.estimates {
                             let t = truth.params.get(&q.name).copied().unwrap_or(f64::NAN);
                             let s0 = m0.params().get(&q.name).unwrap_or(f64::NAN);

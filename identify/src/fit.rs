@@ -1298,6 +1298,124 @@ fn stage_fit(
     }
 }
 
+/// Record lengths (s) of stage 2's contact continuation under separation: its grids run on
+/// the first, LM on each in turn.
+const CONTACT_WINDOWS_S: [f64; 3] = [0.3, 1.0, 3.0];
+
+/// What stage 2's contact continuation moves: the sensor and contact parameters in `free`.
+fn stage2_contact_names(free: &[String]) -> Vec<String> {
+    free.iter()
+        .filter(|n| {
+            n.starts_with("contact_")
+                || n.starts_with("sensor_")
+                || n.as_str() == "actuation_delay_s"
+        })
+        .cloned()
+        .collect()
+}
+
+/// The contact parameters under separation by continuation in the record length. Over
+/// whole records the impacts' timing makes the output-error cost in the gap and the
+/// restitution a field of needles (diagnose sweep seed 44, direct replay with every other
+/// value true: 4·10³ at the truth, 3·10⁴–5·10⁵ one grid step of 1 µm or 0.1 away); over the
+/// first [`CONTACT_WINDOWS_S`]`[0]` of each contact run it is smooth with its minimum at the
+/// truth. Coordinate grids there (sensor stiffness, filter cut-off, sensor damping, gap ×
+/// restitution; twice), then LM on windows of growing length, each from the last. `free`:
+/// the names LM moves (the grids move those of them that are parameters of `model`);
+/// `runs`: the contact runs.
+pub(crate) fn contact_continuation(
+    model: &ArmModel,
+    p: &ParamSet,
+    free: &[String],
+    runs: &[crate::campaign::FitRun],
+    method: Method,
+    lm_settings: &LmSettings,
+) -> Result<ParamSet> {
+    let mut q = p.clone();
+    if free.is_empty() || runs.is_empty() {
+        return Ok(q);
+    }
+    let w0 = (CONTACT_WINDOWS_S[0] / model.sample_period_s).round() as usize;
+    let short = OeProblem::new(model, &q, free, runs, method)?.with_window(w0);
+    let mut best = short.cost_below(&q, f64::INFINITY);
+    let is_free = |n: &str| free.iter().any(|f| f == n);
+    let scan = |q: &mut ParamSet, name: &str, values: &[f64], best: &mut f64| {
+        if !is_free(name) {
+            return;
+        }
+        for &v in values {
+            let mut r = q.clone();
+            if r.set(name, v).is_err() {
+                continue;
+            }
+            let c = short.cost_below(&r, *best);
+            if c < *best {
+                *best = c;
+                *q = r;
+            }
+        }
+    };
+    for _ in 0..2 {
+        if let Some(k0) = q.get("sensor_stiffness_n_per_m") {
+            let ks: Vec<f64> = (-10..=10).map(|i| k0 * (1.0 + 0.005 * i as f64)).collect();
+            scan(&mut q, "sensor_stiffness_n_per_m", &ks, &mut best);
+        }
+        if let Some(f0) = q.get("sensor_filter_hz") {
+            let fs: Vec<f64> = (-8..=8).map(|i| f0 * (0.06 * i as f64).exp()).collect();
+            scan(&mut q, "sensor_filter_hz", &fs, &mut best);
+        }
+        scan(
+            &mut q,
+            "sensor_zeta",
+            &[0.005, 0.01, 0.015, 0.02, 0.03, 0.045, 0.065, 0.09, 0.13],
+            &mut best,
+        );
+        if is_free("contact_gap_m") {
+            let gaps = [
+                0.0, 1e-6, 2e-6, 3e-6, 4.5e-6, 6.5e-6, 1e-5, 1.5e-5, 2e-5, 3e-5, 4e-5,
+            ];
+            let rests = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.75, 0.9];
+            q = grid2(
+                &short,
+                &q,
+                ("contact_gap_m", &gaps),
+                is_free("contact_restitution").then_some(("contact_restitution", &rests[..])),
+                &mut best,
+            );
+        }
+    }
+    for w in CONTACT_WINDOWS_S {
+        let n = (w / model.sample_period_s).round() as usize;
+        q = windowed_fit(model, &q, free, runs, method, lm_settings, n)?;
+    }
+    Ok(q)
+}
+
+/// LM on the first `window` samples of each of `runs` (weights from the residual RMS at
+/// `p`, as [`stage_fit`]); `p` unchanged when it fails.
+fn windowed_fit(
+    model: &ArmModel,
+    p: &ParamSet,
+    free: &[String],
+    runs: &[crate::campaign::FitRun],
+    method: Method,
+    lm_settings: &LmSettings,
+    window: usize,
+) -> Result<ParamSet> {
+    if free.is_empty() || runs.is_empty() {
+        return Ok(p.clone());
+    }
+    let mut prob = OeProblem::new(model, p, free, runs, method)?.with_window(window);
+    let x0 = prob.to_x(p)?;
+    weight_by_residuals_at(&mut prob, &x0)?;
+    let rep = lm::levenberg_marquardt(&prob, x0, lm_settings)?;
+    if rep.cost.is_finite() {
+        prob.params_at(&rep.params)
+    } else {
+        Ok(p.clone())
+    }
+}
+
 fn summary(p: &ParamSet, names: &[String]) -> String {
     names
         .iter()
@@ -1619,6 +1737,28 @@ fn staged_start(
             delays.as_ref().map(|d| ("actuation_delay_s", &d[..])),
             &mut best,
         );
+    }
+    // Separation: the contact parameters by continuation in the record length
+    // ([`contact_continuation`]), kept when the whole records' cost is lower than that of the
+    // grids above.
+    if free.iter().any(|n| n == "contact_gap_m") {
+        let names = stage2_contact_names(free);
+        let before = cost(&contact_full, &p);
+        let q = contact_continuation(model, &p, &names, &contact_runs, method, lm_settings)?;
+        let after = cost(&contact_full, &q);
+        notes.push(format!(
+            "stage 2 contact continuation ({} s windows): whole-record cost {after:.4e} \
+             against {before:.4e} from the grids: {}",
+            CONTACT_WINDOWS_S
+                .iter()
+                .map(|w| format!("{w}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            if after < before { "kept" } else { "not kept" }
+        ));
+        if after < before {
+            p = q;
+        }
     }
     if let Some(k0) = p.get("sensor_stiffness_n_per_m") {
         let ks: Vec<f64> = (-12..=12).map(|i| k0 * (1.0 + 0.0025 * i as f64)).collect();
