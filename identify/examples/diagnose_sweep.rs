@@ -49,6 +49,7 @@ fn main() {
         swap_runner_up: !args.iter().any(|a| a == "--no-swap"),
         repeat_identify: !args.iter().any(|a| a == "--no-repeat"),
         direct_start: !args.iter().any(|a| a == "--no-direct-start"),
+        complete_poor_fit: !args.iter().any(|a| a == "--no-completion"),
         always_screen: match cli_args::flag(&args, "--always-screen") {
             Some(s) if s == "none" => Vec::new(),
             Some(s) => s.split(',').map(String::from).collect(),

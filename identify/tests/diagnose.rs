@@ -403,3 +403,45 @@ fn a_limit_cycling_campaign_is_fitted_from_the_direct_replays_start() {
         assert!((v / t - 1.0).abs() < 0.01, "{p}: {v} against {t}");
     }
 }
+
+/// Sweep seed 44 (a 3 µm gap with restitution 0.28, a 371 Hz filter and the beam's third
+/// mode): the mode drives the locked-contact force loops unstable without the other two, so
+/// no round's screening reaches it, and the greedy search ends with separation alone (52 %
+/// held-out). The completion adds every candidate the evidence pointed to at once and
+/// refits identify-grade (from the rig's values: the final ones sit at a −146 µm preload):
+/// the hidden three are named, the filter and the mode within the identify tolerances
+/// (`docs/diagnose.md`, section 19). A false damping at ζ ≈ 10⁻⁵ comes with them.
+#[test]
+fn effects_that_misfit_alone_are_named_by_the_completion() {
+    let (d, _data, truth) = run_drawn(
+        44,
+        &["contact_separation", "sensor_filter", "unmodeled_mode"],
+    );
+    let n = named(&d);
+    for e in ["contact_separation", "sensor_filter", "unmodeled_mode"] {
+        assert!(n.contains(&e), "{e} not in {n:?}\n{:#?}", d.notes);
+    }
+    assert!(
+        d.notes
+            .iter()
+            .any(|x| x.starts_with("completion:") && x.ends_with(": kept")),
+        "{:#?}",
+        d.notes
+    );
+    assert!(
+        d.final_fit.fit_percent > 70.0,
+        "{}",
+        d.final_fit.fit_percent
+    );
+    let fin = flexarm_identify::diagnose::final_param_set(&d);
+    for (p, tol) in [
+        ("sensor_filter_hz", 0.15),
+        ("mode3_hz", 0.01),
+        ("mode1_hz", 0.01),
+        ("mode2_hz", 0.01),
+        ("sensor_stiffness_n_per_m", 0.03),
+    ] {
+        let (v, t) = (fin.get(p).unwrap(), truth.params[p]);
+        assert!((v / t - 1.0).abs() < tol, "{p}: {v} against {t}");
+    }
+}

@@ -183,6 +183,15 @@ pub struct DiagnoseSettings {
     /// is cheaper (`docs/diagnose.md`, section 18).
     #[serde(default = "default_true")]
     pub direct_start: bool,
+    /// Completion: when the final model still predicts the held-out runs below
+    /// [`SWAP_BELOW_FIT_PERCENT`], every candidate a signature pointed to (against the
+    /// baseline or the current model) or that passed a screening, and that is not in the
+    /// model, is added at once and the union refitted as `flexarm identify` fits; it is kept
+    /// when it gains [`SWAP_MARGIN_POINTS`] held-out points and lowers the estimation BIC,
+    /// and the backward step then takes out what the union does not need (default true;
+    /// `docs/diagnose.md`, section 19).
+    #[serde(default = "default_true")]
+    pub complete_poor_fit: bool,
 }
 
 /// At most this many repetitions of a kept identify-grade fit
@@ -240,6 +249,7 @@ impl Default for DiagnoseSettings {
             swap_runner_up: default_true(),
             repeat_identify: default_true(),
             direct_start: default_true(),
+            complete_poor_fit: default_true(),
         }
     }
 }
@@ -1809,6 +1819,129 @@ pub fn diagnose(
             identify_kept = true;
         }
         lap(&mut stages, "runner-up swap");
+    }
+    // Completion. An effect that misfits alone can be what the final model lacks together
+    // with another one (sweep seed 44: a separating contact, a 371 Hz filter and the third
+    // mode; the mode drives the locked-contact force loops unstable without the other two,
+    // so no round's screening reached it, while the three refitted together predict the
+    // held-out runs 20 points better). While the final model still fits poorly, the
+    // candidates the evidence pointed to are added at once and the union refitted
+    // identify-grade; the backward step below prunes what the union does not need.
+    if settings.complete_poor_fit
+        && settings.identify_final
+        && cur_stage.fit_percent < SWAP_BELOW_FIT_PERCENT
+        && !accepted.is_empty()
+    {
+        let on = cur_model.effects.names();
+        let mut extra: Vec<String> = Vec::new();
+        for s in baseline_signatures
+            .iter()
+            .chain(sigs.iter())
+            .filter(|s| s.fired)
+        {
+            for e in &s.points_to {
+                if !extra.contains(e) {
+                    extra.push(e.clone());
+                }
+            }
+        }
+        for e in &ever_passed {
+            if !extra.contains(e) {
+                extra.push(e.clone());
+            }
+        }
+        extra.retain(|e| {
+            settings.candidates.contains(e) && !excluded.contains(e) && !on.contains(&e.as_str())
+        });
+        extra.truncate(settings.max_effects.saturating_sub(accepted.len()));
+        if !extra.is_empty() {
+            let effects = effects_of(
+                &base,
+                accepted
+                    .iter()
+                    .map(|a| a.name.as_str())
+                    .chain(extra.iter().map(|e| e.as_str())),
+            );
+            // From the final model's values, and from the rig's (the final values can sit in
+            // a basin the union's effects do not share: seed 44's gap of −146 µm, a preload
+            // that stood in for the filter and the mode); the better held-out fit kept.
+            let from_final = candidates::build(&base, rig, &effects, &cur_model.params().to_map())
+                .and_then(|m0| scoring.identify_grade(&m0));
+            let from_rig = candidates::build(&base, rig, &effects, &BTreeMap::new())
+                .and_then(|m0| scoring.identify_grade(&m0));
+            if let (Ok(a), Ok(b)) = (&from_final, &from_rig) {
+                notes.push(format!(
+                    "completion: held-out {:.2} % from the final model's values, {:.2} % from \
+                     the rig's",
+                    a.2.fit_percent, b.2.fit_percent
+                ));
+            }
+            let union = match (from_final, from_rig) {
+                (Ok(a), Ok(b)) => Ok(if b.2.fit_percent > a.2.fit_percent {
+                    b
+                } else {
+                    a
+                }),
+                (Ok(a), Err(_)) | (Err(_), Ok(a)) => Ok(a),
+                (Err(e), Err(_)) => Err(e),
+            };
+            match union {
+                Ok((m, f, st)) => {
+                    let passes = st.fit_percent >= cur_stage.fit_percent + SWAP_MARGIN_POINTS
+                        && st.bic < cur_stage.bic;
+                    notes.push(format!(
+                        "completion: {} added to the final model together, refitted as \
+                         `flexarm identify` fits: held-out {:.2} → {:.2} %, estimation BIC \
+                         {:+.1}: {}",
+                        extra.join(", "),
+                        cur_stage.fit_percent,
+                        st.fit_percent,
+                        st.bic - cur_stage.bic,
+                        if passes { "kept" } else { "not kept" }
+                    ));
+                    if passes {
+                        let gain = Gain {
+                            fit_percent_before: cur_stage.fit_percent,
+                            fit_percent_after: st.fit_percent,
+                            bic_delta: st.bic - cur_stage.bic,
+                        };
+                        take_fitted_values(&mut accepted, &f.params);
+                        for e in &extra {
+                            last_why.remove(e);
+                            let params = candidates::effect_params(&m, e, n_base_modes)
+                                .iter()
+                                .filter_map(|n| f.params.get(n).map(|v| (n.clone(), v)))
+                                .collect();
+                            accepted.push(AcceptedEffect {
+                                name: e.clone(),
+                                evidence: format!(
+                                    "added with {} to a final model that predicted the \
+                                     held-out runs at {:.2} %: together, refitted as `flexarm \
+                                     identify` fits, {:.2} % (estimation BIC {:+.1})",
+                                    extra.join(", "),
+                                    cur_stage.fit_percent,
+                                    st.fit_percent,
+                                    st.bic - cur_stage.bic
+                                ),
+                                gain,
+                                params,
+                                drop_one: None,
+                                accepted_with: None,
+                            });
+                        }
+                        cur_model = m;
+                        cur_fit = f;
+                        cur_stage = st;
+                        identify_kept = true;
+                    }
+                }
+                Err(e) => notes.push(format!(
+                    "completion: {} added to the final model: the refit failed ({e})",
+                    extra.join(", ")
+                )),
+            }
+            lap(&mut stages, "completion");
+        }
     }
     // Strongest first (cli.md): the greedy order depends on what was in the model when each
     // effect was screened (separation cannot help an undamped, frictionless model whose
