@@ -1321,8 +1321,8 @@ fn stage2_contact_names(free: &[String]) -> Vec<String> {
 /// first [`CONTACT_WINDOWS_S`]`[0]` of each contact run it is smooth with its minimum at the
 /// truth. Coordinate grids there (sensor stiffness, filter cut-off, sensor damping, gap ×
 /// restitution; twice), then LM on windows of growing length, each from the last. `free`:
-/// the names LM moves (the grids move those of them that are parameters of `model`);
-/// `runs`: the contact runs.
+/// the names LM moves (each grid runs when its parameter is among them); `runs`: the
+/// contact runs.
 pub(crate) fn contact_continuation(
     model: &ArmModel,
     p: &ParamSet,
@@ -1339,37 +1339,21 @@ pub(crate) fn contact_continuation(
     let short = OeProblem::new(model, &q, free, runs, method)?.with_window(w0);
     let mut best = short.cost_below(&q, f64::INFINITY);
     let is_free = |n: &str| free.iter().any(|f| f == n);
-    let scan = |q: &mut ParamSet, name: &str, values: &[f64], best: &mut f64| {
-        if !is_free(name) {
-            return;
-        }
-        for &v in values {
-            let mut r = q.clone();
-            if r.set(name, v).is_err() {
-                continue;
-            }
-            let c = short.cost_below(&r, *best);
-            if c < *best {
-                *best = c;
-                *q = r;
-            }
-        }
-    };
     for _ in 0..2 {
+        let mut scans: Vec<(&str, Vec<f64>)> = Vec::new();
         if let Some(k0) = q.get("sensor_stiffness_n_per_m") {
-            let ks: Vec<f64> = (-10..=10).map(|i| k0 * (1.0 + 0.005 * i as f64)).collect();
-            scan(&mut q, "sensor_stiffness_n_per_m", &ks, &mut best);
+            let ks = (-10..=10).map(|i| k0 * (1.0 + 0.005 * i as f64)).collect();
+            scans.push(("sensor_stiffness_n_per_m", ks));
         }
         if let Some(f0) = q.get("sensor_filter_hz") {
-            let fs: Vec<f64> = (-8..=8).map(|i| f0 * (0.06 * i as f64).exp()).collect();
-            scan(&mut q, "sensor_filter_hz", &fs, &mut best);
+            let fs = (-8..=8).map(|i| f0 * (0.06 * i as f64).exp()).collect();
+            scans.push(("sensor_filter_hz", fs));
         }
-        scan(
-            &mut q,
-            "sensor_zeta",
-            &[0.005, 0.01, 0.015, 0.02, 0.03, 0.045, 0.065, 0.09, 0.13],
-            &mut best,
-        );
+        let zetas = vec![0.005, 0.01, 0.015, 0.02, 0.03, 0.045, 0.065, 0.09, 0.13];
+        scans.push(("sensor_zeta", zetas));
+        for (name, values) in scans.iter().filter(|(n, _)| is_free(n)) {
+            q = grid2(&short, &q, (name, values), None, &mut best);
+        }
         if is_free("contact_gap_m") {
             let gaps = [
                 0.0, 1e-6, 2e-6, 3e-6, 4.5e-6, 6.5e-6, 1e-5, 1.5e-5, 2e-5, 3e-5, 4e-5,
