@@ -302,8 +302,9 @@ fn a_filter_that_destabilises_the_force_loops_is_named_when_diverged_runs_are_fl
 /// separating contact beats the damping in its round by 11 held-out points: its sensor
 /// damping stands in for the modes' damping in a short screening fit. The final model
 /// then fits the held-out runs at only 47 %. The runner-up swap refits it with the damping
-/// in the contact's place, as `flexarm identify` fits (63 %, a lower BIC), and that fit,
-/// repeated from its own optimum, reaches 88 %. The hidden set is named, with every
+/// in the contact's place, as `flexarm identify` fits (63 %, a lower BIC), and that set
+/// refitted from the rig's values by the completion reaches 88 % (section 19; before it,
+/// the swap's fit repeated from its own optimum did). The hidden set is named, with every
 /// parameter within the identify tolerances, and the separation is reported as rejected,
 /// with why.
 #[test]
@@ -325,9 +326,10 @@ fn a_runner_up_that_fits_better_in_an_accepted_effects_place_replaces_it() {
         d.notes
     );
     assert!(
-        d.notes
-            .iter()
-            .any(|n| n.starts_with("identify-grade fit repeated (1): kept")),
+        d.notes.iter().any(|n| {
+            n.starts_with("identify-grade fit repeated (1): kept")
+                || n.starts_with("completion: the final set refitted from the rig's values: kept")
+        }),
         "{:#?}",
         d.notes
     );

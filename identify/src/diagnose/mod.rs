@@ -184,11 +184,13 @@ pub struct DiagnoseSettings {
     #[serde(default = "default_true")]
     pub direct_start: bool,
     /// Completion: when the final model still predicts the held-out runs below
-    /// [`SWAP_BELOW_FIT_PERCENT`], every candidate a signature pointed to (against the
-    /// baseline or the current model) or that passed a screening, and that is not in the
-    /// model, is added at once and the union refitted as `flexarm identify` fits; it is kept
-    /// when it gains [`SWAP_MARGIN_POINTS`] held-out points and lowers the estimation BIC,
-    /// and the backward step then takes out what the union does not need (default true;
+    /// [`SWAP_BELOW_FIT_PERCENT`], its effects are refitted as `flexarm identify` fits from
+    /// the rig's values (kept as an identify-grade final fit is); then every candidate a
+    /// signature pointed to (against the baseline or the current model) or that passed a
+    /// screening, and that is not in the model, is added at once and the union refitted the
+    /// same way, from the final values and from the rig's; it is kept when it gains
+    /// [`SWAP_MARGIN_POINTS`] held-out points and lowers the estimation BIC, and the
+    /// backward step then takes out what the union does not need (default true;
     /// `docs/diagnose.md`, section 19).
     #[serde(default = "default_true")]
     pub complete_poor_fit: bool,
@@ -1681,18 +1683,38 @@ pub fn diagnose(
     // staged start), which is enough to rank effects but leaves their parameters rough. The
     // identify fit (staged start, LM with noise re-estimation, static-friction scan) starts
     // from the final values on the estimation runs; it is kept when it lowers the
-    // estimation BIC without losing held-out fit.
+    // estimation BIC without losing held-out fit, or when it predicts the held-out runs at
+    // least as well: the estimation BIC carries the fixed weights the screening fits
+    // minimise, not the identify fit's re-estimated ones, and the identify fit is the
+    // estimator whose tolerances the issue sets (sweep seed 21: ζ₂ +107 % kept against the
+    // identify fit's +1 %, held-out 96.98 against 96.99 %, BIC +28).
     // Whether the current fit is an identify-grade fit's (for its repetition below).
     let mut identify_kept = false;
     if settings.identify_final && !accepted.is_empty() {
-        identify_kept = keep_refit_if_better(
-            "identify-grade final fit",
-            scoring.identify_grade(&cur_model),
-            settings.min_gain_percent,
-            (&mut cur_model, &mut cur_fit, &mut cur_stage),
-            &mut accepted,
-            &mut notes,
-        );
+        identify_kept = match scoring.identify_grade(&cur_model) {
+            Ok((m, f, st)) if st.fit_percent >= cur_stage.fit_percent => {
+                notes.push(format!(
+                    "identify-grade final fit: kept: held-out {:.2} → {:.2} %, estimation BIC \
+                     {:+.1} (no held-out loss)",
+                    cur_stage.fit_percent,
+                    st.fit_percent,
+                    st.bic - cur_stage.bic
+                ));
+                take_fitted_values(&mut accepted, &f.params);
+                cur_model = m;
+                cur_fit = f;
+                cur_stage = st;
+                true
+            }
+            refit => keep_refit_if_better(
+                "identify-grade final fit",
+                refit,
+                settings.min_gain_percent,
+                (&mut cur_model, &mut cur_fit, &mut cur_stage),
+                &mut accepted,
+                &mut notes,
+            ),
+        };
         lap(&mut stages, "identify-grade final fit");
     }
     // Runner-up swap. Two effects can stand in for each other in a short screening fit
@@ -1824,14 +1846,37 @@ pub fn diagnose(
     // with another one (sweep seed 44: a separating contact, a 371 Hz filter and the third
     // mode; the mode drives the locked-contact force loops unstable without the other two,
     // so no round's screening reached it, while the three refitted together predict the
-    // held-out runs 20 points better). While the final model still fits poorly, the
-    // candidates the evidence pointed to are added at once and the union refitted
-    // identify-grade; the backward step below prunes what the union does not need.
+    // held-out runs 30 points better). While the final model still fits poorly, its own
+    // effects are first refitted from the rig's values, then the candidates the evidence
+    // pointed to are added at once and the union refitted identify-grade; the backward step
+    // below prunes what the union does not need.
     if settings.complete_poor_fit
         && settings.identify_final
         && cur_stage.fit_percent < SWAP_BELOW_FIT_PERCENT
         && !accepted.is_empty()
     {
+        // The final set refitted from the rig's values first: the greedy search's values
+        // can sit in a basin a fresh identify-grade fit of the same effects leaves (sweep
+        // seed 38: 47.7 → 98.4 %), and a union is judged against the better of the two (a
+        // separation floor, seed 3: the final values at a 66 µm gap and restitution 0.86
+        // against 0 and 0.4; the union's damping and mode stood in for the contact).
+        let fresh = candidates::build(
+            &base,
+            rig,
+            &effects_of(&base, accepted.iter().map(|a| a.name.as_str())),
+            &BTreeMap::new(),
+        )
+        .and_then(|m0| scoring.identify_grade(&m0));
+        if keep_refit_if_better(
+            "completion: the final set refitted from the rig's values",
+            fresh,
+            settings.min_gain_percent,
+            (&mut cur_model, &mut cur_fit, &mut cur_stage),
+            &mut accepted,
+            &mut notes,
+        ) {
+            identify_kept = true;
+        }
         let on = cur_model.effects.names();
         let mut extra: Vec<String> = Vec::new();
         for s in baseline_signatures
@@ -1854,6 +1899,11 @@ pub fn diagnose(
             settings.candidates.contains(e) && !excluded.contains(e) && !on.contains(&e.as_str())
         });
         extra.truncate(settings.max_effects.saturating_sub(accepted.len()));
+        // Fitting well now: the union is not needed (on the 50 seeds, every union tried
+        // after such a refit was refused).
+        if cur_stage.fit_percent >= SWAP_BELOW_FIT_PERCENT {
+            extra.clear();
+        }
         if !extra.is_empty() {
             let effects = effects_of(
                 &base,
@@ -1940,8 +1990,8 @@ pub fn diagnose(
                     extra.join(", ")
                 )),
             }
-            lap(&mut stages, "completion");
         }
+        lap(&mut stages, "completion");
     }
     // Strongest first (cli.md): the greedy order depends on what was in the model when each
     // effect was screened (separation cannot help an undamped, frictionless model whose
