@@ -1278,7 +1278,20 @@ fn stage_fit(
     if free.is_empty() || runs.is_empty() {
         return Ok(p.clone());
     }
-    let mut prob = OeProblem::new(model, p, free, runs, method)?;
+    let prob = OeProblem::new(model, p, free, runs, method)?;
+    lm_stage(prob, p, lm_settings, start_weights, true)
+}
+
+/// LM on `prob` from `p` (with `start_weights`, each block weighted by its residual RMS at
+/// `p` first; with `reestimate`, LM again after one noise re-estimation); `p` unchanged
+/// when the cost is not finite.
+fn lm_stage(
+    mut prob: OeProblem<'_>,
+    p: &ParamSet,
+    lm_settings: &LmSettings,
+    start_weights: bool,
+    reestimate: bool,
+) -> Result<ParamSet> {
     let x0 = prob.to_x(p)?;
     // Weights from the residual RMS at the start (the grids' optimum fits every block
     // already): the third-difference σ undervalues the blocks whose model error exceeds
@@ -1288,9 +1301,11 @@ fn stage_fit(
         weight_by_residuals_at(&mut prob, &x0)?;
     }
     let mut rep = lm::levenberg_marquardt(&prob, x0, lm_settings)?;
-    let sig = reestimated_sigmas(&prob, &rep.residuals);
-    prob.set_sigmas(&sig)?;
-    rep = lm::levenberg_marquardt(&prob, rep.params.clone(), lm_settings)?;
+    if reestimate {
+        let sig = reestimated_sigmas(&prob, &rep.residuals);
+        prob.set_sigmas(&sig)?;
+        rep = lm::levenberg_marquardt(&prob, rep.params.clone(), lm_settings)?;
+    }
     if rep.cost.is_finite() {
         prob.params_at(&rep.params)
     } else {
@@ -1389,15 +1404,8 @@ fn windowed_fit(
     if free.is_empty() || runs.is_empty() {
         return Ok(p.clone());
     }
-    let mut prob = OeProblem::new(model, p, free, runs, method)?.with_window(window);
-    let x0 = prob.to_x(p)?;
-    weight_by_residuals_at(&mut prob, &x0)?;
-    let rep = lm::levenberg_marquardt(&prob, x0, lm_settings)?;
-    if rep.cost.is_finite() {
-        prob.params_at(&rep.params)
-    } else {
-        Ok(p.clone())
-    }
+    let prob = OeProblem::new(model, p, free, runs, method)?.with_window(window);
+    lm_stage(prob, p, lm_settings, true, false)
 }
 
 fn summary(p: &ParamSet, names: &[String]) -> String {

@@ -10,29 +10,14 @@
 mod diagnose_common;
 use diagnose_common as common;
 
-use flexarm_identify::diagnose::candidates;
 use flexarm_identify::fit::{fit_campaign, FitSettings};
-use flexarm_simulate::{ArmModel, Effects, ModeSource, Rig};
-use std::collections::BTreeMap;
 
 #[test]
 fn the_contact_parameters_are_found_through_short_windows() {
-    let seed = 44;
-    let (names, spec) = common::draw(seed);
-    let mut sorted = names.clone();
-    sorted.sort();
-    assert_eq!(
-        sorted,
-        ["contact_separation", "sensor_filter", "unmodeled_mode"],
-        "the sweep's draw for seed {seed} changed"
+    let (data, truth, stock) = common::with_true_effects(
+        44,
+        &["contact_separation", "sensor_filter", "unmodeled_mode"],
     );
-    let (data, truth) = common::campaign_with_truth(seed, spec);
-    let rig = Rig::paper();
-    let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
-    let effects = names.iter().fold(Effects::default(), |e, n| {
-        candidates::with_effect(&base, &e, n)
-    });
-    let stock = candidates::build(&base, &rig, &effects, &BTreeMap::new()).unwrap();
     let fit = fit_campaign(&stock, &data, &FitSettings::default()).unwrap();
     let note = fit
         .notes

@@ -6,29 +6,14 @@
 mod diagnose_common;
 use diagnose_common as common;
 
-use flexarm_identify::diagnose::candidates;
 use flexarm_identify::fit::{fit_campaign, FitSettings};
-use flexarm_simulate::{ArmModel, Effects, ModeSource, Rig};
-use std::collections::BTreeMap;
 
 #[test]
 fn the_direct_replay_start_reaches_the_basin_the_closed_loop_start_misses() {
-    let seed = 38;
-    let (names, spec) = common::draw(seed);
-    let mut sorted = names.clone();
-    sorted.sort();
-    assert_eq!(
-        sorted,
-        ["actuation_delay", "torque_saturation", "unmodeled_mode"],
-        "the sweep's draw for seed {seed} changed"
+    let (data, truth, stock) = common::with_true_effects(
+        38,
+        &["actuation_delay", "torque_saturation", "unmodeled_mode"],
     );
-    let (data, truth) = common::campaign_with_truth(seed, spec);
-    let rig = Rig::paper();
-    let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
-    let effects = names.iter().fold(Effects::default(), |e, n| {
-        candidates::with_effect(&base, &e, n)
-    });
-    let stock = candidates::build(&base, &rig, &effects, &BTreeMap::new()).unwrap();
     let fit = fit_campaign(
         &stock,
         &data,

@@ -119,3 +119,29 @@ pub fn campaign_with_truth(seed: u64, effects: Option<String>) -> (FitData, Trut
     }
     (FitData::from_tables(&tables).unwrap(), c.truth)
 }
+
+/// The campaign of sweep seed `seed` (asserted to hide `hidden`, in any order), its truth,
+/// and the paper rig's model with those effects on at the rig's values: what a fit told the
+/// effects but not their magnitudes starts from.
+pub fn with_true_effects(
+    seed: u64,
+    hidden: &[&str],
+) -> (FitData, Truth, flexarm_simulate::ArmModel) {
+    use flexarm_identify::diagnose::candidates;
+    use flexarm_simulate::{ArmModel, Effects, ModeSource};
+    let (names, spec) = draw(seed);
+    let mut sorted = names.clone();
+    sorted.sort();
+    let mut want = hidden.to_vec();
+    want.sort();
+    assert_eq!(sorted, want, "the sweep's draw for seed {seed} changed");
+    let (data, truth) = campaign_with_truth(seed, spec);
+    let rig = Rig::paper();
+    let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
+    let effects = names.iter().fold(Effects::default(), |e, n| {
+        candidates::with_effect(&base, &e, n)
+    });
+    let stock =
+        candidates::build(&base, &rig, &effects, &std::collections::BTreeMap::new()).unwrap();
+    (data, truth, stock)
+}
