@@ -34,12 +34,16 @@
 //!    its values twice: with the data's own estimates of the accepted effects put back (the
 //!    re-seeded refit), and as `flexarm identify` fits it (staged start, noise re-estimation, static-friction scan;
 //!    `identify_final`); each is kept when it lowers the estimation BIC without losing
-//!    held-out fit.
+//!    held-out fit (the identify-grade one also when it predicts the held-out runs at least
+//!    as well).
 //!    While the final model still fits the held-out runs below [`SWAP_BELOW_FIT_PERCENT`],
 //!    each accepted effect is replaced in turn by the candidate that came second in its
 //!    round, refitted identify-grade, and the best replacement kept at
 //!    [`SWAP_MARGIN_POINTS`] held-out points and a lower BIC (`swap_runner_up`: two effects
-//!    can stand in for each other in a short screening fit); after the ranking and backward
+//!    can stand in for each other in a short screening fit); then the completion
+//!    (`complete_poor_fit`): the final set refitted identify-grade from the rig's values,
+//!    and, while still below, every candidate the evidence pointed to added at once, the
+//!    union kept at the same margin (effects that misfit alone); after the ranking and backward
 //!    step of 5, a kept identify-grade fit is repeated from its own optimum while it gains
 //!    (`repeat_identify`, at most [`IDENTIFY_REPEATS`] times; its staged start re-runs its
 //!    grids, so the fit is not idempotent), and the ranking is redone against it.
@@ -131,8 +135,9 @@ pub struct DiagnoseSettings {
     /// (4/8 against 8/8): the diverging force loops are what tells a delay from a filter.
     pub leave_out_unsettled: bool,
     /// Refit the final model as `flexarm identify` would (staged start, noise
-    /// re-estimation, static-friction scan) and keep it when it lowers the estimation BIC
-    /// without losing held-out fit (default true).
+    /// re-estimation, static-friction scan) and keep it when it predicts the held-out runs at
+    /// least as well, or when it lowers the estimation BIC without losing more than
+    /// `min_gain_percent` held-out points (default true).
     #[serde(default = "default_identify_final")]
     pub identify_final: bool,
     /// Start the baseline fit from the staged grids of `flexarm identify` (modes ×0.5–1.6,
