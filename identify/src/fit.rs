@@ -1383,29 +1383,14 @@ pub(crate) fn contact_continuation(
             );
         }
     }
+    // LM on each window in turn (weights from the residual RMS at its start, as
+    // [`stage_fit`], without the re-estimation).
     for w in CONTACT_WINDOWS_S {
         let n = (w / model.sample_period_s).round() as usize;
-        q = windowed_fit(model, &q, free, runs, method, lm_settings, n)?;
+        let prob = OeProblem::new(model, &q, free, runs, method)?.with_window(n);
+        q = lm_stage(prob, &q, lm_settings, true, false)?;
     }
     Ok(q)
-}
-
-/// LM on the first `window` samples of each of `runs` (weights from the residual RMS at
-/// `p`, as [`stage_fit`]); `p` unchanged when it fails.
-fn windowed_fit(
-    model: &ArmModel,
-    p: &ParamSet,
-    free: &[String],
-    runs: &[crate::campaign::FitRun],
-    method: Method,
-    lm_settings: &LmSettings,
-    window: usize,
-) -> Result<ParamSet> {
-    if free.is_empty() || runs.is_empty() {
-        return Ok(p.clone());
-    }
-    let prob = OeProblem::new(model, p, free, runs, method)?.with_window(window);
-    lm_stage(prob, p, lm_settings, true, false)
 }
 
 fn summary(p: &ParamSet, names: &[String]) -> String {

@@ -48,6 +48,13 @@ fn named(d: &Diagnosis) -> Vec<&str> {
     d.effects.iter().map(|e| e.name.as_str()).collect()
 }
 
+/// Asserts that `d` names exactly `expected` (sorted), in any order; the notes on failure.
+fn assert_named_exactly(d: &Diagnosis, expected: &[&str]) {
+    let mut n = named(d);
+    n.sort();
+    assert_eq!(n, expected, "{:#?}", d.notes);
+}
+
 #[test]
 fn clean_campaign_accepts_nothing() {
     // Seed 3 of the sweep draws no hidden effect.
@@ -143,9 +150,7 @@ fn unsettled_force_loops_can_be_left_out_and_the_filter_is_then_named() {
 #[test]
 fn accepted_parameters_meet_the_identify_tolerances() {
     let (d, _, truth) = run_drawn(7, &["joint_friction", "actuation_delay"]);
-    let mut n = named(&d);
-    n.sort();
-    assert_eq!(n, ["actuation_delay", "joint_friction"]);
+    assert_named_exactly(&d, &["actuation_delay", "joint_friction"]);
     let fin = flexarm_identify::diagnose::final_param_set(&d);
     let mut failures = Vec::new();
     for (name, tol, relative) in [
@@ -179,9 +184,7 @@ fn accepted_parameters_meet_the_identify_tolerances() {
 #[test]
 fn a_delay_and_a_missing_mode_that_fail_alone_are_named_as_a_pair() {
     let (d, data, truth) = run_drawn(47, &["actuation_delay", "unmodeled_mode"]);
-    let mut n = named(&d);
-    n.sort();
-    assert_eq!(n, ["actuation_delay", "unmodeled_mode"], "{:#?}", d.notes);
+    assert_named_exactly(&d, &["actuation_delay", "unmodeled_mode"]);
     assert!(
         d.effects
             .iter()
@@ -247,9 +250,7 @@ fn an_effect_the_final_model_does_not_need_is_taken_out_again() {
 #[test]
 fn a_filter_without_a_signature_is_screened_and_named() {
     let (d, _, truth) = run_drawn(20, &["sensor_filter", "unmodeled_mode"]);
-    let mut n = named(&d);
-    n.sort();
-    assert_eq!(n, ["sensor_filter", "unmodeled_mode"], "{:#?}", d.notes);
+    assert_named_exactly(&d, &["sensor_filter", "unmodeled_mode"]);
     let lag = d.signatures.iter().find(|s| s.name == "filter").unwrap();
     assert!(!lag.fired, "{lag:?}");
     let fin = flexarm_identify::diagnose::final_param_set(&d);
@@ -310,14 +311,7 @@ fn a_filter_that_destabilises_the_force_loops_is_named_when_diverged_runs_are_fl
 #[test]
 fn a_runner_up_that_fits_better_in_an_accepted_effects_place_replaces_it() {
     let (d, _, truth) = run_drawn(48, &["joint_friction", "modal_damping", "actuation_delay"]);
-    let mut n = named(&d);
-    n.sort();
-    assert_eq!(
-        n,
-        ["actuation_delay", "joint_friction", "modal_damping"],
-        "{:#?}",
-        d.notes
-    );
+    assert_named_exactly(&d, &["actuation_delay", "joint_friction", "modal_damping"]);
     assert!(
         d.notes
             .iter()
@@ -375,13 +369,9 @@ fn a_limit_cycling_campaign_is_fitted_from_the_direct_replays_start() {
         38,
         &["actuation_delay", "unmodeled_mode", "torque_saturation"],
     );
-    let mut n = named(&d);
-    n.sort();
-    assert_eq!(
-        n,
-        ["actuation_delay", "torque_saturation", "unmodeled_mode"],
-        "{:#?}",
-        d.notes
+    assert_named_exactly(
+        &d,
+        &["actuation_delay", "torque_saturation", "unmodeled_mode"],
     );
     assert!(
         d.final_fit.fit_percent > 60.0,

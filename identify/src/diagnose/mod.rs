@@ -956,6 +956,26 @@ fn take_fitted_values(accepted: &mut [AcceptedEffect], p: &ParamSet) {
     }
 }
 
+/// Appends to `list` each of `names` that is one of `settings`' candidates, not excluded,
+/// not already on and not yet listed (in the order given).
+fn push_candidates<'a>(
+    list: &mut Vec<String>,
+    names: impl IntoIterator<Item = &'a String>,
+    settings: &DiagnoseSettings,
+    excluded: &[String],
+    on: &[&str],
+) {
+    for e in names {
+        if settings.candidates.contains(e)
+            && !excluded.contains(e)
+            && !on.contains(&e.as_str())
+            && !list.contains(e)
+        {
+            list.push(e.clone());
+        }
+    }
+}
+
 /// The effects `names` switched on at their default magnitudes on `base`.
 fn effects_of<'a>(base: &ArmModel, names: impl IntoIterator<Item = &'a str>) -> Effects {
     names.into_iter().fold(Effects::default(), |e, n| {
@@ -975,28 +995,50 @@ fn effects_without(base: &ArmModel, accepted: &[AcceptedEffect], i: usize) -> Ef
     )
 }
 
-/// A refit of the final model, kept when it lowers the estimation BIC without losing more
-/// than `min_gain` points of held-out fit: the current model, fit and stage and the
-/// accepted effects' values then become the refit's. `what` names it in the notes.
+/// When [`keep_refit_if_better`] keeps a refit.
+#[derive(Clone, Copy, PartialEq)]
+enum KeepWhen {
+    /// It lowers the estimation BIC without losing more than `min_gain` held-out points.
+    LowerBic,
+    /// That, or it predicts the held-out runs at least as well: for the identify-grade
+    /// final fit, whose re-estimated noise weights the fixed-weight estimation BIC does not
+    /// share (sweep seed 21: ζ₂ +107 % kept against the identify fit's +1 %, held-out
+    /// 96.98 against 96.99 %, BIC +28).
+    LowerBicOrNoHeldOutLoss,
+}
+
+/// A refit of the final model, kept as `when` says: the current model, fit and stage and
+/// the accepted effects' values then become the refit's. `what` names it in the notes.
 /// Returns whether the refit was kept.
 fn keep_refit_if_better(
     what: &str,
     refit: Result<(ArmModel, FitResult, StageFit)>,
     min_gain: f64,
+    when: KeepWhen,
     cur: (&mut ArmModel, &mut FitResult, &mut StageFit),
     accepted: &mut [AcceptedEffect],
     notes: &mut Vec<String>,
 ) -> bool {
     let (cur_model, cur_fit, cur_stage) = cur;
+    let no_loss = |st: &StageFit| {
+        when == KeepWhen::LowerBicOrNoHeldOutLoss && st.fit_percent >= cur_stage.fit_percent
+    };
     match refit {
         Ok((m, f, st))
-            if st.bic < cur_stage.bic && st.fit_percent >= cur_stage.fit_percent - min_gain =>
+            if no_loss(&st)
+                || (st.bic < cur_stage.bic
+                    && st.fit_percent >= cur_stage.fit_percent - min_gain) =>
         {
             notes.push(format!(
-                "{what}: kept: held-out {:.2} → {:.2} %, estimation BIC {:+.1}",
+                "{what}: kept: held-out {:.2} → {:.2} %, estimation BIC {:+.1}{}",
                 cur_stage.fit_percent,
                 st.fit_percent,
-                st.bic - cur_stage.bic
+                st.bic - cur_stage.bic,
+                if no_loss(&st) {
+                    " (no held-out loss)"
+                } else {
+                    ""
+                }
             ));
             take_fitted_values(accepted, &f.params);
             *cur_model = m;
@@ -1194,43 +1236,24 @@ pub fn diagnose(
     while accepted.len() < settings.max_effects {
         let on = cur_model.effects.names();
         let mut cands: Vec<String> = Vec::new();
-        for s in sigs.iter().filter(|s| s.fired) {
-            for e in &s.points_to {
-                if settings.candidates.contains(e)
-                    && !excluded.contains(e)
-                    && !on.contains(&e.as_str())
-                    && !cands.contains(e)
-                {
-                    cands.push(e.clone());
-                }
-            }
-        }
+        let fired = sigs.iter().filter(|s| s.fired).flat_map(|s| &s.points_to);
+        push_candidates(&mut cands, fired, settings, &excluded, &on);
         // A candidate that passed an earlier round stays one after its signature stops
         // firing: the signature gates the screening, but once the data has shown the effect
         // helps, the effect accepted instead may only have hidden its signature (a delay
         // absorbs a filter's lag in the lag signature, not in the fit).
         if settings.rescreen_passed {
-            for e in &ever_passed {
-                if !on.contains(&e.as_str()) && !cands.contains(e) && !excluded.contains(e) {
-                    cands.push(e.clone());
-                }
-            }
+            push_candidates(&mut cands, &ever_passed, settings, &excluded, &on);
         }
-        for e in &settings.always_screen {
-            if settings.candidates.contains(e)
-                && !on.contains(&e.as_str())
-                && !cands.contains(e)
-                && !excluded.contains(e)
-            {
-                cands.push(e.clone());
-            }
-        }
+        push_candidates(
+            &mut cands,
+            &settings.always_screen,
+            settings,
+            &excluded,
+            &on,
+        );
         if settings.screen_all {
-            for e in &settings.candidates {
-                if !on.contains(&e.as_str()) && !cands.contains(e) && !excluded.contains(e) {
-                    cands.push(e.clone());
-                }
-            }
+            push_candidates(&mut cands, &settings.candidates, settings, &excluded, &on);
         }
         if cands.is_empty() {
             break;
@@ -1676,6 +1699,7 @@ pub fn diagnose(
                 &format!("re-seeded refit ({})", reseeded.join(", ")),
                 polish(),
                 settings.min_gain_percent,
+                KeepWhen::LowerBic,
                 (&mut cur_model, &mut cur_fit, &mut cur_stage),
                 &mut accepted,
                 &mut notes,
@@ -1689,37 +1713,20 @@ pub fn diagnose(
     // identify fit (staged start, LM with noise re-estimation, static-friction scan) starts
     // from the final values on the estimation runs; it is kept when it lowers the
     // estimation BIC without losing held-out fit, or when it predicts the held-out runs at
-    // least as well: the estimation BIC carries the fixed weights the screening fits
-    // minimise, not the identify fit's re-estimated ones, and the identify fit is the
-    // estimator whose tolerances the issue sets (sweep seed 21: ζ₂ +107 % kept against the
-    // identify fit's +1 %, held-out 96.98 against 96.99 %, BIC +28).
+    // least as well ([`KeepWhen::LowerBicOrNoHeldOutLoss`]: the identify fit is the
+    // estimator whose tolerances the issue sets).
     // Whether the current fit is an identify-grade fit's (for its repetition below).
     let mut identify_kept = false;
     if settings.identify_final && !accepted.is_empty() {
-        identify_kept = match scoring.identify_grade(&cur_model) {
-            Ok((m, f, st)) if st.fit_percent >= cur_stage.fit_percent => {
-                notes.push(format!(
-                    "identify-grade final fit: kept: held-out {:.2} → {:.2} %, estimation BIC \
-                     {:+.1} (no held-out loss)",
-                    cur_stage.fit_percent,
-                    st.fit_percent,
-                    st.bic - cur_stage.bic
-                ));
-                take_fitted_values(&mut accepted, &f.params);
-                cur_model = m;
-                cur_fit = f;
-                cur_stage = st;
-                true
-            }
-            refit => keep_refit_if_better(
-                "identify-grade final fit",
-                refit,
-                settings.min_gain_percent,
-                (&mut cur_model, &mut cur_fit, &mut cur_stage),
-                &mut accepted,
-                &mut notes,
-            ),
-        };
+        identify_kept = keep_refit_if_better(
+            "identify-grade final fit",
+            scoring.identify_grade(&cur_model),
+            settings.min_gain_percent,
+            KeepWhen::LowerBicOrNoHeldOutLoss,
+            (&mut cur_model, &mut cur_fit, &mut cur_stage),
+            &mut accepted,
+            &mut notes,
+        );
         lap(&mut stages, "identify-grade final fit");
     }
     // Runner-up swap. Two effects can stand in for each other in a short screening fit
@@ -1876,6 +1883,7 @@ pub fn diagnose(
             "completion: the final set refitted from the rig's values",
             fresh,
             settings.min_gain_percent,
+            KeepWhen::LowerBic,
             (&mut cur_model, &mut cur_fit, &mut cur_stage),
             &mut accepted,
             &mut notes,
@@ -1884,25 +1892,18 @@ pub fn diagnose(
         }
         let on = cur_model.effects.names();
         let mut extra: Vec<String> = Vec::new();
-        for s in baseline_signatures
+        let fired = baseline_signatures
             .iter()
             .chain(sigs.iter())
             .filter(|s| s.fired)
-        {
-            for e in &s.points_to {
-                if !extra.contains(e) {
-                    extra.push(e.clone());
-                }
-            }
-        }
-        for e in &ever_passed {
-            if !extra.contains(e) {
-                extra.push(e.clone());
-            }
-        }
-        extra.retain(|e| {
-            settings.candidates.contains(e) && !excluded.contains(e) && !on.contains(&e.as_str())
-        });
+            .flat_map(|s| &s.points_to);
+        push_candidates(
+            &mut extra,
+            fired.chain(&ever_passed),
+            settings,
+            &excluded,
+            &on,
+        );
         extra.truncate(settings.max_effects.saturating_sub(accepted.len()));
         // Fitting well now: the union is not needed (on the 50 seeds, every union tried
         // after such a refit was refused).
@@ -2188,6 +2189,7 @@ pub fn diagnose(
                     "identify-grade fit after the backward step",
                     scoring.identify_grade(&cur_model),
                     settings.min_gain_percent,
+                    KeepWhen::LowerBic,
                     (&mut cur_model, &mut cur_fit, &mut cur_stage),
                     &mut accepted,
                     &mut notes,
@@ -2253,6 +2255,7 @@ pub fn diagnose(
                     &format!("identify-grade fit repeated ({})", k + 1),
                     scoring.identify_grade(&cur_model),
                     settings.min_gain_percent,
+                    KeepWhen::LowerBic,
                     (&mut cur_model, &mut cur_fit, &mut cur_stage),
                     &mut accepted,
                     &mut notes,
