@@ -20,6 +20,7 @@ use flexarm_simulate::{ArmModel, Effects, ModeSource, Rig};
 
 const GAPS_M: [f64; 9] = [0.0, 1e-6, 2e-6, 3e-6, 4e-6, 5e-6, 7e-6, 1e-5, 2e-5];
 const RESTITUTIONS: [f64; 8] = [0.1, 0.2, 0.28, 0.4, 0.5, 0.6, 0.75, 0.9];
+const SENSOR_ZETAS: [f64; 9] = [0.005, 0.01, 0.015, 0.02, 0.025, 0.03, 0.045, 0.065, 0.09];
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -57,18 +58,31 @@ fn main() {
         truth.params["contact_gap_m"],
         truth.params["contact_restitution"]
     );
+    // `--columns sensor_zeta`: the sensor's damping ratio across instead of the gap (the
+    // gap at the truth): the two ways a contact loses energy at an impact.
+    let (col, cols, scale): (&str, &[f64], f64) =
+        match cli_args::flag(&args, "--columns").as_deref() {
+            Some("sensor_zeta") => ("sensor_zeta", &SENSOR_ZETAS, 1.0),
+            _ => ("contact_gap_m", &GAPS_M, 1e6),
+        };
+    println!("truth: sensor_zeta {:.4}", truth.params["sensor_zeta"]);
     let free = vec!["contact_gap_m".to_string()];
-    print!("restitution \\ gap µm");
-    for g in GAPS_M {
-        print!(" {:>8.0}", g * 1e6);
+    print!("rows \\ {col}");
+    for g in cols {
+        print!(" {:>8.4}", g * scale);
     }
     println!();
-    for e in RESTITUTIONS {
-        print!("{e:<20.2}");
-        for g in GAPS_M {
+    // `--rows sensor_zeta`: the sensor's damping ratio down instead of the restitution.
+    let (row, rows): (&str, &[f64]) = match cli_args::flag(&args, "--rows").as_deref() {
+        Some("sensor_zeta") => ("sensor_zeta", &SENSOR_ZETAS),
+        _ => ("contact_restitution", &RESTITUTIONS),
+    };
+    for &e in rows {
+        print!("{e:<20.3}");
+        for &g in cols {
             let mut p = true_model.params();
-            p.set("contact_restitution", e).unwrap();
-            p.set("contact_gap_m", g).unwrap();
+            p.set(row, e).unwrap();
+            p.set(col, g).unwrap();
             let m = true_model.with_params(&p).unwrap();
             let mut pr = OeProblem::new(&m, &p, &free, &runs, method).unwrap();
             if let Some(w) = window {

@@ -1317,6 +1317,13 @@ fn lm_stage(
 /// the first, LM on each in turn.
 const CONTACT_WINDOWS_S: [f64; 3] = [0.3, 1.0, 3.0];
 
+/// Record length (s) of the continuation's sensor-damping grid. Over 0.3 s the cost in
+/// `sensor_zeta` is already rough (sweep seed 24, direct replay, every other value true:
+/// 7·10³ at ζ 0.025, 1.2·10⁴ at 0.03, 6·10⁴ at 0.045 and again 2·10⁴ at 0.02 with another
+/// restitution); over the first 60 ms of each contact run (the first impacts' ring-down)
+/// it is smooth and unimodal with its minimum at the truth (0.027).
+const CONTACT_ZETA_WINDOW_S: f64 = 0.06;
+
 /// What stage 2's contact continuation moves: the sensor and contact parameters in `free`.
 fn stage2_contact_names(free: &[String]) -> Vec<String> {
     free.iter()
@@ -1334,8 +1341,10 @@ fn stage2_contact_names(free: &[String]) -> Vec<String> {
 /// restitution a field of needles (diagnose sweep seed 44, direct replay with every other
 /// value true: 4·10³ at the truth, 3·10⁴–5·10⁵ one grid step of 1 µm or 0.1 away); over the
 /// first [`CONTACT_WINDOWS_S`]`[0]` of each contact run it is smooth with its minimum at the
-/// truth. Coordinate grids there (sensor stiffness, filter cut-off, sensor damping, gap ×
-/// restitution; twice), then LM on windows of growing length, each from the last. `free`:
+/// truth. Coordinate grids, twice over: sensor damping × gap × restitution on the first
+/// [`CONTACT_ZETA_WINDOW_S`] (where the damping's cost is smooth), sensor stiffness, filter
+/// cut-off and gap × restitution on the first 0.3 s, the damping again on the shortest
+/// window; then LM on windows of growing length, each from the last. `free`:
 /// the names LM moves (each grid runs when its parameter is among them); `runs`: the
 /// contact runs.
 pub(crate) fn contact_continuation(
@@ -1352,9 +1361,49 @@ pub(crate) fn contact_continuation(
     }
     let w0 = (CONTACT_WINDOWS_S[0] / model.sample_period_s).round() as usize;
     let short = OeProblem::new(model, &q, free, runs, method)?.with_window(w0);
-    let mut best = short.cost_below(&q, f64::INFINITY);
+    let wz = (CONTACT_ZETA_WINDOW_S / model.sample_period_s).round() as usize;
+    let shortest = OeProblem::new(model, &q, free, runs, method)?.with_window(wz);
     let is_free = |n: &str| free.iter().any(|f| f == n);
+    // ζ from 0.003 to 0.15 in steps of 5 % (in steps of 10 % the seed-44 fit of
+    // `tests/contact_continuation.rs` took ζ 0.041 against 0.045, which a restitution of
+    // 0.71 against 0.28 made up for).
+    let zetas: Vec<f64> = (0..81).map(|i| 0.003 * 1.05f64.powi(i)).collect();
+    let gaps = [
+        0.0, 1e-6, 2e-6, 3e-6, 4.5e-6, 6.5e-6, 1e-5, 1.5e-5, 2e-5, 3e-5, 4e-5, 5e-5, 6.5e-5,
+    ];
+    let rests_z = [0.1, 0.3, 0.5, 0.75, 0.9];
     for _ in 0..2 {
+        // The gap, the restitution and the sensor damping together on the first impacts:
+        // apart, each stands in for another (seed 24, gap 0: a ζ grid at the rig's gap then
+        // a gap grid left the gap at 15 µm; seed 49, gap 28.5 µm: the other order left it
+        // at 0.4 µm; a damping a few percent low takes a high restitution).
+        if is_free("sensor_zeta") {
+            let mut best_z = shortest.cost_below(&q, f64::INFINITY);
+            let start = q.clone();
+            let rs: Vec<Option<f64>> = if is_free("contact_restitution") {
+                rests_z.iter().copied().map(Some).collect()
+            } else {
+                vec![None]
+            };
+            for r in rs {
+                let mut s = start.clone();
+                if r.is_some_and(|r| s.set("contact_restitution", r).is_err()) {
+                    continue;
+                }
+                let before = best_z;
+                let c = grid2(
+                    &shortest,
+                    &s,
+                    ("sensor_zeta", &zetas),
+                    is_free("contact_gap_m").then_some(("contact_gap_m", &gaps[..])),
+                    &mut best_z,
+                );
+                if best_z < before {
+                    q = c;
+                }
+            }
+        }
+        let mut best = short.cost_below(&q, f64::INFINITY);
         let mut scans: Vec<(&str, Vec<f64>)> = Vec::new();
         if let Some(k0) = q.get("sensor_stiffness_n_per_m") {
             let ks = (-10..=10).map(|i| k0 * (1.0 + 0.005 * i as f64)).collect();
@@ -1364,15 +1413,10 @@ pub(crate) fn contact_continuation(
             let fs = (-8..=8).map(|i| f0 * (0.06 * i as f64).exp()).collect();
             scans.push(("sensor_filter_hz", fs));
         }
-        let zetas = vec![0.005, 0.01, 0.015, 0.02, 0.03, 0.045, 0.065, 0.09, 0.13];
-        scans.push(("sensor_zeta", zetas));
         for (name, values) in scans.iter().filter(|(n, _)| is_free(n)) {
             q = grid2(&short, &q, (name, values), None, &mut best);
         }
         if is_free("contact_gap_m") {
-            let gaps = [
-                0.0, 1e-6, 2e-6, 3e-6, 4.5e-6, 6.5e-6, 1e-5, 1.5e-5, 2e-5, 3e-5, 4e-5,
-            ];
             let rests = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.75, 0.9];
             q = grid2(
                 &short,
@@ -1381,6 +1425,12 @@ pub(crate) fn contact_continuation(
                 is_free("contact_restitution").then_some(("contact_restitution", &rests[..])),
                 &mut best,
             );
+        }
+        // Again once the gap has moved: the first impacts then come at another time, and
+        // the damping that fits them best is another.
+        if is_free("sensor_zeta") {
+            let mut best_z = shortest.cost_below(&q, f64::INFINITY);
+            q = grid2(&shortest, &q, ("sensor_zeta", &zetas), None, &mut best_z);
         }
     }
     // LM on each window in turn (weights from the residual RMS at its start, as
