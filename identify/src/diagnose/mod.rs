@@ -41,8 +41,9 @@
 //!    round, refitted identify-grade, and the best replacement kept at
 //!    [`SWAP_MARGIN_POINTS`] held-out points and a lower BIC (`swap_runner_up`: two effects
 //!    can stand in for each other in a short screening fit); then the completion
-//!    (`complete_poor_fit`): the final set refitted identify-grade from the rig's values,
-//!    and, while still below, every candidate the evidence pointed to added at once, the
+//!    (`complete_poor_fit`): the final set refitted identify-grade from the rig's values
+//!    (below [`REFIT_FROM_RIG_BELOW_FIT_PERCENT`]), and, while still below
+//!    [`SWAP_BELOW_FIT_PERCENT`], every candidate the evidence pointed to added at once, the
 //!    union kept at the same margin (effects that misfit alone); after the ranking and backward
 //!    step of 5, a kept identify-grade fit is repeated from its own optimum while it gains
 //!    (`repeat_identify`, at most [`IDENTIFY_REPEATS`] times; its staged start re-runs its
@@ -189,8 +190,10 @@ pub struct DiagnoseSettings {
     #[serde(default = "default_true")]
     pub direct_start: bool,
     /// Completion: when the final model still predicts the held-out runs below
-    /// [`SWAP_BELOW_FIT_PERCENT`], its effects are refitted as `flexarm identify` fits from
-    /// the rig's values (kept as an identify-grade final fit is); then every candidate a
+    /// [`REFIT_FROM_RIG_BELOW_FIT_PERCENT`], its effects are refitted as `flexarm identify`
+    /// fits from the rig's values (kept when the estimation BIC is lower and no more than
+    /// `min_gain_percent` held-out points are lost); then, while still below
+    /// [`SWAP_BELOW_FIT_PERCENT`], every candidate a
     /// signature pointed to (against the baseline or the current model) or that passed a
     /// screening, and that is not in the model, is added at once and the union refitted the
     /// same way, from the final values and from the rig's; it is kept when it gains
@@ -207,6 +210,15 @@ pub const IDENTIFY_REPEATS: usize = 2;
 
 /// The runner-up swap runs while the final model's held-out fit is below this (%).
 pub const SWAP_BELOW_FIT_PERCENT: f64 = 80.0;
+/// The completion's first step (the final set refitted identify-grade from the rig's
+/// values) runs while the final model's held-out fit is below this (%); its second (the
+/// union of every candidate the evidence pointed to) only below [`SWAP_BELOW_FIT_PERCENT`].
+/// Noise-limited fits of the sweep's campaigns are 96–99 %; at 86 % a final fit from the
+/// greedy search's values can hold a basin a fresh fit leaves (sweep seed 8: the sensor
+/// stiffness at +3.1 % against a 373 Hz filter and a 1.2 ms delay; 99.4 % from the rig's).
+/// Between 90 and 95 % (8 of the 50 seeds) the step moved no held-out fit by more than
+/// 0.1 point and cost up to 11 s each (friction campaigns).
+pub const REFIT_FROM_RIG_BELOW_FIT_PERCENT: f64 = 90.0;
 /// A runner-up replaces an accepted effect when the identify-grade refit gains this many
 /// held-out points.
 pub const SWAP_MARGIN_POINTS: f64 = 5.0;
@@ -1864,7 +1876,7 @@ pub fn diagnose(
     // below prunes what the union does not need.
     if settings.complete_poor_fit
         && settings.identify_final
-        && cur_stage.fit_percent < SWAP_BELOW_FIT_PERCENT
+        && cur_stage.fit_percent < REFIT_FROM_RIG_BELOW_FIT_PERCENT
         && !accepted.is_empty()
     {
         // The final set refitted from the rig's values first: the greedy search's values
