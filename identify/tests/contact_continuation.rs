@@ -6,18 +6,18 @@
 //! Without the continuation this fit ended at a 10 µm gap with restitution 0.6 (the first
 //! grid's point), the sensor damping at the rig's 0.02 against 0.045 and the filter +25 %;
 //! with it the gap is within 0.6 µm (fits started at the truth end 0.3–0.4 µm off).
+//! Seed 24 checks the sensor damping, which the 60 ms grid of `docs/diagnose.md` section 20
+//! finds (before it: −11 % with the gap at 2.6 µm against 0).
 
 mod diagnose_common;
 use diagnose_common as common;
 
 use flexarm_identify::fit::{fit_campaign, FitSettings};
 
-#[test]
-fn the_contact_parameters_are_found_through_short_windows() {
-    let (data, truth, stock) = common::with_true_effects(
-        44,
-        &["contact_separation", "sensor_filter", "unmodeled_mode"],
-    );
+/// Fits `hidden` (the effects of sweep seed `seed`) from the rig's values and checks the
+/// contact and every parameter given a relative tolerance against the truth.
+fn fits_the_contact(seed: u64, hidden: &[&str], tolerances: &[(&str, f64)]) {
+    let (data, truth, stock) = common::with_true_effects(seed, hidden);
     let fit = fit_campaign(&stock, &data, &FitSettings::default()).unwrap();
     let note = fit
         .notes
@@ -31,19 +31,51 @@ fn the_contact_parameters_are_found_through_short_windows() {
     if (g - truth.params["contact_gap_m"]).abs() > 1e-6 {
         failures.push(format!("gap {g}"));
     }
-    for (n, tol) in [
-        ("mode1_hz", 0.01),
-        ("mode2_hz", 0.01),
-        ("mode3_hz", 0.01),
-        ("sensor_stiffness_n_per_m", 0.03),
-        ("sensor_filter_hz", 0.15),
-        ("contact_restitution", 0.15),
-        ("sensor_zeta", 0.10),
-    ] {
+    for &(n, tol) in tolerances {
         let (v, t) = (get(n), truth.params[n]);
         if (v / t - 1.0).abs() > tol {
             failures.push(format!("{n} {v} against {t}"));
         }
     }
-    assert!(failures.is_empty(), "{failures:?}\n{:#?}", fit.notes);
+    assert!(
+        failures.is_empty(),
+        "seed {seed}: {failures:?}\n{:#?}",
+        fit.notes
+    );
+}
+
+#[test]
+fn the_contact_parameters_are_found_through_short_windows() {
+    fits_the_contact(
+        44,
+        &["contact_separation", "sensor_filter", "unmodeled_mode"],
+        &[
+            ("mode1_hz", 0.01),
+            ("mode2_hz", 0.01),
+            ("mode3_hz", 0.01),
+            ("sensor_stiffness_n_per_m", 0.03),
+            ("sensor_filter_hz", 0.15),
+            ("contact_restitution", 0.15),
+            ("sensor_zeta", 0.10),
+        ],
+    );
+}
+
+/// Sweep seed 24: separation alone (gap 0, restitution 0.438, sensor damping 0.027). Over
+/// 0.3 s the cost is rough in the sensor damping, over the first 60 ms smooth; before the
+/// 60 ms damping × gap × restitution grid the fit kept the rig's 0.02 (−25 %) and a
+/// restitution +15 % off (`docs/diagnose.md`, section 20).
+#[test]
+fn the_sensor_damping_is_found_on_the_first_impacts() {
+    fits_the_contact(
+        24,
+        &["contact_separation"],
+        &[
+            ("mode1_hz", 0.01),
+            ("mode2_hz", 0.01),
+            ("sensor_stiffness_n_per_m", 0.03),
+            ("contact_restitution", 0.15),
+            ("sensor_zeta", 0.10),
+        ],
+    );
 }
