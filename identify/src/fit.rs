@@ -1179,7 +1179,7 @@ pub const RESTITUTION_GRID: [f64; 3] = [0.1, 0.3, 0.6];
 
 /// The best of `p` and the points of the grid `a × b` (`b`'s parameter left as it is when
 /// `b` is `None`) by `prob`'s cost, candidates dropped once they pass `best`, which is
-/// lowered to the best point's cost.
+/// lowered to the best point's cost ([`grid`] on one or two axes).
 pub(crate) fn grid2(
     prob: &OeProblem<'_>,
     p: &ParamSet,
@@ -1187,27 +1187,41 @@ pub(crate) fn grid2(
     b: Option<(&str, &[f64])>,
     best: &mut f64,
 ) -> ParamSet {
-    let bs: Vec<Option<f64>> = match b {
-        Some((_, v)) => v.iter().copied().map(Some).collect(),
-        None => vec![None],
-    };
+    let axes: Vec<(&str, &[f64])> = std::iter::once(a).chain(b).collect();
+    grid(prob, p, &axes, best)
+}
+
+/// The best of `p` and the points of the grid over `axes` (the first axis outermost; a
+/// point some value of which `p` refuses is skipped) by `prob`'s cost, candidates dropped
+/// once they pass `best`, which is lowered to the best point's cost.
+pub(crate) fn grid(
+    prob: &OeProblem<'_>,
+    p: &ParamSet,
+    axes: &[(&str, &[f64])],
+    best: &mut f64,
+) -> ParamSet {
+    let points: usize = axes.iter().map(|(_, v)| v.len()).product();
+    let mut idx = vec![0usize; axes.len()];
     let mut best_p = p.clone();
-    for &va in a.1 {
-        for vb in &bs {
-            let mut r = p.clone();
-            if r.set(a.0, va).is_err() {
-                continue;
-            }
-            if let (Some((nb, _)), Some(x)) = (b, vb) {
-                if r.set(nb, *x).is_err() {
-                    continue;
-                }
-            }
-            let c = prob.cost_below(&r, *best);
-            if c < *best {
-                *best = c;
-                best_p = r;
-            }
+    for k in 0..points {
+        // The point's index on each axis, the last axis fastest.
+        let mut rem = k;
+        for (i, (_, v)) in axes.iter().enumerate().rev() {
+            idx[i] = rem % v.len();
+            rem /= v.len();
+        }
+        let mut r = p.clone();
+        if axes
+            .iter()
+            .zip(&idx)
+            .any(|((name, v), &i)| r.set(name, v[i]).is_err())
+        {
+            continue;
+        }
+        let c = prob.cost_below(&r, *best);
+        if c < *best {
+            *best = c;
+            best_p = r;
         }
     }
     best_p
@@ -1379,29 +1393,15 @@ pub(crate) fn contact_continuation(
         // at 0.4 µm; a damping a few percent low takes a high restitution).
         if is_free("sensor_zeta") {
             let mut best_z = shortest.cost_below(&q, f64::INFINITY);
-            let start = q.clone();
-            let rs: Vec<Option<f64>> = if is_free("contact_restitution") {
-                rests_z.iter().copied().map(Some).collect()
-            } else {
-                vec![None]
-            };
-            for r in rs {
-                let mut s = start.clone();
-                if r.is_some_and(|r| s.set("contact_restitution", r).is_err()) {
-                    continue;
-                }
-                let before = best_z;
-                let c = grid2(
-                    &shortest,
-                    &s,
-                    ("sensor_zeta", &zetas),
-                    is_free("contact_gap_m").then_some(("contact_gap_m", &gaps[..])),
-                    &mut best_z,
-                );
-                if best_z < before {
-                    q = c;
-                }
-            }
+            let axes: Vec<(&str, &[f64])> = [
+                ("contact_restitution", &rests_z[..]),
+                ("sensor_zeta", &zetas[..]),
+                ("contact_gap_m", &gaps[..]),
+            ]
+            .into_iter()
+            .filter(|(n, _)| is_free(n))
+            .collect();
+            q = grid(&shortest, &q, &axes, &mut best_z);
         }
         let mut best = short.cost_below(&q, f64::INFINITY);
         let mut scans: Vec<(&str, Vec<f64>)> = Vec::new();

@@ -1902,25 +1902,24 @@ pub fn diagnose(
         ) {
             identify_kept = true;
         }
-        let on = cur_model.effects.names();
+        // The union only while still below SWAP_BELOW_FIT_PERCENT (on the 50 seeds, every
+        // union tried after a refit that reached it was refused).
         let mut extra: Vec<String> = Vec::new();
-        let fired = baseline_signatures
-            .iter()
-            .chain(sigs.iter())
-            .filter(|s| s.fired)
-            .flat_map(|s| &s.points_to);
-        push_candidates(
-            &mut extra,
-            fired.chain(&ever_passed),
-            settings,
-            &excluded,
-            &on,
-        );
-        extra.truncate(settings.max_effects.saturating_sub(accepted.len()));
-        // Fitting well now: the union is not needed (on the 50 seeds, every union tried
-        // after such a refit was refused).
-        if cur_stage.fit_percent >= SWAP_BELOW_FIT_PERCENT {
-            extra.clear();
+        if cur_stage.fit_percent < SWAP_BELOW_FIT_PERCENT {
+            let on = cur_model.effects.names();
+            let fired = baseline_signatures
+                .iter()
+                .chain(sigs.iter())
+                .filter(|s| s.fired)
+                .flat_map(|s| &s.points_to);
+            push_candidates(
+                &mut extra,
+                fired.chain(&ever_passed),
+                settings,
+                &excluded,
+                &on,
+            );
+            extra.truncate(settings.max_effects.saturating_sub(accepted.len()));
         }
         if !extra.is_empty() {
             let effects = effects_of(
