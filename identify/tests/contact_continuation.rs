@@ -63,8 +63,9 @@ fn the_contact_parameters_are_found_through_short_windows() {
 
 /// Sweep seed 24: separation alone (gap 0, restitution 0.438, sensor damping 0.027). Over
 /// 0.3 s the cost is rough in the sensor damping, over the first 60 ms smooth; before the
-/// 60 ms damping × gap × restitution grid the fit kept the rig's 0.02 (−25 %) and a
-/// restitution +15 % off (`docs/diagnose.md`, section 20).
+/// 60 ms damping × gap × restitution grid this fit ended with the damping at −11 % and the
+/// gap at 2.6 µm (diagnose's fit on the estimation runs kept the rig's 0.02, −25 %;
+/// `docs/diagnose.md`, section 20).
 #[test]
 fn the_sensor_damping_is_found_on_the_first_impacts() {
     fits_the_contact(
