@@ -3,11 +3,12 @@
 //! With `--fit`, also the identify-grade fits of the true effects (magnitudes not given) on
 //! the estimation runs, from the rig's values and from the truth, with each replay, their
 //! estimates against the truth and their held-out fit; `--direct-start` adds the fit with
-//! `FitSettings::direct_start`; `--notes` prints the fits' notes. `--subsets` also scores the
+//! `FitSettings::direct_start`; `--notes` prints the fits' notes; `--only TEXT` runs only the fits whose label (`direct fit from
+//! stock`, say) contains TEXT. `--subsets` also scores the
 //! truth's values with only a proper subset of the true effects on.
 //!
 //! `cargo run --release -p flexarm-identify --example diagnose_truth -- --seed 38 [--seeds N]
-//! [--fit] [--direct-start] [--notes] [--subsets]`
+//! [--fit] [--direct-start] [--notes] [--only TEXT] [--subsets]`
 
 #[path = "cli_args/mod.rs"]
 mod cli_args;
@@ -78,7 +79,11 @@ fn main() {
                 };
                 fits.push(("direct-start fit from stock".into(), &stock, fs));
             }
+            let only = cli_args::flag(&args, "--only");
             for (label, m0, fs) in fits {
+                if only.as_deref().is_some_and(|o| !label.contains(o)) {
+                    continue;
+                }
                 match fit_campaign(m0, &est, &fs) {
                     Ok(f) => {
                         let free: Vec<String> =

@@ -1338,6 +1338,35 @@ const CONTACT_WINDOWS_S: [f64; 3] = [0.3, 1.0, 3.0];
 /// it is smooth and unimodal with its minimum at the truth (0.027).
 const CONTACT_ZETA_WINDOW_S: f64 = 0.06;
 
+/// Record length (s) on which the continuation's values are also judged against the
+/// grids' when a measured force loop does not settle. Where the replayed force loop cycles
+/// through impacts, the whole records' cost favours a model whose cycle is quiet or out of phase over one with the true
+/// contact (sweep seed 22, closed-loop: the grids' 80 µm gap and restitution 0.1 cost
+/// 1.0·10⁵ on the whole records against the continuation's 2.6·10⁵, but 1.2·10⁴ against
+/// 3.2·10³ on the first second).
+const CONTACT_JUDGE_WINDOW_S: f64 = 1.0;
+
+/// The force-controlled runs among `runs` whose measured force loop does not settle (the
+/// cli.md classifier on the logged force: a limit cycle, contact lost at the end, or
+/// divergence), as `run_id (class)`.
+fn unsettled_force_loops(model: &ArmModel, runs: &[crate::campaign::FitRun]) -> Vec<String> {
+    runs.iter()
+        .filter(|r| r.closed_loop())
+        .filter_map(|r| {
+            let f = r.force.as_ref()?;
+            let (_, c) = flexarm_simulate::stability::classify_logged(
+                &r.metadata,
+                model.length_m,
+                &r.tau_cmd,
+                f,
+                r.sample_period_s,
+            )?;
+            (c.class != flexarm_simulate::RunClass::Stable)
+                .then(|| format!("{} ({})", r.run_id, c.class.as_str()))
+        })
+        .collect()
+}
+
 /// What stage 2's contact continuation moves: the sensor and contact parameters in `free`.
 fn stage2_contact_names(free: &[String]) -> Vec<String> {
     free.iter()
@@ -1766,25 +1795,45 @@ fn staged_start(
         );
     }
     // Separation: the contact parameters by continuation in the record length
-    // ([`contact_continuation`]), kept when the whole records' cost is lower than that of the
-    // grids above.
+    // ([`contact_continuation`]), kept when its cost is lower than that of the grids above
+    // on the whole records, or, when a measured force loop does not settle, on the first
+    // [`CONTACT_JUDGE_WINDOW_S`] of each contact run.
     if free.iter().any(|n| n == "contact_gap_m") {
         let names = stage2_contact_names(free);
         let before = cost(&contact_full, &p);
         let q = contact_continuation(model, &p, &names, &contact_runs, method, lm_settings)?;
         let after = cost(&contact_full, &q);
-        notes.push(format!(
-            "stage 2 contact continuation ({} s windows): whole-record cost {after:.4e} \
-             against {before:.4e} from the grids: {}",
-            CONTACT_WINDOWS_S
-                .iter()
-                .map(|w| format!("{w}"))
-                .collect::<Vec<_>>()
-                .join(", "),
-            if after < before { "kept" } else { "not kept" }
-        ));
-        if after < before {
+        let windows = CONTACT_WINDOWS_S
+            .iter()
+            .map(|w| format!("{w}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let unsettled = unsettled_force_loops(model, &contact_runs);
+        let keep = if unsettled.is_empty() {
+            notes.push(format!(
+                "stage 2 contact continuation ({windows} s windows): whole-record cost \
+                 {after:.4e} against {before:.4e} from the grids: {}",
+                if after < before { "kept" } else { "not kept" }
+            ));
+            after < before
+        } else {
+            let judge = OeProblem::new(model, &p, &grid_free, &contact_runs, method)?
+                .with_window((CONTACT_JUDGE_WINDOW_S / model.sample_period_s).round() as usize);
+            let (before_w, after_w) = (cost(&judge, &p), cost(&judge, &q));
+            let keep = after < before || after_w < before_w;
+            notes.push(format!(
+                "stage 2 contact continuation ({windows} s windows): the measured force loop \
+                 does not settle on {}; cost {after:.4e} on the whole records and \
+                 {after_w:.4e} on their first {CONTACT_JUDGE_WINDOW_S} s, against \
+                 {before:.4e} and {before_w:.4e} from the grids: {}",
+                unsettled.join(", "),
+                if keep { "kept" } else { "not kept" }
+            ));
+            keep
+        };
+        if keep {
             p = q;
+            best = after;
         }
     }
     if let Some(k0) = p.get("sensor_stiffness_n_per_m") {

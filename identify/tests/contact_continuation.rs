@@ -12,13 +12,29 @@
 mod diagnose_common;
 use diagnose_common as common;
 
+use flexarm_identify::campaign::FitData;
+use flexarm_identify::diagnose::split_runs;
 use flexarm_identify::fit::{fit_campaign, FitSettings};
+use flexarm_simulate::ArmModel;
 
 /// Fits `hidden` (the effects of sweep seed `seed`) from the rig's values and checks the
-/// contact and every parameter given a relative tolerance against the truth.
-fn fits_the_contact(seed: u64, hidden: &[&str], tolerances: &[(&str, f64)]) {
+/// gap within `gap_tol_m` and every parameter given a relative tolerance against the truth.
+fn fits_the_contact(seed: u64, hidden: &[&str], gap_tol_m: f64, tolerances: &[(&str, f64)]) {
     let (data, truth, stock) = common::with_true_effects(seed, hidden);
-    let fit = fit_campaign(&stock, &data, &FitSettings::default()).unwrap();
+    check_contact_fit(seed, &data, &truth, &stock, gap_tol_m, tolerances);
+}
+
+/// Fits `data` from `stock` and checks the continuation was kept, the gap within
+/// `gap_tol_m` and every parameter given a relative tolerance against `truth`.
+fn check_contact_fit(
+    seed: u64,
+    data: &FitData,
+    truth: &flexarm_datasets::Truth,
+    stock: &ArmModel,
+    gap_tol_m: f64,
+    tolerances: &[(&str, f64)],
+) {
+    let fit = fit_campaign(stock, data, &FitSettings::default()).unwrap();
     let note = fit
         .notes
         .iter()
@@ -28,7 +44,7 @@ fn fits_the_contact(seed: u64, hidden: &[&str], tolerances: &[(&str, f64)]) {
     let get = |n: &str| fit.params.get(n).unwrap();
     let mut failures = Vec::new();
     let g = get("contact_gap_m");
-    if (g - truth.params["contact_gap_m"]).abs() > 1e-6 {
+    if (g - truth.params["contact_gap_m"]).abs() > gap_tol_m {
         failures.push(format!("gap {g}"));
     }
     for &(n, tol) in tolerances {
@@ -49,6 +65,7 @@ fn the_contact_parameters_are_found_through_short_windows() {
     fits_the_contact(
         44,
         &["contact_separation", "sensor_filter", "unmodeled_mode"],
+        1e-6,
         &[
             ("mode1_hz", 0.01),
             ("mode2_hz", 0.01),
@@ -71,12 +88,49 @@ fn the_sensor_damping_is_found_on_the_first_impacts() {
     fits_the_contact(
         24,
         &["contact_separation"],
+        1e-6,
         &[
             ("mode1_hz", 0.01),
             ("mode2_hz", 0.01),
             ("sensor_stiffness_n_per_m", 0.03),
             ("contact_restitution", 0.15),
             ("sensor_zeta", 0.10),
+        ],
+    );
+}
+
+/// Sweep seed 22: separation (gap 0, restitution 0.221, sensor damping 0.0121), a 1.76 ms
+/// delay and the beam's third mode, fitted on diagnose's estimation runs. Every measured
+/// force loop ends off the sensor (the classifier's `contact_loss`): the replayed impacts
+/// dephase, and over the whole records the grids' 80 µm gap, restitution 0.1 and the rig's
+/// damping 0.02 cost less than the continuation's values (1.0·10⁵ against 2.6·10⁵), though
+/// 4× more over the first second. Judged on the whole records alone, this fit kept the
+/// damping at +65 % and the gap at 80 µm. (On all of the campaign's runs the same fit
+/// keeps the continuation too but ends with the damping at +27 % and the restitution at
+/// 0.089: `docs/diagnose.md`, section 21.)
+#[test]
+fn the_contact_is_judged_on_the_first_second_when_the_loop_does_not_settle() {
+    let hidden = ["actuation_delay", "contact_separation", "unmodeled_mode"];
+    let (data, truth, stock) = common::with_true_effects(22, &hidden);
+    let (est, _) = split_runs(&data);
+    let est = FitData {
+        runs: est.iter().map(|&i| data.runs[i].clone()).collect(),
+        notes: Vec::new(),
+    };
+    check_contact_fit(
+        22,
+        &est,
+        &truth,
+        &stock,
+        3e-6,
+        &[
+            ("mode1_hz", 0.01),
+            ("mode2_hz", 0.01),
+            ("mode3_hz", 0.01),
+            ("sensor_stiffness_n_per_m", 0.03),
+            ("actuation_delay_s", 0.10),
+            ("contact_restitution", 0.20),
+            ("sensor_zeta", 0.20),
         ],
     );
 }
