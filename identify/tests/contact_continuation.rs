@@ -7,7 +7,9 @@
 //! grid's point), the sensor damping at the rig's 0.02 against 0.045 and the filter +25 %;
 //! with it the gap is within 0.6 µm (fits started at the truth end 0.3–0.4 µm off).
 //! Seed 24 checks the sensor damping, which the 60 ms grid of `docs/diagnose.md` section 20
-//! finds (before it: −11 % with the gap at 2.6 µm against 0).
+//! finds (before it: −11 % with the gap at 2.6 µm against 0). Seed 22, whose force loops
+//! never settle, checks that the continuation is then judged on the first second of each
+//! contact run too (section 21).
 
 mod diagnose_common;
 use diagnose_common as common;
