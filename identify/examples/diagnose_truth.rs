@@ -3,9 +3,9 @@
 //! With `--fit`, also the identify-grade fits of the true effects (magnitudes not given) on
 //! the estimation runs, from the rig's values and from the truth, with each replay, their
 //! estimates against the truth and their held-out fit; `--direct-start` adds the fit with
-//! `FitSettings::direct_start`; `--notes` prints the fits' notes; `--only TEXT` runs only the fits whose label (`direct fit from
-//! stock`, say) contains TEXT. `--subsets` also scores the
-//! truth's values with only a proper subset of the true effects on.
+//! `FitSettings::direct_start`; `--notes` prints the fits' notes; `--only TEXT` runs only
+//! the fits whose label (`direct fit from stock`, say) contains TEXT. `--subsets` also
+//! scores the truth's values with only a proper subset of the true effects on.
 //!
 //! `cargo run --release -p flexarm-identify --example diagnose_truth -- --seed 38 [--seeds N]
 //! [--fit] [--direct-start] [--notes] [--only TEXT] [--subsets]`

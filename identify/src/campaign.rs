@@ -111,6 +111,25 @@ impl FitRun {
     pub fn closed_loop(&self) -> bool {
         self.meta("controller") == Some("explicit_force")
     }
+
+    /// The class of the run's measured force loop by the cli.md classifier
+    /// ([`flexarm_simulate::stability::classify_logged`], as `stability --campaign` classes
+    /// the observed runs); `None` for a run without force control or a logged force.
+    /// `length_m`: the link length the Eq. 9 law needs.
+    pub fn force_loop_class(&self, length_m: f64) -> Option<flexarm_simulate::Classification> {
+        if !self.closed_loop() {
+            return None;
+        }
+        let f = self.force.as_ref()?;
+        flexarm_simulate::stability::classify_logged(
+            &self.metadata,
+            length_m,
+            &self.tau_cmd,
+            f,
+            self.sample_period_s,
+        )
+        .map(|(_, c)| c)
+    }
 }
 
 /// Every run of a campaign, with the files it came from.

@@ -1340,27 +1340,19 @@ const CONTACT_ZETA_WINDOW_S: f64 = 0.06;
 
 /// Record length (s) on which the continuation's values are also judged against the
 /// grids' when a measured force loop does not settle. Where the replayed force loop cycles
-/// through impacts, the whole records' cost favours a model whose cycle is quiet or out of phase over one with the true
-/// contact (sweep seed 22, closed-loop: the grids' 80 µm gap and restitution 0.1 cost
-/// 1.0·10⁵ on the whole records against the continuation's 2.6·10⁵, but 1.2·10⁴ against
-/// 3.2·10³ on the first second).
+/// through impacts, the whole records' cost favours a model whose cycle is quiet or out of
+/// phase over one with the true contact (sweep seed 22, closed-loop: the grids' 80 µm gap
+/// and restitution 0.1 cost 1.0·10⁵ on the whole records against the continuation's
+/// 2.6·10⁵, but 1.2·10⁴ against 3.2·10³ on the first second).
 const CONTACT_JUDGE_WINDOW_S: f64 = 1.0;
 
-/// The force-controlled runs among `runs` whose measured force loop does not settle (the
-/// cli.md classifier on the logged force: a limit cycle, contact lost at the end, or
-/// divergence), as `run_id (class)`.
+/// The force-controlled runs among `runs` whose measured force loop does not settle
+/// ([`crate::campaign::FitRun::force_loop_class`]: a limit cycle, contact lost at the end,
+/// or divergence), as `run_id (class)`.
 fn unsettled_force_loops(model: &ArmModel, runs: &[crate::campaign::FitRun]) -> Vec<String> {
     runs.iter()
-        .filter(|r| r.closed_loop())
         .filter_map(|r| {
-            let f = r.force.as_ref()?;
-            let (_, c) = flexarm_simulate::stability::classify_logged(
-                &r.metadata,
-                model.length_m,
-                &r.tau_cmd,
-                f,
-                r.sample_period_s,
-            )?;
+            let c = r.force_loop_class(model.length_m)?;
             (c.class != flexarm_simulate::RunClass::Stable)
                 .then(|| format!("{} ({})", r.run_id, c.class.as_str()))
         })

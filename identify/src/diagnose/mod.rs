@@ -519,36 +519,23 @@ fn truncate(r: &FitRun, max_s: f64) -> FitRun {
 }
 
 /// The force-controlled runs (with a logged force) whose measured force loop is in a limit
-/// cycle or diverges by the cli.md classifier
-/// ([`flexarm_simulate::stability::classify_logged`], as `stability --campaign` classes the
-/// observed runs), with their classification, in run order.
+/// cycle or diverges by the cli.md classifier ([`FitRun::force_loop_class`]), with their
+/// classification, in run order.
 pub fn unsettled_runs(
     model: &ArmModel,
     data: &FitData,
 ) -> Vec<(usize, flexarm_simulate::Classification)> {
-    let mut v = Vec::new();
-    for (i, r) in data.runs.iter().enumerate() {
-        let Some(f) = &r.force else { continue };
-        if !r.closed_loop() {
-            continue;
-        }
-        let Some((_, c)) = flexarm_simulate::stability::classify_logged(
-            &r.metadata,
-            model.length_m,
-            &r.tau_cmd,
-            f,
-            r.sample_period_s,
-        ) else {
-            continue;
-        };
-        if matches!(
-            c.class,
-            flexarm_simulate::RunClass::LimitCycle | flexarm_simulate::RunClass::Divergent
-        ) {
-            v.push((i, c));
-        }
-    }
-    v
+    data.runs
+        .iter()
+        .enumerate()
+        .filter_map(|(i, r)| Some((i, r.force_loop_class(model.length_m)?)))
+        .filter(|(_, c)| {
+            matches!(
+                c.class,
+                flexarm_simulate::RunClass::LimitCycle | flexarm_simulate::RunClass::Divergent
+            )
+        })
+        .collect()
 }
 
 /// Any one parameter name (the problem needs a free parameter to exist; only simulated).
