@@ -523,6 +523,29 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
 /// the data's third-difference noise levels is kept, with a note on both. When one of the
 /// two fails the other is returned; when both fail, the closed-loop fit's error.
 fn direct_started(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Result<FitResult> {
+    let closed = FitSettings {
+        direct_start: false,
+        ..settings.clone()
+    };
+    let stock = fit_campaign(model, data, &closed);
+    direct_start_after(model, data, settings, stock)
+}
+
+/// The rest of [`fit_campaign`] with `settings.direct_start` once its closed-loop fit
+/// (`stock`: `settings` with `direct_start` off) has run: the direct-replay fit refined
+/// closed-loop, and the cheaper of the two on the data's noise levels, as
+/// [`FitSettings::direct_start`] describes. For a caller that looks at the closed-loop fit
+/// first (diagnose skips the direct start where every force loop settles and that fit
+/// already predicts the held-out runs well).
+pub fn direct_start_after(
+    model: &ArmModel,
+    data: &FitData,
+    settings: &FitSettings,
+    stock: Result<FitResult>,
+) -> Result<FitResult> {
+    if settings.method != Method::ClosedLoop || is_rigid(model) {
+        return stock;
+    }
     let t0 = std::time::Instant::now();
     let closed = FitSettings {
         direct_start: false,
@@ -532,7 +555,7 @@ fn direct_started(model: &ArmModel, data: &FitData, settings: &FitSettings) -> R
         .free
         .clone()
         .unwrap_or_else(|| default_free(&model.params()));
-    let stock = fit_campaign(model, data, &closed);
+    let stock_s = stock.as_ref().map_or(0.0, |s| s.elapsed_s);
     let direct = fit_campaign(
         model,
         data,
@@ -587,7 +610,7 @@ fn direct_started(model: &ArmModel, data: &FitData, settings: &FitSettings) -> R
         (Err(e), Err(_)) => return Err(e),
     };
     best.notes.push(note);
-    best.elapsed_s = t0.elapsed().as_secs_f64();
+    best.elapsed_s = stock_s + t0.elapsed().as_secs_f64();
     Ok(best)
 }
 

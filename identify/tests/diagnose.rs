@@ -437,3 +437,25 @@ fn effects_that_misfit_alone_are_named_by_the_completion() {
         assert!((v / t - 1.0).abs() < tol, "{p}: {v} against {t}");
     }
 }
+
+/// Sweep seed 24 (separation alone: gap 0, restitution 0.438): every measured force loop
+/// settles, yet the closed-loop identify-grade fit alone predicts the held-out runs at only
+/// 84.9 % (a 9.4 µm gap); the direct-replay start is skipped only above 95 %, so it runs
+/// here and reaches 96.4 % (`docs/diagnose.md`, section 22).
+#[test]
+fn the_direct_start_still_runs_where_the_loops_settle_but_the_closed_loop_fit_is_poor() {
+    let (d, _, truth) = run_drawn(24, &["contact_separation"]);
+    assert_named_exactly(&d, &["contact_separation"]);
+    assert!(
+        d.final_fit.fit_percent > 95.0,
+        "{} {:#?}",
+        d.final_fit.fit_percent,
+        d.notes
+    );
+    let fin = flexarm_identify::diagnose::final_param_set(&d);
+    let gap = fin.get("contact_gap_m").unwrap();
+    assert!(
+        (gap - truth.params["contact_gap_m"]).abs() < 1e-6,
+        "gap {gap}"
+    );
+}

@@ -92,7 +92,8 @@ pub use signatures::Signature;
 use crate::campaign::{FitData, FitRun};
 use crate::error::{IdentifyError, Result};
 use crate::fit::{
-    fit_campaign, BlockFit, Estimate, FitResult, FitSettings, GAP_GRID_M, RESTITUTION_GRID,
+    direct_start_after, fit_campaign, BlockFit, Estimate, FitResult, FitSettings, GAP_GRID_M,
+    RESTITUTION_GRID,
 };
 use crate::problem::{Method, OeProblem};
 use crate::stats;
@@ -219,6 +220,12 @@ pub const SWAP_BELOW_FIT_PERCENT: f64 = 80.0;
 /// Between 90 and 95 % (8 of the 50 seeds) the step moved no held-out fit by more than
 /// 0.1 point and cost up to 11 s each (friction campaigns).
 pub const REFIT_FROM_RIG_BELOW_FIT_PERCENT: f64 = 90.0;
+/// Where every measured force loop settles, diagnose's identify-grade fits keep the
+/// closed-loop fit without the direct-replay start ([`DiagnoseSettings::direct_start`]) when
+/// it predicts the held-out runs at least this well (%). Noise-limited fits of the sweep's
+/// campaigns are 96–99 %; on sweep seed 24 (separation alone, every loop settles) the
+/// closed-loop fit alone reaches 84.9 % against 96.4 % with the direct start.
+pub const DIRECT_START_SKIP_FIT_PERCENT: f64 = 95.0;
 /// A runner-up replaces an accepted effect when the identify-grade refit gains this many
 /// held-out points.
 pub const SWAP_MARGIN_POINTS: f64 = 5.0;
@@ -735,6 +742,8 @@ struct Scoring<'a> {
     method: Method,
     floor: &'a [String],
     direct_start: bool,
+    /// Every measured force loop of the campaign settles ([`FitRun::force_loop_class`]).
+    settled: bool,
 }
 
 impl Scoring<'_> {
@@ -749,13 +758,37 @@ impl Scoring<'_> {
 
     /// `model` refitted on the estimation runs as `flexarm identify` fits (staged start, LM
     /// with noise re-estimation, static-friction scan), scored.
+    /// With the direct start where every measured force loop settles, the closed-loop fit is
+    /// scored first and kept alone when it predicts the held-out runs at
+    /// [`DIRECT_START_SKIP_FIT_PERCENT`] or more: the direct start is there for replayed
+    /// loops that cycle or diverge, and for poor fits (`docs/diagnose.md`, section 22).
     fn identify_grade(&self, model: &ArmModel) -> Result<(ArmModel, FitResult, StageFit)> {
         let fs = FitSettings {
             method: self.method,
             direct_start: self.direct_start,
             ..FitSettings::default()
         };
-        self.score(model, fit_campaign(model, self.est, &fs)?)
+        if !(self.direct_start && self.settled) {
+            return self.score(model, fit_campaign(model, self.est, &fs)?);
+        }
+        let closed = FitSettings {
+            direct_start: false,
+            ..fs.clone()
+        };
+        let stock = fit_campaign(model, self.est, &closed);
+        if let Ok(f) = &stock {
+            let (m, mut f, st) = self.score(model, f.clone())?;
+            if st.fit_percent >= DIRECT_START_SKIP_FIT_PERCENT {
+                f.notes.push(format!(
+                    "direct start skipped: every measured force loop settles and the \
+                     closed-loop fit predicts the held-out runs at {:.2} % (at least \
+                     {DIRECT_START_SKIP_FIT_PERCENT} %)",
+                    st.fit_percent
+                ));
+                return Ok((m, f, st));
+            }
+        }
+        self.score(model, direct_start_after(model, self.est, &fs, stock)?)
     }
 }
 
@@ -1150,6 +1183,12 @@ pub fn diagnose(
             }
         }
     }
+    // On the whole records (before the cut above): the identify-grade fits' direct start.
+    let settled = data
+        .runs
+        .iter()
+        .filter_map(|r| r.force_loop_class(base.length_m))
+        .all(|c| c.class == flexarm_simulate::RunClass::Stable);
     let data = &cut;
     if data.runs.is_empty() {
         return Err(IdentifyError::Input {
@@ -1195,6 +1234,7 @@ pub fn diagnose(
         method,
         floor: &floor_ids,
         direct_start: settings.direct_start,
+        settled,
     };
     // Baseline.
     let fs0 = FitSettings {
