@@ -758,6 +758,7 @@ impl Scoring<'_> {
 
     /// `model` refitted on the estimation runs as `flexarm identify` fits (staged start, LM
     /// with noise re-estimation, static-friction scan), scored.
+    ///
     /// With the direct start where every measured force loop settles, the closed-loop fit is
     /// scored first and kept alone when it predicts the held-out runs at
     /// [`DIRECT_START_SKIP_FIT_PERCENT`] or more: the direct start is there for replayed
@@ -775,19 +776,22 @@ impl Scoring<'_> {
             direct_start: false,
             ..fs.clone()
         };
-        let stock = fit_campaign(model, self.est, &closed);
-        if let Ok(f) = &stock {
-            let (m, mut f, st) = self.score(model, f.clone())?;
-            if st.fit_percent >= DIRECT_START_SKIP_FIT_PERCENT {
-                f.notes.push(format!(
-                    "direct start skipped: every measured force loop settles and the \
-                     closed-loop fit predicts the held-out runs at {:.2} % (at least \
-                     {DIRECT_START_SKIP_FIT_PERCENT} %)",
-                    st.fit_percent
-                ));
-                return Ok((m, f, st));
+        let stock = match fit_campaign(model, self.est, &closed) {
+            Ok(f) => {
+                let (m, mut f, st) = self.score(model, f)?;
+                if st.fit_percent >= DIRECT_START_SKIP_FIT_PERCENT {
+                    f.notes.push(format!(
+                        "direct start skipped: every measured force loop settles and the \
+                         closed-loop fit predicts the held-out runs at {:.2} % (at least \
+                         {DIRECT_START_SKIP_FIT_PERCENT} %)",
+                        st.fit_percent
+                    ));
+                    return Ok((m, f, st));
+                }
+                Ok(f)
             }
-        }
+            Err(e) => Err(e),
+        };
         self.score(model, direct_start_after(model, self.est, &fs, stock)?)
     }
 }
