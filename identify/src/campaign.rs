@@ -132,6 +132,19 @@ impl FitRun {
     }
 }
 
+/// The force-controlled runs among `runs` whose measured force loop does not settle
+/// ([`FitRun::force_loop_class`] other than stable: a limit cycle, contact lost at the end,
+/// or divergence), as `run_id (class)`, in run order. `length_m`: the link length.
+pub fn unsettled_force_loops(runs: &[FitRun], length_m: f64) -> Vec<String> {
+    runs.iter()
+        .filter_map(|r| {
+            let c = r.force_loop_class(length_m)?;
+            (c.class != flexarm_simulate::RunClass::Stable)
+                .then(|| format!("{} ({})", r.run_id, c.class.as_str()))
+        })
+        .collect()
+}
+
 /// Every run of a campaign, with the files it came from.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct FitData {

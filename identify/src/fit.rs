@@ -1369,19 +1369,6 @@ const CONTACT_ZETA_WINDOW_S: f64 = 0.06;
 /// 2.6·10⁵, but 1.2·10⁴ against 3.2·10³ on the first second).
 const CONTACT_JUDGE_WINDOW_S: f64 = 1.0;
 
-/// The force-controlled runs among `runs` whose measured force loop does not settle
-/// ([`crate::campaign::FitRun::force_loop_class`]: a limit cycle, contact lost at the end,
-/// or divergence), as `run_id (class)`.
-fn unsettled_force_loops(model: &ArmModel, runs: &[crate::campaign::FitRun]) -> Vec<String> {
-    runs.iter()
-        .filter_map(|r| {
-            let c = r.force_loop_class(model.length_m)?;
-            (c.class != flexarm_simulate::RunClass::Stable)
-                .then(|| format!("{} ({})", r.run_id, c.class.as_str()))
-        })
-        .collect()
-}
-
 /// What stage 2's contact continuation moves: the sensor and contact parameters in `free`.
 fn stage2_contact_names(free: &[String]) -> Vec<String> {
     free.iter()
@@ -1823,7 +1810,7 @@ fn staged_start(
             .map(|w| format!("{w}"))
             .collect::<Vec<_>>()
             .join(", ");
-        let unsettled = unsettled_force_loops(model, &contact_runs);
+        let unsettled = crate::campaign::unsettled_force_loops(&contact_runs, model.length_m);
         let keep = if unsettled.is_empty() {
             notes.push(format!(
                 "stage 2 contact continuation ({windows} s windows): whole-record cost \

@@ -742,7 +742,8 @@ struct Scoring<'a> {
     method: Method,
     floor: &'a [String],
     direct_start: bool,
-    /// Every measured force loop of the campaign settles ([`FitRun::force_loop_class`]).
+    /// Every measured force loop of the campaign settles
+    /// ([`crate::campaign::unsettled_force_loops`] is empty).
     settled: bool,
 }
 
@@ -1188,11 +1189,7 @@ pub fn diagnose(
         }
     }
     // On the whole records (before the cut above): the identify-grade fits' direct start.
-    let settled = data
-        .runs
-        .iter()
-        .filter_map(|r| r.force_loop_class(base.length_m))
-        .all(|c| c.class == flexarm_simulate::RunClass::Stable);
+    let settled = crate::campaign::unsettled_force_loops(&data.runs, base.length_m).is_empty();
     let data = &cut;
     if data.runs.is_empty() {
         return Err(IdentifyError::Input {
