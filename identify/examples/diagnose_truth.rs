@@ -5,10 +5,11 @@
 //! estimates against the truth and their held-out fit; `--direct-start` adds the fit with
 //! `FitSettings::direct_start`; `--notes` prints the fits' notes; `--only TEXT` runs only
 //! the fits whose label (`direct fit from stock`, say) contains TEXT. `--subsets` also
-//! scores the truth's values with only a proper subset of the true effects on.
+//! scores the truth's values with only a proper subset of the true effects on; `--blocks`
+//! prints every block's fit %, held-out or not.
 //!
 //! `cargo run --release -p flexarm-identify --example diagnose_truth -- --seed 38 [--seeds N]
-//! [--fit] [--direct-start] [--notes] [--only TEXT] [--subsets]`
+//! [--fit] [--direct-start] [--notes] [--only TEXT] [--subsets] [--blocks]`
 
 #[path = "cli_args/mod.rs"]
 mod cli_args;
@@ -140,6 +141,19 @@ fn main() {
                     "  {}: held-out {mean:.1} % (worst block {worst})",
                     method.as_str()
                 );
+                if has("--blocks") {
+                    for b in &blocks {
+                        let held = val.iter().any(|&i| data.runs[i].run_id == b.run_id);
+                        line += &format!(
+                            "\n      {} {}{}/{} {:.1} %",
+                            method.as_str(),
+                            if held { "held-out " } else { "" },
+                            b.run_id,
+                            b.signal,
+                            b.fit_percent
+                        );
+                    }
+                }
             }
             println!("{line}");
         }
