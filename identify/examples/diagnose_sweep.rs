@@ -50,6 +50,7 @@ fn main() {
         repeat_identify: !args.iter().any(|a| a == "--no-repeat"),
         direct_start: !args.iter().any(|a| a == "--no-direct-start"),
         complete_poor_fit: !args.iter().any(|a| a == "--no-completion"),
+        polish_contact: !args.iter().any(|a| a == "--no-polish"),
         always_screen: match cli_args::flag(&args, "--always-screen") {
             Some(s) if s == "none" => Vec::new(),
             Some(s) => s.split(',').map(String::from).collect(),

@@ -1474,6 +1474,105 @@ pub(crate) fn contact_continuation(
     Ok(q)
 }
 
+/// The contact parameters under separation that [`polish_contact`] re-estimates.
+pub const POLISHED_CONTACT: [&str; 3] = ["sensor_zeta", "contact_gap_m", "contact_restitution"];
+
+/// `fit` with its contact parameters ([`POLISHED_CONTACT`], where free) re-estimated on the
+/// first impacts, every other value kept: [`contact_continuation`] on the contact runs of
+/// `data` from `fit`'s values, then LM on the first [`CONTACT_WINDOWS_S`]`[0]` of each
+/// contact run, whose Jacobian gives those parameters' intervals. Where a force loop cycles
+/// through impacts, the whole records' output-error cost in these parameters is a field of
+/// needles whose lowest point is where the replayed cycle happens to stay in phase (diagnose
+/// sweep seed 50: the greedy search's gap, restitution and sensor damping, unmoved from its
+/// screening start, predict the whole held-out records better than the truth's within 0.2
+/// points of mode 1); over the first impacts the cost is smooth with its minimum at the
+/// truth. The quality per block and the criteria are recomputed on the whole records of
+/// `data` (third-difference weights). `None` when no such parameter is free or `data` has no
+/// contact run.
+pub fn polish_contact(
+    model: &ArmModel,
+    fit: &FitResult,
+    data: &FitData,
+    method: Method,
+) -> Result<Option<FitResult>> {
+    let names: Vec<String> = POLISHED_CONTACT
+        .iter()
+        .filter(|n| fit.estimates.iter().any(|e| e.name == **n))
+        .map(|n| n.to_string())
+        .collect();
+    let contact_runs: Vec<crate::campaign::FitRun> =
+        data.runs.iter().filter(|r| r.contact).cloned().collect();
+    if names.is_empty() || contact_runs.is_empty() {
+        return Ok(None);
+    }
+    let t0 = std::time::Instant::now();
+    let sims0 = crate::problem::thread_sim_stats();
+    let m0 = model.with_params(&fit.params)?;
+    let lm_settings = LmSettings {
+        ftol: 1e-7,
+        xtol: 1e-7,
+        ..LmSettings::default()
+    };
+    let q = contact_continuation(
+        &m0,
+        &fit.params,
+        &names,
+        &contact_runs,
+        method,
+        &lm_settings,
+    )?;
+    let w = CONTACT_WINDOWS_S[0];
+    let window = FitData {
+        runs: contact_runs
+            .iter()
+            .map(|r| r.head(((w / r.sample_period_s).round() as usize).clamp(8, r.len())))
+            .collect(),
+        notes: Vec::new(),
+    };
+    let fs = FitSettings {
+        free: Some(names.clone()),
+        method,
+        nelder_mead_iters: 0,
+        initial_estimates: false,
+        staged_start: false,
+        static_scan: false,
+        direct_start: false,
+        starts: 1,
+        ..FitSettings::default()
+    };
+    let on_window = fit_campaign(&m0.with_params(&q)?, &window, &fs)?;
+    let mut out = fit.clone();
+    for e in out.estimates.iter_mut() {
+        if let Some(pe) = on_window.estimates.iter().find(|p| p.name == e.name) {
+            out.params.set(&e.name, pe.value)?;
+            *e = Estimate {
+                initial: e.value,
+                ..pe.clone()
+            };
+        }
+    }
+    let all_free: Vec<String> = out.estimates.iter().map(|e| e.name.clone()).collect();
+    let problem = OeProblem::new(model, &out.params, &all_free, &data.runs, method)?;
+    out.blocks = block_fits(&problem, &out.params);
+    let nb = out.blocks.len().max(1) as f64;
+    out.fit_percent = out.blocks.iter().map(|b| b.fit_percent).sum::<f64>() / nb;
+    out.nrmse = out.blocks.iter().map(|b| b.nrmse).sum::<f64>() / nb;
+    out.criteria = stats::information_criteria(&problem.residuals_at(&out.params), all_free.len())?;
+    let sims1 = crate::problem::thread_sim_stats();
+    out.simulations += sims1.0 - sims0.0;
+    out.simulate_s += sims1.1 - sims0.1;
+    out.elapsed_s += t0.elapsed().as_secs_f64();
+    out.notes.push(format!(
+        "{}: re-estimated on the first impacts (continuation, then LM on the first {w} s of \
+         each of {} contact runs, {:?}); their intervals are that fit's, the quality per \
+         block and the criteria are the whole records' at the new values",
+        names.join(", "),
+        contact_runs.len(),
+        on_window.status
+    ));
+    Ok(Some(out))
+}
+
 fn summary(p: &ParamSet, names: &[String]) -> String {
     names
         .iter()

@@ -136,3 +136,92 @@ fn the_contact_is_judged_on_the_first_second_when_the_loop_does_not_settle() {
         ],
     );
 }
+
+/// Diagnose sweep seed 50: separation (gap 35.6 µm, restitution 0.145, sensor damping
+/// 0.0159), a 1.3 ms delay and the beam's third mode; no measured force loop settles. The
+/// greedy search left the contact where its screening started (40 µm, 0.3 and the rig's
+/// damping 0.02: +26 %), and over the whole records nothing moved it. `polish_contact`
+/// re-estimates the three on the first impacts with every other value kept (here the
+/// truth's): the damping within the identify issue's 20 % (−12 %; +1 % from diagnose's own
+/// values), the gap within 3 µm, the restitution within 40 % (+36 %), each with an interval (`docs/diagnose.md`, section 23).
+#[test]
+fn the_polish_finds_the_contact_on_the_first_impacts() {
+    use flexarm_identify::diagnose::candidates;
+    use flexarm_identify::fit::{polish_contact, POLISHED_CONTACT};
+    use flexarm_simulate::{Effects, ModeSource, Rig};
+    let hidden = ["actuation_delay", "contact_separation", "unmodeled_mode"];
+    let (data, truth, _) = common::with_true_effects(50, &hidden);
+    let (est, _) = split_runs(&data);
+    let est = FitData {
+        runs: est.iter().map(|&i| data.runs[i].clone()).collect(),
+        notes: Vec::new(),
+    };
+    let rig = Rig::paper();
+    let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
+    let effects = hidden.iter().fold(Effects::default(), |e, n| {
+        candidates::with_effect(&base, &e, n)
+    });
+    let mut values = truth.params.clone();
+    values.insert("contact_gap_m".into(), 4e-5);
+    values.insert("contact_restitution".into(), 0.3);
+    values.insert("sensor_zeta".into(), 0.02);
+    let model = candidates::build(&base, &rig, &effects, &values).unwrap();
+    let free: Vec<String> = [
+        "mode1_hz",
+        "mode2_hz",
+        "mode3_hz",
+        "sensor_stiffness_n_per_m",
+        "actuation_delay_s",
+    ]
+    .iter()
+    .chain(POLISHED_CONTACT.iter())
+    .map(|s| s.to_string())
+    .collect();
+    // A fit result at these values (no iteration): what diagnose hands the polish.
+    let at = fit_campaign(
+        &model,
+        &est,
+        &FitSettings {
+            free: Some(free),
+            initial_estimates: false,
+            staged_start: false,
+            lm_iters: 0,
+            reweight_passes: 0,
+            static_scan: false,
+            nelder_mead_iters: 0,
+            ..FitSettings::default()
+        },
+    )
+    .unwrap();
+    let polished = polish_contact(&model, &at, &est, at.method)
+        .unwrap()
+        .expect("contact parameters are free and there are contact runs");
+    let get = |n: &str| polished.params.get(n).unwrap();
+    let t = |n: &str| truth.params[n];
+    let mut failures = Vec::new();
+    if (get("sensor_zeta") / t("sensor_zeta") - 1.0).abs() > 0.20 {
+        failures.push(format!("sensor_zeta {}", get("sensor_zeta")));
+    }
+    if (get("contact_gap_m") - t("contact_gap_m")).abs() > 3e-6 {
+        failures.push(format!("gap {}", get("contact_gap_m")));
+    }
+    if (get("contact_restitution") / t("contact_restitution") - 1.0).abs() > 0.40 {
+        failures.push(format!("restitution {}", get("contact_restitution")));
+    }
+    for n in POLISHED_CONTACT {
+        let e = polished.estimates.iter().find(|e| e.name == n).unwrap();
+        if e.interval_95.is_none() {
+            failures.push(format!("{n}: no interval"));
+        }
+    }
+    // Every other value as it was.
+    for n in ["mode1_hz", "mode3_hz", "actuation_delay_s"] {
+        assert_eq!(get(n), at.params.get(n).unwrap(), "{n} moved");
+    }
+    assert!(
+        failures.is_empty(),
+        "{failures:?} (gap {})\n{:#?}",
+        get("contact_gap_m"),
+        polished.notes
+    );
+}

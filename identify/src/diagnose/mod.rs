@@ -52,7 +52,10 @@
 //!    turn (the others kept, a screening refit) and the effects are ordered by the held-out
 //!    contact-force fit % that removal costs (all signals when no removal costs the force
 //!    anything): see `rank_strongest_first` for why the force. An effect whose removal
-//!    costs less than `min_gain_percent` is taken out (the backward step, `prune`).
+//!    costs less than `min_gain_percent` is taken out (the backward step, `prune`). Then,
+//!    where a measured force loop does not settle and the final fit left the separation's
+//!    parameters where it started them, those are re-estimated on the first impacts and
+//!    judged on the first [`POLISH_JUDGE_WINDOW_S`] of the held-out runs (`polish_contact`).
 //! 6. **Gain**: held-out fit % and BIC before and after each accepted effect, the final
 //!    model's held-out fit % per experiment, and the critical `K_f` of the baseline (locked
 //!    linear, Eq. 8) and of the final model (closed-loop replay, cli.md `stability`).
@@ -203,7 +206,21 @@ pub struct DiagnoseSettings {
     /// `docs/diagnose.md`, section 19).
     #[serde(default = "default_true")]
     pub complete_poor_fit: bool,
+    /// Contact polish: where a measured force loop does not settle and the final fit left
+    /// the separation's parameters where it started them, those re-estimated on the first
+    /// impacts and judged on the first [`POLISH_JUDGE_WINDOW_S`] of every held-out run
+    /// (default true; `docs/diagnose.md`, section 23).
+    #[serde(default = "default_true")]
+    pub polish_contact: bool,
 }
+
+/// Record length (s) of every held-out run on which [`DiagnoseSettings::polish_contact`]
+/// judges the polished contact parameters (torque ramps whole).
+pub const POLISH_JUDGE_WINDOW_S: f64 = 0.3;
+
+/// Relative change below which the final fit counts as having left a contact parameter
+/// where it started it ([`DiagnoseSettings::polish_contact`]).
+pub const POLISH_UNMOVED: f64 = 0.01;
 
 /// At most this many repetitions of a kept identify-grade fit
 /// ([`DiagnoseSettings::repeat_identify`]).
@@ -276,6 +293,7 @@ impl Default for DiagnoseSettings {
             repeat_identify: default_true(),
             direct_start: default_true(),
             complete_poor_fit: default_true(),
+            polish_contact: default_true(),
         }
     }
 }
@@ -2307,6 +2325,93 @@ pub fn diagnose(
         if !repeated {
             break;
         }
+    }
+    // Contact polish. Over whole records whose force loops cycle through impacts, the cost
+    // in the contact parameters is a field of needles, and the search's values can stay where
+    // its screening put them (sweep seed 50: gap 40 µm, restitution 0.3 and the rig's sensor
+    // damping 0.02 against the truth's 35.6 µm, 0.145 and 0.0159, each moved by less than
+    // 0.2 % by the final fit). Where a measured force loop does not settle, the separation is
+    // in the final model and its fit left every contact parameter within [`POLISH_UNMOVED`]
+    // of its start (values the data never estimated), they are re-estimated on the first
+    // impacts ([`crate::fit::polish_contact`]). The whole records' held-out fit cannot judge
+    // them there (it measures how long a replayed cycle stays in phase: seed 50's truth
+    // predicts them at 76.8 %, the greedy values at 58.3 %), so the polished values are judged
+    // on the first [`POLISH_JUDGE_WINDOW_S`] of every held-out run and kept unless they
+    // predict those `min_gain_percent` points worse. (Polished wherever a loop does not settle,
+    // seed 44's contact, which the identify-grade fit had estimated, went from 91.7 to 67.1 %
+    // held-out for a restitution from −18 to +24 %: `docs/diagnose.md`, section 23.)
+    let contact_at_start: Vec<String> = cur_fit
+        .estimates
+        .iter()
+        .filter(|e| crate::fit::POLISHED_CONTACT.contains(&e.name.as_str()))
+        .map(|e| {
+            let unmoved = (e.value - e.initial).abs() <= POLISH_UNMOVED * e.initial.abs().max(1e-6);
+            unmoved.then(|| format!("{} {:.4e} (from {:.4e})", e.name, e.value, e.initial))
+        })
+        .collect::<Option<Vec<_>>>()
+        .unwrap_or_default();
+    if settings.polish_contact
+        && !settled
+        && accepted.iter().any(|a| a.name == "contact_separation")
+        && !contact_at_start.is_empty()
+    {
+        notes.push(format!(
+            "contact polish: a measured force loop does not settle and the final fit left the \
+             contact where it started it: {}",
+            contact_at_start.join(", ")
+        ));
+        let judged = |m: &ArmModel| -> Result<f64> {
+            let head = FitData {
+                runs: data
+                    .runs
+                    .iter()
+                    .map(|r| truncate(r, POLISH_JUDGE_WINDOW_S))
+                    .collect(),
+                notes: Vec::new(),
+            };
+            Ok(stage(m, &head, &val_i, method, f64::NAN, &floor_ids)?.fit_percent)
+        };
+        let polished =
+            crate::fit::polish_contact(&cur_model, &cur_fit, &est, method).and_then(|f| {
+                let Some(f) = f else { return Ok(None) };
+                let m = cur_model.with_params(&f.params)?;
+                let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
+                let st = stage(&m, data, &val_i, method, b, &floor_ids)?;
+                Ok(Some((judged(&cur_model)?, judged(&m)?, m, f, st)))
+            });
+        match polished {
+            Ok(Some((before, after, m, f, st))) => {
+                let keep = after >= before - settings.min_gain_percent;
+                let values = crate::fit::POLISHED_CONTACT
+                    .iter()
+                    .filter_map(|n| {
+                        Some(format!(
+                            "{n} {:.4e} → {:.4e}",
+                            cur_fit.params.get(n)?,
+                            f.params.get(n)?
+                        ))
+                    })
+                    .collect::<Vec<_>>()
+                    .join(", ");
+                notes.push(format!(
+                    "contact polish: {values}; held-out \
+                     fit on the first {POLISH_JUDGE_WINDOW_S} s of each run {before:.2} → \
+                     {after:.2} %, on the whole records {:.2} → {:.2} %: {}",
+                    cur_stage.fit_percent,
+                    st.fit_percent,
+                    if keep { "kept" } else { "not kept" }
+                ));
+                if keep {
+                    take_fitted_values(&mut accepted, &f.params);
+                    cur_model = m;
+                    cur_fit = f;
+                    cur_stage = st;
+                }
+            }
+            Ok(None) => {}
+            Err(e) => notes.push(format!("contact polish: failed ({e})")),
+        }
+        lap(&mut stages, "contact polish");
     }
     // Rejected: screened and never accepted, or never proposed.
     let on = cur_model.effects.names();
