@@ -62,6 +62,15 @@ fn check_contact_fit(
     );
 }
 
+/// Diagnose's estimation runs of `data` ([`split_runs`]).
+fn estimation_runs(data: &FitData) -> FitData {
+    let (est, _) = split_runs(data);
+    FitData {
+        runs: est.iter().map(|&i| data.runs[i].clone()).collect(),
+        notes: Vec::new(),
+    }
+}
+
 #[test]
 fn the_contact_parameters_are_found_through_short_windows() {
     fits_the_contact(
@@ -114,11 +123,7 @@ fn the_sensor_damping_is_found_on_the_first_impacts() {
 fn the_contact_is_judged_on_the_first_second_when_the_loop_does_not_settle() {
     let hidden = ["actuation_delay", "contact_separation", "unmodeled_mode"];
     let (data, truth, stock) = common::with_true_effects(22, &hidden);
-    let (est, _) = split_runs(&data);
-    let est = FitData {
-        runs: est.iter().map(|&i| data.runs[i].clone()).collect(),
-        notes: Vec::new(),
-    };
+    let est = estimation_runs(&data);
     check_contact_fit(
         22,
         &est,
@@ -143,7 +148,8 @@ fn the_contact_is_judged_on_the_first_second_when_the_loop_does_not_settle() {
 /// damping 0.02: +26 %), and over the whole records nothing moved it. `polish_contact`
 /// re-estimates the three on the first impacts with every other value kept (here the
 /// truth's): the damping within the identify issue's 20 % (−12 %; +1 % from diagnose's own
-/// values), the gap within 3 µm, the restitution within 40 % (+36 %), each with an interval (`docs/diagnose.md`, section 23).
+/// values), the gap within 3 µm, the restitution within 40 % (+36 %), each with an
+/// interval (`docs/diagnose.md`, section 23).
 #[test]
 fn the_polish_finds_the_contact_on_the_first_impacts() {
     use flexarm_identify::diagnose::candidates;
@@ -151,11 +157,7 @@ fn the_polish_finds_the_contact_on_the_first_impacts() {
     use flexarm_simulate::{Effects, ModeSource, Rig};
     let hidden = ["actuation_delay", "contact_separation", "unmodeled_mode"];
     let (data, truth, _) = common::with_true_effects(50, &hidden);
-    let (est, _) = split_runs(&data);
-    let est = FitData {
-        runs: est.iter().map(|&i| data.runs[i].clone()).collect(),
-        notes: Vec::new(),
-    };
+    let est = estimation_runs(&data);
     let rig = Rig::paper();
     let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
     let effects = hidden.iter().fold(Effects::default(), |e, n| {
