@@ -227,6 +227,15 @@ pub struct FitResult {
     pub notes: Vec<String>,
 }
 
+/// [`block_fits`] of `problem` at `p`, with their mean fit % and mean NRMSE.
+fn block_quality(problem: &OeProblem<'_>, p: &ParamSet) -> (Vec<BlockFit>, f64, f64) {
+    let blocks = block_fits(problem, p);
+    let nb = blocks.len().max(1) as f64;
+    let fit_percent = blocks.iter().map(|b| b.fit_percent).sum::<f64>() / nb;
+    let nrmse = blocks.iter().map(|b| b.nrmse).sum::<f64>() / nb;
+    (blocks, fit_percent, nrmse)
+}
+
 /// Fit quality of every residual block of `problem` at parameters `p`: fit %, NRMSE, and the
 /// residual whiteness and input (`tau_cmd`)–residual independence tests (lags ≥ 0, 99 %).
 /// A block whose simulation failed gets fit % −∞ and fails both tests.
@@ -1020,10 +1029,7 @@ fn fit_once(
         ));
     }
     // Quality per block.
-    let blocks = block_fits(&problem, &fitted);
-    let nb = blocks.len().max(1) as f64;
-    let fit_percent = blocks.iter().map(|b| b.fit_percent).sum::<f64>() / nb;
-    let nrmse = blocks.iter().map(|b| b.nrmse).sum::<f64>() / nb;
+    let (blocks, fit_percent, nrmse) = block_quality(&problem, &fitted);
     let criteria = stats::information_criteria(&rep.residuals, x.len())?;
     let sims1 = crate::problem::thread_sim_stats();
     let (simulations, simulate_s) = (sims1.0 - sims0.0, sims1.1 - sims0.1);
@@ -1525,7 +1531,7 @@ pub fn polish_contact(
     let window = FitData {
         runs: contact_runs
             .iter()
-            .map(|r| r.head(((w / r.sample_period_s).round() as usize).clamp(8, r.len())))
+            .map(|r| r.head(((w / r.sample_period_s).round() as usize).max(8)))
             .collect(),
         notes: Vec::new(),
     };
@@ -1553,10 +1559,7 @@ pub fn polish_contact(
     }
     let all_free: Vec<String> = out.estimates.iter().map(|e| e.name.clone()).collect();
     let problem = OeProblem::new(model, &out.params, &all_free, &data.runs, method)?;
-    out.blocks = block_fits(&problem, &out.params);
-    let nb = out.blocks.len().max(1) as f64;
-    out.fit_percent = out.blocks.iter().map(|b| b.fit_percent).sum::<f64>() / nb;
-    out.nrmse = out.blocks.iter().map(|b| b.nrmse).sum::<f64>() / nb;
+    (out.blocks, out.fit_percent, out.nrmse) = block_quality(&problem, &out.params);
     out.criteria = stats::information_criteria(&problem.residuals_at(&out.params), all_free.len())?;
     let sims1 = crate::problem::thread_sim_stats();
     out.simulations += sims1.0 - sims0.0;

@@ -2340,21 +2340,27 @@ pub fn diagnose(
     // predict those `min_gain_percent` points worse. (Polished wherever a loop does not settle,
     // seed 44's contact, which the identify-grade fit had estimated, went from 91.7 to 67.1 %
     // held-out for a restitution from −18 to +24 %: `docs/diagnose.md`, section 23.)
-    let contact_at_start: Vec<String> = cur_fit
-        .estimates
-        .iter()
-        .filter(|e| crate::fit::POLISHED_CONTACT.contains(&e.name.as_str()))
-        .map(|e| {
-            let unmoved = (e.value - e.initial).abs() <= POLISH_UNMOVED * e.initial.abs().max(1e-6);
-            unmoved.then(|| format!("{} {:.4e} (from {:.4e})", e.name, e.value, e.initial))
-        })
-        .collect::<Option<Vec<_>>>()
-        .unwrap_or_default();
-    if settings.polish_contact
+    let may_polish = settings.polish_contact
         && !settled
-        && accepted.iter().any(|a| a.name == "contact_separation")
-        && !contact_at_start.is_empty()
-    {
+        && accepted.iter().any(|a| a.name == "contact_separation");
+    // Every free contact parameter as the final fit left it, when each is within
+    // `POLISH_UNMOVED` of its start (empty otherwise).
+    let contact_at_start: Vec<String> = if may_polish {
+        cur_fit
+            .estimates
+            .iter()
+            .filter(|e| crate::fit::POLISHED_CONTACT.contains(&e.name.as_str()))
+            .map(|e| {
+                let unmoved =
+                    (e.value - e.initial).abs() <= POLISH_UNMOVED * e.initial.abs().max(1e-6);
+                unmoved.then(|| format!("{} {:.4e} (from {:.4e})", e.name, e.value, e.initial))
+            })
+            .collect::<Option<Vec<_>>>()
+            .unwrap_or_default()
+    } else {
+        Vec::new()
+    };
+    if !contact_at_start.is_empty() {
         notes.push(format!(
             "contact polish: a measured force loop does not settle and the final fit left the \
              contact where it started it: {}",
@@ -2375,8 +2381,9 @@ pub fn diagnose(
             crate::fit::polish_contact(&cur_model, &cur_fit, &est, method).and_then(|f| {
                 let Some(f) = f else { return Ok(None) };
                 let m = cur_model.with_params(&f.params)?;
-                let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
-                let st = stage(&m, data, &val_i, method, b, &floor_ids)?;
+                // The polished fit's criteria are already those of the estimation runs'
+                // third-difference weighted residuals (`bic_of`'s).
+                let st = stage(&m, data, &val_i, method, f.criteria.bic, &floor_ids)?;
                 Ok(Some((judged(&cur_model)?, judged(&m)?, m, f, st)))
             });
         match polished {
