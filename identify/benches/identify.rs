@@ -141,6 +141,8 @@ fn reference_settings() -> FitSettings {
         nelder_mead_iters: 0,
         lm_iters: 40,
         initial_estimates: false,
+        // The reference script fits the closed-loop cost alone.
+        direct_intervals: false,
         ..FitSettings::default()
     }
 }
@@ -254,12 +256,26 @@ fn bench_fit(c: &mut Criterion) {
         samples,
         data.runs.len(),
     );
-    for n in once.notes.iter().filter(|n| n.starts_with("profile")) {
+    for n in once
+        .notes
+        .iter()
+        .filter(|n| n.starts_with("profile") || n.starts_with("direct intervals"))
+    {
         eprintln!("    {n}");
     }
     g.bench_function(
         "fit_campaign, 5 runs / 20 s, 3 effects, default settings (staged start + LM)",
         |b| b.iter(|| fit_campaign(black_box(&nominal), &data, &settings).unwrap()),
+    );
+    // The same without the direct-replay refinement of the intervals
+    // (`FitSettings::direct_intervals`): what that refinement costs.
+    let closed_only = FitSettings {
+        direct_intervals: false,
+        ..settings.clone()
+    };
+    g.bench_function(
+        "fit_campaign, 5 runs / 20 s, 3 effects, closed-loop intervals alone",
+        |b| b.iter(|| fit_campaign(black_box(&nominal), &data, &closed_only).unwrap()),
     );
     // One simulation of the campaign (all five runs) at the nominal parameters.
     let free = flexarm_identify::fit::default_free(&nominal.params());

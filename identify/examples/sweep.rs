@@ -68,6 +68,10 @@ fn main() {
             .and_then(|s| s.parse().ok())
             .unwrap_or(1),
         direct_start: args.iter().any(|a| a == "--direct-start"),
+        stall_restarts: get("--stall-restarts")
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(FitSettings::default().stall_restarts),
+        direct_intervals: !args.iter().any(|a| a == "--no-direct-intervals"),
         ..FitSettings::default()
     };
     if starts > 0 {

@@ -66,7 +66,38 @@ pub struct FitSettings {
     /// basin the closed-loop one misses (`docs/diagnose.md`, section 18).
     #[serde(default)]
     pub direct_start: bool,
+    /// With `initial_estimates` and `staged_start`, one start: further starts (drawn as
+    /// [`FitSettings::starts`] draws them) when the fit's LM ends `Stalled` within
+    /// [`EARLY_STALL_ITERS`] iterations, every pass together. Such an LM never left the
+    /// staged start: no step it tried lowered the cost (on the identify sweep, seed 1's
+    /// start with ζ₁ at the damping grid's edge, +67 %, and seed 14's). The optimum of lowest
+    /// cost on the data's noise levels is kept, as [`multi_start`] keeps it. 0: none.
+    #[serde(default = "default_stall_restarts")]
+    pub stall_restarts: u64,
+    /// With the closed-loop replay (not on the rigid rig): refine the optimum by LM with the
+    /// direct replay (the plant driven by the logged torque) and widen each 95 % interval to
+    /// hold that refinement's interval too; the estimates stay the closed-loop fit's.
+    /// Under white measurement noise the closed-loop replay carries an error of its own
+    /// realisation that no residual-based covariance sees (its noise-free replay cannot
+    /// follow the real run's stick-slip timing, `docs/intervals.md`) and the direct replay
+    /// does not; under a coloured torque disturbance it is the other way round
+    /// (`tests/feedback_bias.rs`). The hull of the two intervals holds the truth when either
+    /// one does. It adds about a fifth to a fit (the bench: 1.95 s against 1.64 s).
+    #[serde(default = "default_direct_intervals")]
+    pub direct_intervals: bool,
 }
+
+fn default_direct_intervals() -> bool {
+    true
+}
+
+fn default_stall_restarts() -> u64 {
+    3
+}
+
+/// LM iterations (every pass together) within which a `Stalled` end counts as early
+/// ([`FitSettings::stall_restarts`]).
+pub const EARLY_STALL_ITERS: u64 = 2;
 
 fn default_starts() -> u64 {
     1
@@ -107,6 +138,8 @@ impl Default for FitSettings {
             starts: default_starts(),
             start_seed: default_start_seed(),
             direct_start: false,
+            stall_restarts: default_stall_restarts(),
+            direct_intervals: default_direct_intervals(),
         }
     }
 }
@@ -518,13 +551,133 @@ pub fn initial_estimates(
 
 /// Fits `model` (its effects are those fitted; its values the fallback start) to `data`.
 pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Result<FitResult> {
+    if settings.direct_intervals && settings.method == Method::ClosedLoop && !is_rigid(model) {
+        let closed = FitSettings {
+            direct_intervals: false,
+            ..settings.clone()
+        };
+        let fit = fit_campaign(model, data, &closed)?;
+        return Ok(with_direct_intervals(model, data, &closed, fit));
+    }
     if settings.direct_start && settings.method == Method::ClosedLoop && !is_rigid(model) {
         return direct_started(model, data, settings);
     }
     if settings.starts <= 1 {
-        return fit_once(model, data, settings, None);
+        let first = fit_once(model, data, settings, None)?;
+        if settings.stall_restarts == 0
+            || !(settings.initial_estimates && settings.staged_start)
+            || first.status != FitStatus::Stalled
+            || first.lm_iterations > EARLY_STALL_ITERS
+        {
+            return Ok(first);
+        }
+        let (status, iters) = (first.status, first.lm_iterations);
+        let mut f = multi_start(
+            model,
+            data,
+            &FitSettings {
+                starts: 1 + settings.stall_restarts,
+                ..settings.clone()
+            },
+            Some(first),
+        )?;
+        f.notes.push(format!(
+            "LM ended {status:?} after {iters} iteration(s): {} further start(s) tried",
+            settings.stall_restarts
+        ));
+        return Ok(f);
     }
-    multi_start(model, data, settings)
+    multi_start(model, data, settings, None)
+}
+
+/// [`FitSettings::direct_intervals`] once the closed-loop fit `fit` has run (`settings`:
+/// its settings): LM with the direct replay from its optimum, on the data's third-difference
+/// noise levels (no grids, no noise re-estimation, no static-friction scan: the direct
+/// replay's residuals are the sensor noise, and the refinement costs a third of the fit's
+/// LM stages or less), then each interval widened to the hull of the
+/// two, and the loose-estimate notes redone on the widened intervals. When the refinement
+/// fails, `fit` is returned as it was, with a note.
+fn with_direct_intervals(
+    model: &ArmModel,
+    data: &FitData,
+    settings: &FitSettings,
+    mut fit: FitResult,
+) -> FitResult {
+    let t0 = std::time::Instant::now();
+    let direct = model
+        .with_params(&fit.params)
+        .map_err(IdentifyError::from)
+        .and_then(|m| {
+            fit_campaign(
+                &m,
+                data,
+                &FitSettings {
+                    method: Method::Direct,
+                    initial_estimates: false,
+                    staged_start: false,
+                    nelder_mead_iters: 0,
+                    starts: 1,
+                    direct_start: false,
+                    direct_intervals: false,
+                    reweight_passes: 0,
+                    static_scan: false,
+                    ..settings.clone()
+                },
+            )
+        });
+    let d = match direct {
+        Ok(d) => d,
+        Err(e) => {
+            fit.notes.push(format!(
+                "direct intervals: the direct-replay refinement failed ({e}); the intervals \
+                 are the closed-loop fit's alone"
+            ));
+            return fit;
+        }
+    };
+    let before = loose_estimate_notes(&fit.estimates, &fit.params);
+    let mut widened = Vec::new();
+    for e in fit.estimates.iter_mut() {
+        let Some(de) = d.estimates.iter().find(|x| x.name == e.name) else {
+            continue;
+        };
+        if let (Some((a, b)), Some((p, q))) = (e.interval_95, de.interval_95) {
+            let hull = (a.min(p), b.max(q));
+            if hull != (a, b) {
+                widened.push(format!(
+                    "{} ({:+.3} %)",
+                    e.name,
+                    100.0 * (de.value / e.value - 1.0)
+                ));
+            }
+            e.interval_95 = Some(hull);
+        }
+    }
+    fit.notes.retain(|n| !before.contains(n));
+    fit.notes
+        .extend(loose_estimate_notes(&fit.estimates, &fit.params));
+    fit.notes.push(format!(
+        "direct intervals: LM with the direct replay from this optimum ended {:?} after {} \
+         iteration(s); {} of {} intervals widened to hold its intervals too{}{}",
+        d.status,
+        d.lm_iterations,
+        widened.len(),
+        fit.estimates.len(),
+        if widened.is_empty() {
+            ""
+        } else {
+            " (its estimate against this one: "
+        },
+        if widened.is_empty() {
+            String::new()
+        } else {
+            format!("{})", widened.join(", "))
+        }
+    ));
+    fit.simulations += d.simulations;
+    fit.simulate_s += d.simulate_s;
+    fit.elapsed_s += t0.elapsed().as_secs_f64();
+    fit
 }
 
 /// [`fit_campaign`] with `settings.direct_start` (closed-loop replay): the closed-loop fit,
@@ -632,7 +785,12 @@ pub fn direct_start_after(
 /// levels ([`crate::problem::noise_sigma`]); the lowest is returned, with notes on how many
 /// starts reached it (within 1 %) and the others' costs. A start that fails is noted; the
 /// first start's error is returned when every start fails.
-fn multi_start(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Result<FitResult> {
+fn multi_start(
+    model: &ArmModel,
+    data: &FitData,
+    settings: &FitSettings,
+    mut first: Option<FitResult>,
+) -> Result<FitResult> {
     let t0 = std::time::Instant::now();
     let free = settings
         .free
@@ -640,8 +798,10 @@ fn multi_start(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Resu
         .unwrap_or_else(|| default_free(&model.params()));
     let once = FitSettings {
         starts: 1,
+        stall_restarts: 0,
         ..settings.clone()
     };
+    let first_s = first.as_ref().map_or(0.0, |f| f.elapsed_s);
     let mut rng = crate::rng::SplitMix64::new(settings.start_seed);
     let mut fits: Vec<(u64, FitResult, f64)> = Vec::new();
     let mut first_err = None;
@@ -651,6 +811,13 @@ fn multi_start(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Resu
         // free parameter, so a start perturbed before it would be the same start again:
         // there the factors scale the data-driven start itself.
         let after_estimates = i > 0 && settings.initial_estimates && is_rigid(model);
+        if i == 0 {
+            if let Some(f) = first.take() {
+                let cost = common_cost(model, data, &free, settings.method, &f.params);
+                fits.push((i, f, cost));
+                continue;
+            }
+        }
         let start = if i == 0 || after_estimates {
             model.clone()
         } else {
@@ -704,7 +871,7 @@ fn multi_start(model: &ArmModel, data: &FitData, settings: &FitSettings) -> Resu
     best.notes.extend(notes);
     best.simulations = sims;
     best.simulate_s = sim_s;
-    best.elapsed_s = t0.elapsed().as_secs_f64();
+    best.elapsed_s = first_s + t0.elapsed().as_secs_f64();
     Ok(best)
 }
 
@@ -962,46 +1129,7 @@ fn fit_once(
             identifiable: ident,
         });
     }
-    // What the data bound only loosely: an estimate on its bound (the optimiser could go no
-    // further: the data do not tell it from the limit), or an interval that spans a decade
-    // or more (log-scaled parameters) or holds zero (linear ones). Such a parameter is
-    // identifiable in the rank sense but not in practice (sweep seed 14: a 1.76 kHz filter
-    // at 1 kHz sampling ran to the 100 kHz bound, interval ×10¹⁶ wide).
-    for e in &estimates {
-        let Some(q) = fitted.params.iter().find(|q| q.name == e.name) else {
-            continue;
-        };
-        let near = |b: f64| (e.value - b).abs() <= 1e-6 * b.abs().max(f64::MIN_POSITIVE);
-        if near(q.upper) || near(q.lower) {
-            notes.push(format!(
-                "{} ended on its {} bound ({:.4e} {}): the data do not tell it from the \
-                 limit; not identified in practice",
-                e.name,
-                if near(q.upper) { "upper" } else { "lower" },
-                e.value,
-                e.unit
-            ));
-            continue;
-        }
-        let Some((lo, hi)) = e.interval_95 else {
-            continue;
-        };
-        if q.log_scale && lo > 0.0 && hi / lo >= 10.0 {
-            notes.push(format!(
-                "{}: its 95 % interval [{lo:.4e}, {hi:.4e}] {} spans a factor of {:.3e}: the \
-                 data bound it only loosely",
-                e.name,
-                e.unit,
-                hi / lo
-            ));
-        } else if !q.log_scale && lo < 0.0 && hi > 0.0 {
-            notes.push(format!(
-                "{}: its 95 % interval [{lo:.4e}, {hi:.4e}] {} holds zero: the data do not \
-                 fix its sign",
-                e.name, e.unit
-            ));
-        }
-    }
+    notes.extend(loose_estimate_notes(&estimates, &fitted));
     let row = |i: usize| (grads[i].1.as_slice(), grads[i].2);
     let mut correlated = Vec::new();
     for i in 0..grads.len() {
@@ -1051,6 +1179,51 @@ fn fit_once(
         elapsed_s: t0.elapsed().as_secs_f64(),
         notes,
     })
+}
+
+/// What the data bound only loosely: an estimate on its bound (the optimiser could go no
+/// further: the data do not tell it from the limit), or an interval that spans a decade
+/// or more (log-scaled parameters) or holds zero (linear ones). Such a parameter is
+/// identifiable in the rank sense but not in practice (sweep seed 14: a 1.76 kHz filter
+/// at 1 kHz sampling ran to the 100 kHz bound, interval ×10¹⁶ wide).
+fn loose_estimate_notes(estimates: &[Estimate], fitted: &ParamSet) -> Vec<String> {
+    let mut notes = Vec::new();
+    for e in estimates {
+        let Some(q) = fitted.params.iter().find(|q| q.name == e.name) else {
+            continue;
+        };
+        let near = |b: f64| (e.value - b).abs() <= 1e-6 * b.abs().max(f64::MIN_POSITIVE);
+        if near(q.upper) || near(q.lower) {
+            notes.push(format!(
+                "{} ended on its {} bound ({:.4e} {}): the data do not tell it from the \
+                 limit; not identified in practice",
+                e.name,
+                if near(q.upper) { "upper" } else { "lower" },
+                e.value,
+                e.unit
+            ));
+            continue;
+        }
+        let Some((lo, hi)) = e.interval_95 else {
+            continue;
+        };
+        if q.log_scale && lo > 0.0 && hi / lo >= 10.0 {
+            notes.push(format!(
+                "{}: its 95 % interval [{lo:.4e}, {hi:.4e}] {} spans a factor of {:.3e}: the \
+                 data bound it only loosely",
+                e.name,
+                e.unit,
+                hi / lo
+            ));
+        } else if !q.log_scale && lo < 0.0 && hi > 0.0 {
+            notes.push(format!(
+                "{}: its 95 % interval [{lo:.4e}, {hi:.4e}] {} holds zero: the data do not \
+                 fix its sign",
+                e.name, e.unit
+            ));
+        }
+    }
+    notes
 }
 
 /// Factors of the static-friction scan after LM ([`static_friction_scan`]).
@@ -1544,6 +1717,7 @@ pub fn polish_contact(
         static_scan: false,
         direct_start: false,
         starts: 1,
+        direct_intervals: false,
         ..FitSettings::default()
     };
     let on_window = fit_campaign(&m0.with_params(&q)?, &window, &fs)?;

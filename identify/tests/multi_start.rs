@@ -2,12 +2,15 @@
 //! cost on common weights kept. On the sweep's seed 1 (truth drawn by the generator, rig
 //! perturbed per seed) the single start lands in a wrong basin: viscous friction ×5.7,
 //! ζ₁ +66.8 %, the filter −77 % (README, identification table). Four starts find the basin
-//! of the truth.
+//! of the truth, and so do the further starts `FitSettings::stall_restarts` adds when LM
+//! ends stalled within two iterations of the staged start, as it does there.
 
 mod oe_common;
 use oe_common as common;
 
-use flexarm_identify::fit::{fit_campaign, FitSettings};
+use flexarm_datasets::Truth;
+use flexarm_identify::fit::{fit_campaign, FitResult, FitSettings, EARLY_STALL_ITERS};
+use flexarm_identify::lm::FitStatus;
 use flexarm_simulate::Rig;
 
 #[test]
@@ -25,6 +28,59 @@ fn four_starts_leave_the_wrong_basin_of_seed_1() {
         "{:#?}",
         fit.notes
     );
+    let failures = out_of_tolerance(&fit, &truth);
+    assert!(failures.is_empty(), "{failures:#?}\n{:#?}", fit.notes);
+}
+
+#[test]
+fn an_early_stall_restarts_and_leaves_the_wrong_basin_of_seed_1() {
+    let seed = 1;
+    let (data, truth) = common::campaign(&common::rig_of_seed(seed), common::EFFECTS, seed);
+    let nominal = common::nominal(&Rig::paper(), common::EFFECTS);
+    // Without the further starts: LM stalls at the staged start, in the wrong basin.
+    let once = fit_campaign(
+        &nominal,
+        &data,
+        &FitSettings {
+            stall_restarts: 0,
+            ..FitSettings::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(once.status, FitStatus::Stalled);
+    assert!(
+        once.lm_iterations <= EARLY_STALL_ITERS,
+        "{}",
+        once.lm_iterations
+    );
+    assert!(
+        out_of_tolerance(&once, &truth)
+            .iter()
+            .any(|f| f.starts_with("mode1_zeta")),
+        "{:#?}",
+        once.params
+    );
+    // The default: the early stall is seen and three further starts are tried.
+    let fit = fit_campaign(&nominal, &data, &FitSettings::default()).unwrap();
+    assert!(
+        fit.notes
+            .iter()
+            .any(|n| n.contains("3 further start(s) tried")),
+        "{:#?}",
+        fit.notes
+    );
+    assert!(
+        fit.notes.iter().any(|n| n.starts_with("multi-start:")),
+        "{:#?}",
+        fit.notes
+    );
+    let failures = out_of_tolerance(&fit, &truth);
+    assert!(failures.is_empty(), "{failures:#?}\n{:#?}", fit.notes);
+}
+
+/// The parameters outside the identify issue's tolerances (viscous friction: 20 %), each
+/// with its value against the truth.
+fn out_of_tolerance(fit: &FitResult, truth: &Truth) -> Vec<String> {
     let mut failures = Vec::new();
     for (name, tol) in [
         ("mode1_zeta", 0.2),
@@ -44,5 +100,5 @@ fn four_starts_leave_the_wrong_basin_of_seed_1() {
             ));
         }
     }
-    assert!(failures.is_empty(), "{failures:#?}\n{:#?}", fit.notes);
+    failures
 }

@@ -112,6 +112,8 @@ pub fn run(args: Args) -> Result<()> {
             initial_estimates: false,
             reweight_passes: 0,
             staged_start: false,
+            // The diagnosis' own intervals: diagnose does not widen them.
+            direct_intervals: false,
             ..FitSettings::default()
         };
         let inputs: Vec<&Path> = files.read.iter().map(PathBuf::as_path).collect();

@@ -70,6 +70,18 @@ pub struct Args {
     /// unstable while the start is still far off.
     #[arg(long)]
     pub direct_start: bool,
+    /// With one start: when LM ends stalled within two iterations of the staged start (no
+    /// step it tried lowered the cost), fit again from N further starts drawn as `--starts`
+    /// draws them and keep the lowest cost on common noise weights (0: never).
+    #[arg(long, default_value_t = 3)]
+    pub stall_restarts: u64,
+    /// With the closed-loop replay: report each parameter's 95 % interval as the closed-loop
+    /// fit gives it alone. By default the optimum is refined with the direct replay too and
+    /// each interval widened to hold that refinement's (`docs/intervals.md`): the
+    /// closed-loop replay of stick-slip force loops carries an error the residuals cannot
+    /// show.
+    #[arg(long)]
+    pub no_direct_intervals: bool,
     /// Write the fitted parameter file (JSON) here.
     #[arg(long)]
     pub params_out: Option<PathBuf>,
@@ -122,6 +134,8 @@ pub fn run(args: Args) -> Result<()> {
         initial_estimates: true,
         starts: args.starts,
         direct_start: args.direct_start,
+        stall_restarts: args.stall_restarts,
+        direct_intervals: !args.no_direct_intervals,
         ..FitSettings::default()
     };
     if settings.lm_iters == 0 {

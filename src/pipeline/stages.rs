@@ -314,6 +314,8 @@ impl Stage for Diagnose {
             nelder_mead_iters: 0,
             lm_iters: settings.refit_lm_iters,
             initial_estimates: false,
+            // The diagnosis' own intervals: diagnose does not widen them.
+            direct_intervals: false,
             ..FitSettings::default()
         };
         let files: Vec<&Path> = ctx.files.iter().map(PathBuf::as_path).collect();

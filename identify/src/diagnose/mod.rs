@@ -599,6 +599,10 @@ fn fixed_weight_settings(
         secant_updates: 0,
         // Not measured on diagnose's sweeps yet: its fits keep the LM optimum.
         static_scan: false,
+        // Nor these: diagnose's screening compares fits, and its own further starts stand
+        // in for the early-stall restarts.
+        stall_restarts: 0,
+        direct_intervals: false,
         ..FitSettings::default()
     }
 }
@@ -786,6 +790,12 @@ impl Scoring<'_> {
         let fs = FitSettings {
             method: self.method,
             direct_start: self.direct_start,
+            // Not measured on diagnose's sweeps: its own further starts (the re-seeded
+            // refit, the direct start, the runner-up swap) stand in for them.
+            stall_restarts: 0,
+            // Diagnose reports its accepted parameters' intervals as this fit gives them;
+            // the hull is not measured on its sweeps.
+            direct_intervals: false,
             ..FitSettings::default()
         };
         if !(self.direct_start && self.settled) {
