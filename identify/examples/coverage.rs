@@ -139,6 +139,9 @@ fn run_seed(seed: u64, effects: &str, method: Method) -> Result<Record, String> 
         method,
         initial_estimates: false,
         nelder_mead_iters: 0,
+        // This example measures the fit's own HAC covariance, not the hull with the direct
+        // replay's (`FitSettings::direct_intervals`).
+        direct_intervals: false,
         ..Default::default()
     };
     let fit = fit_campaign(&start, &data, &settings).map_err(|e| e.to_string())?;

@@ -66,8 +66,11 @@ fn main() {
             let mut fits: Vec<(String, &ArmModel, FitSettings)> = Vec::new();
             for (from, m0) in [("stock", &stock), ("truth", &true_model)] {
                 for method in [Method::ClosedLoop, Method::Direct] {
+                    // As diagnose's identify-grade fits are run.
                     let fs = FitSettings {
                         method,
+                        stall_restarts: 0,
+                        direct_intervals: false,
                         ..FitSettings::default()
                     };
                     fits.push((format!("{} fit from {from}", method.as_str()), m0, fs));
@@ -76,6 +79,8 @@ fn main() {
             if has("--direct-start") {
                 let fs = FitSettings {
                     direct_start: true,
+                    stall_restarts: 0,
+                    direct_intervals: false,
                     ..FitSettings::default()
                 };
                 fits.push(("direct-start fit from stock".into(), &stock, fs));
