@@ -23,13 +23,7 @@ fn four_starts_leave_the_wrong_basin_of_seed_1() {
         ..FitSettings::default()
     };
     let fit = fit_campaign(&nominal, &data, &settings).unwrap();
-    assert!(
-        fit.notes.iter().any(|n| n.starts_with("multi-start:")),
-        "{:#?}",
-        fit.notes
-    );
-    let failures = out_of_tolerance(&fit, &truth);
-    assert!(failures.is_empty(), "{failures:#?}\n{:#?}", fit.notes);
+    assert_the_best_start_is_within_tolerance(&fit, &truth);
 }
 
 #[test]
@@ -69,12 +63,17 @@ fn an_early_stall_restarts_and_leaves_the_wrong_basin_of_seed_1() {
         "{:#?}",
         fit.notes
     );
+    assert_the_best_start_is_within_tolerance(&fit, &truth);
+}
+
+/// `fit` came from several starts and every parameter is within tolerance.
+fn assert_the_best_start_is_within_tolerance(fit: &FitResult, truth: &Truth) {
     assert!(
         fit.notes.iter().any(|n| n.starts_with("multi-start:")),
         "{:#?}",
         fit.notes
     );
-    let failures = out_of_tolerance(&fit, &truth);
+    let failures = out_of_tolerance(fit, truth);
     assert!(failures.is_empty(), "{failures:#?}\n{:#?}", fit.notes);
 }
 
