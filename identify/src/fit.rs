@@ -656,23 +656,18 @@ fn with_direct_intervals(
     fit.notes.retain(|n| !before.contains(n));
     fit.notes
         .extend(loose_estimate_notes(&fit.estimates, &fit.params));
+    let moves = if widened.is_empty() {
+        String::new()
+    } else {
+        format!(" (its estimate against this one: {})", widened.join(", "))
+    };
     fit.notes.push(format!(
         "direct intervals: LM with the direct replay from this optimum ended {:?} after {} \
-         iteration(s); {} of {} intervals widened to hold its intervals too{}{}",
+         iteration(s); {} of {} intervals widened to hold its intervals too{moves}",
         d.status,
         d.lm_iterations,
         widened.len(),
         fit.estimates.len(),
-        if widened.is_empty() {
-            ""
-        } else {
-            " (its estimate against this one: "
-        },
-        if widened.is_empty() {
-            String::new()
-        } else {
-            format!("{})", widened.join(", "))
-        }
     ));
     fit.simulations += d.simulations;
     fit.simulate_s += d.simulate_s;
