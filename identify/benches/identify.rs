@@ -256,11 +256,11 @@ fn bench_fit(c: &mut Criterion) {
         samples,
         data.runs.len(),
     );
-    for n in once
-        .notes
-        .iter()
-        .filter(|n| n.starts_with("profile") || n.starts_with("direct intervals"))
-    {
+    for n in once.notes.iter().filter(|n| {
+        n.starts_with("profile")
+            || n.starts_with("direct intervals")
+            || n.starts_with("friction_static_nm")
+    }) {
         eprintln!("    {n}");
     }
     g.bench_function(
@@ -276,6 +276,15 @@ fn bench_fit(c: &mut Criterion) {
     g.bench_function(
         "fit_campaign, 5 runs / 20 s, 3 effects, closed-loop intervals alone",
         |b| b.iter(|| fit_campaign(black_box(&nominal), &data, &closed_only).unwrap()),
+    );
+    // The same without the breakaway-level search (`FitSettings::breakaway_search`).
+    let no_search = FitSettings {
+        breakaway_search: false,
+        ..settings.clone()
+    };
+    g.bench_function(
+        "fit_campaign, 5 runs / 20 s, 3 effects, without the breakaway-level search",
+        |b| b.iter(|| fit_campaign(black_box(&nominal), &data, &no_search).unwrap()),
     );
     // One simulation of the campaign (all five runs) at the nominal parameters.
     let free = flexarm_identify::fit::default_free(&nominal.params());

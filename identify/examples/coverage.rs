@@ -140,8 +140,10 @@ fn run_seed(seed: u64, effects: &str, method: Method) -> Result<Record, String> 
         initial_estimates: false,
         nelder_mead_iters: 0,
         // This example measures the fit's own HAC covariance, not the hull with the direct
-        // replay's (`FitSettings::direct_intervals`).
+        // replay's (`FitSettings::direct_intervals`), nor the breakaway levels' range
+        // (`FitSettings::breakaway_search`).
         direct_intervals: false,
+        breakaway_search: false,
         ..Default::default()
     };
     let fit = fit_campaign(&start, &data, &settings).map_err(|e| e.to_string())?;

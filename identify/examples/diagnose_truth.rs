@@ -71,6 +71,7 @@ fn main() {
                         method,
                         stall_restarts: 0,
                         direct_intervals: false,
+                        breakaway_search: false,
                         ..FitSettings::default()
                     };
                     fits.push((format!("{} fit from {from}", method.as_str()), m0, fs));
@@ -81,6 +82,7 @@ fn main() {
                     direct_start: true,
                     stall_restarts: 0,
                     direct_intervals: false,
+                    breakaway_search: false,
                     ..FitSettings::default()
                 };
                 fits.push(("direct-start fit from stock".into(), &stock, fs));

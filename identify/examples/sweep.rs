@@ -16,6 +16,8 @@
 //! lowers the cost on the data's third-difference weights (`fit::common_cost`); the
 //! restarts' costs are printed before the seed's line. With `--direct-start`:
 //! `FitSettings::direct_start` (the direct-replay fit refined closed-loop, kept when cheaper).
+//! `--stall-restarts N`, `--no-direct-intervals` and `--no-breakaway-search` set those
+//! defaults of `FitSettings`.
 
 #[path = "cli_args/mod.rs"]
 mod cli_args;
@@ -72,6 +74,7 @@ fn main() {
             .and_then(|s| s.parse().ok())
             .unwrap_or(FitSettings::default().stall_restarts),
         direct_intervals: !args.iter().any(|a| a == "--no-direct-intervals"),
+        breakaway_search: !args.iter().any(|a| a == "--no-breakaway-search"),
         ..FitSettings::default()
     };
     if starts > 0 {

@@ -85,6 +85,20 @@ pub struct FitSettings {
     /// one does. It adds about a fifth to a fit (the bench: 1.95 s against 1.64 s).
     #[serde(default = "default_direct_intervals")]
     pub direct_intervals: bool,
+    /// After the final LM (and the static scan), step the breakaway level by whole D/A
+    /// counts of the rig's torque quantiser, refitting Coulomb and viscous friction at each
+    /// level, while that lowers the cost ([`breakaway_level_search`]). The quantised torque
+    /// crosses a breakaway level only at whole counts, so the cost is flat in the static
+    /// level within a count and jumps between counts: LM cannot move it from one count to
+    /// the next, and the fit can settle a count or two off with the Coulomb level traded
+    /// against it (identify sweep seed 4: static +2.3 %, Coulomb −0.8 %, two counts up).
+    /// No effect without a D/A quantiser or with the static level fixed.
+    #[serde(default = "default_breakaway_search")]
+    pub breakaway_search: bool,
+}
+
+fn default_breakaway_search() -> bool {
+    true
 }
 
 fn default_direct_intervals() -> bool {
@@ -140,6 +154,7 @@ impl Default for FitSettings {
             direct_start: false,
             stall_restarts: default_stall_restarts(),
             direct_intervals: default_direct_intervals(),
+            breakaway_search: default_breakaway_search(),
         }
     }
 }
@@ -250,6 +265,12 @@ pub struct FitResult {
     pub cost: [f64; 3],
     /// LM iterations.
     pub lm_iterations: u64,
+    /// The LM (every pass, the static scan's too) ended `Stalled` within
+    /// [`EARLY_STALL_ITERS`] iterations, before the breakaway-level search
+    /// ([`FitSettings::breakaway_search`]) moved on from it: what
+    /// [`FitSettings::stall_restarts`] answers.
+    #[serde(default)]
+    pub stalled_early: bool,
     /// Simulations of one run each, over the whole fit (staged grids and every LM stage).
     pub simulations: u64,
     /// Seconds spent in those simulations (model set-up and replay included).
@@ -566,8 +587,7 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
         let first = fit_once(model, data, settings, None)?;
         if settings.stall_restarts == 0
             || !(settings.initial_estimates && settings.staged_start)
-            || first.status != FitStatus::Stalled
-            || first.lm_iterations > EARLY_STALL_ITERS
+            || !first.stalled_early
         {
             return Ok(first);
         }
@@ -621,6 +641,7 @@ fn with_direct_intervals(
                     direct_intervals: false,
                     reweight_passes: 0,
                     static_scan: false,
+                    breakaway_search: false,
                     ..settings.clone()
                 },
             )
@@ -1037,7 +1058,11 @@ fn fit_once(
         );
     }
     let scanned = if settings.static_scan {
-        static_friction_scan(&problem, &rep.params, rep.cost)?
+        let r = static_friction_scan(&problem, &rep.params, rep.cost)?;
+        if r.is_none() {
+            prof.lap("static-friction scan (no lower cost)", &mut notes);
+        }
+        r
     } else {
         None
     };
@@ -1052,6 +1077,31 @@ fn fit_once(
         rep = again;
         prof.lap(
             &format!("static-friction scan + LM ({} it)", rep.iterations),
+            &mut notes,
+        );
+    }
+    let stalled_early = rep.status == FitStatus::Stalled && lm_iterations <= EARLY_STALL_ITERS;
+    let stepped = if settings.breakaway_search {
+        let r = breakaway_level_search(model, &problem, &rep.params, rep.cost, &lm_settings)?;
+        if r.is_none() {
+            prof.lap("breakaway-level search (no level moved)", &mut notes);
+        }
+        r
+    } else {
+        None
+    };
+    if let Some(r) = stepped {
+        notes.push(format!(
+            "friction_static_nm: the breakaway level {:+} D/A count(s) away, with Coulomb and \
+             viscous friction refitted there, costs less (cost {:.1} -> {:.1}); LM refined \
+             from there",
+            r.1, rep.cost, r.2
+        ));
+        let again = lm::levenberg_marquardt(&problem, r.0, &lm_settings)?;
+        lm_iterations += again.iterations;
+        rep = again;
+        prof.lap(
+            &format!("breakaway-level search + LM ({} it)", rep.iterations),
             &mut notes,
         );
     }
@@ -1124,6 +1174,30 @@ fn fit_once(
             identifiable: ident,
         });
     }
+    if settings.breakaway_search {
+        let range = breakaway_range(model, &problem, &x)?;
+        prof.lap("breakaway range", &mut notes);
+        if let Some((lo, hi)) = range {
+            if let Some(e) = estimates
+                .iter_mut()
+                .find(|e| e.name == "friction_static_nm")
+            {
+                if let Some((a, b)) = e.interval_95 {
+                    if lo < a || hi > b {
+                        notes.push(format!(
+                            "friction_static_nm: its 95 % interval [{a:.4e}, {b:.4e}] widened \
+                             to the breakaway levels the data do not tell apart from the \
+                             estimate, [{lo:.4e}, {hi:.4e}] N·m (the open-loop runs' cost within \
+                             χ²₁(0.95)/2 with the rest held; the torque quantiser's count is {:.3} % of the \
+                             level)",
+                            100.0 * torque_count(model).unwrap_or(f64::NAN) / e.value
+                        ));
+                    }
+                    e.interval_95 = Some((a.min(lo), b.max(hi)));
+                }
+            }
+        }
+    }
     notes.extend(loose_estimate_notes(&estimates, &fitted));
     let row = |i: usize| (grads[i].1.as_slice(), grads[i].2);
     let mut correlated = Vec::new();
@@ -1169,6 +1243,7 @@ fn fit_once(
         method: settings.method,
         cost: [cost0, cost_nm, rep.cost],
         lm_iterations,
+        stalled_early,
         simulations,
         simulate_s,
         elapsed_s: t0.elapsed().as_secs_f64(),
@@ -1274,6 +1349,249 @@ fn static_friction_scan(
         let cq = half_sq(&lm::LeastSquaresProblem::residuals(problem, &xq));
         if cq.is_finite() && cq < best.as_ref().map_or(c0, |b| b.2) {
             best = Some((xq, f, cq));
+        }
+    }
+    Ok(best)
+}
+
+/// The torque quantiser's count of `model` (N·m), when it has one.
+fn torque_count(model: &ArmModel) -> Option<f64> {
+    model
+        .chain
+        .as_ref()
+        .map(|c| c.torque_per_count_nm())
+        .filter(|q| *q > 0.0 && q.is_finite())
+}
+
+/// The runs of `problem` replayed open loop under its method (under the direct replay, all
+/// of them), at the parameters `p`: no feedback loop whose noise-free replay could fall
+/// out of step with the run's own stick-slip timing.
+fn open_loop_runs(
+    model: &ArmModel,
+    problem: &OeProblem<'_>,
+    p: &ParamSet,
+) -> Result<Vec<crate::campaign::FitRun>> {
+    let m = model.with_params(p)?;
+    let all = problem.runs();
+    Ok((0..all.len())
+        .filter(|&k| {
+            matches!(
+                problem.law_for(&m, k).0,
+                flexarm_simulate::law::Law::OpenLoop { .. }
+            )
+        })
+        .map(|k| all[k].clone())
+        .collect())
+}
+
+/// Steps per D/A count of [`breakaway_range`]'s scan, and the counts it goes each way.
+const BREAKAWAY_RANGE_STEPS: i32 = 4;
+const BREAKAWAY_RANGE_COUNTS: i32 = 2;
+/// Bisections of the range's edge between the last level within and the first beyond
+/// (to 1/32 count).
+const BREAKAWAY_RANGE_BISECTIONS: u32 = 3;
+
+/// With the static level free and a torque quantiser: the static levels around the optimum
+/// `x` whose cost over the runs replayed open loop (the torque ramp, the step; on
+/// `problem`'s weights), every other parameter held, is within `χ²₁(0.95)/2` of the
+/// optimum's, stepping out a quarter count at a time (up to two counts each
+/// way) until one is not, that last step bisected: `(low, high)` in N·m, a likelihood-ratio
+/// range. Every level within
+/// one count breaks away on the same sample of a torque ramp ([`breakaway_level_search`]),
+/// so the cost is flat there and the Jacobian's interval, a linearisation at one point of a
+/// staircase, cannot represent the uncertainty (identify sweep: static friction missed by
+/// 0.7–1.4 % against a count of 1.2–2.0 % on seeds 1, 5, 7 and 10). Open loop only: a
+/// replayed feedback loop's noise-free replay cannot follow the run's own stick-slip timing
+/// (`docs/intervals.md`), so its cost moves with the level by more than the likelihood ratio
+/// allows, at the truth too.
+fn breakaway_range(
+    model: &ArmModel,
+    problem: &OeProblem<'_>,
+    x: &[f64],
+) -> Result<Option<(f64, f64)>> {
+    let Some(count) = torque_count(model) else {
+        return Ok(None);
+    };
+    if !problem
+        .free_names()
+        .iter()
+        .any(|n| n == "friction_static_nm")
+    {
+        return Ok(None);
+    }
+    let p = problem.params_at(x)?;
+    let (Some(s0), Some(c)) = (p.get("friction_static_nm"), p.get("friction_coulomb_nm")) else {
+        return Ok(None);
+    };
+    // The runs replayed open loop, on `problem`'s noise levels.
+    let m = model.with_params(&p)?;
+    let all = problem.runs();
+    let open = open_loop_runs(model, problem, &p)?;
+    if open.is_empty() {
+        return Ok(None);
+    }
+    let names = problem.free_names();
+    let mut sub = OeProblem::new(&m, &p, &names, &open, problem.method())?;
+    let sigmas: Option<Vec<f64>> = sub
+        .blocks()
+        .iter()
+        .map(|b| {
+            problem
+                .blocks()
+                .iter()
+                .find(|a| all[a.run].run_id == open[b.run].run_id && a.signal == b.signal)
+                .map(|a| a.sigma)
+        })
+        .collect();
+    if let Some(sigmas) = sigmas {
+        sub.set_sigmas(&sigmas)?;
+    }
+    let cost = |q: &ParamSet| -> f64 {
+        match sub.to_x(q) {
+            Ok(xq) => half_sq(&lm::LeastSquaresProblem::residuals(&sub, &xq)),
+            Err(_) => f64::INFINITY,
+        }
+    };
+    let c_open = cost(&p);
+    if !c_open.is_finite() {
+        return Ok(None);
+    }
+    let bound = c_open + 0.5 * dist::chi2_quantile(0.95, 1.0);
+    let within = |v: f64| -> bool {
+        let mut q = p.clone();
+        if v <= c * 1.001 || q.set("friction_static_nm", v).is_err() {
+            return false;
+        }
+        let cq = cost(&q);
+        cq.is_finite() && cq <= bound
+    };
+    let step = count / BREAKAWAY_RANGE_STEPS as f64;
+    let reach = |dir: f64| {
+        let mut edge = s0;
+        for k in 1..=BREAKAWAY_RANGE_STEPS * BREAKAWAY_RANGE_COUNTS {
+            let v = s0 + dir * step * k as f64;
+            if !within(v) {
+                // The edge lies between the last level within and this one: bisected.
+                let mut out = v;
+                for _ in 0..BREAKAWAY_RANGE_BISECTIONS {
+                    let mid = 0.5 * (edge + out);
+                    if within(mid) {
+                        edge = mid;
+                    } else {
+                        out = mid;
+                    }
+                }
+                break;
+            }
+            edge = v;
+        }
+        edge
+    };
+    Ok(Some((reach(-1.0), reach(1.0))))
+}
+
+/// Most D/A counts [`breakaway_level_search`] steps the breakaway level in one direction.
+const BREAKAWAY_MAX_COUNTS: i32 = 4;
+
+/// LM iterations of each level's Coulomb-and-viscous refit in [`breakaway_level_search`].
+const BREAKAWAY_REFIT_ITERS: u64 = 4;
+
+/// [`FitSettings::breakaway_search`]: from the optimum `x` (cost `c0` on `problem`'s
+/// weights), the static level is moved by ±1 D/A count of `model`'s torque quantiser, and at
+/// each level Coulomb and viscous friction (those of them free) are refitted by LM with
+/// everything else held; the direction that lowers the cost is followed a count at a time
+/// while the cost keeps falling, up to [`BREAKAWAY_MAX_COUNTS`]. Returns the best point when
+/// it lowers the cost: (point, counts moved, cost). The negative direction's level, when
+/// free, moves with the positive one.
+///
+/// Why counts: a breakaway happens when the applied torque exceeds the static level, and the
+/// applied torque is the quantiser's output, so every level within one count breaks away on
+/// the same sample (seed 4 of the identify sweep: the torque ramp's cost is flat over 1.3 %
+/// of the static level, one count, and jumps by 10⁵ between counts). A slower or faster
+/// acceleration after breakaway (the Coulomb level) can make up for a breakaway one count
+/// late, so the fit may settle there; only a refit of the sliding friction at the other
+/// level shows which count the data break away at.
+fn breakaway_level_search(
+    model: &ArmModel,
+    problem: &OeProblem<'_>,
+    x: &[f64],
+    c0: f64,
+    lm_settings: &LmSettings,
+) -> Result<Option<(Vec<f64>, i32, f64)>> {
+    let names = problem.free_names();
+    let Some(count) = torque_count(model) else {
+        return Ok(None);
+    };
+    if !names.iter().any(|n| n == "friction_static_nm") {
+        return Ok(None);
+    }
+    let sliding: Vec<String> = [
+        "friction_coulomb_nm",
+        "friction_coulomb_neg_nm",
+        "friction_viscous_nms",
+    ]
+    .iter()
+    .filter(|n| names.iter().any(|f| f == *n))
+    .map(|n| n.to_string())
+    .collect();
+    let p = problem.params_at(x)?;
+    let sigmas: Vec<f64> = problem.blocks().iter().map(|b| b.sigma).collect();
+    let settings = LmSettings {
+        max_iters: BREAKAWAY_REFIT_ITERS,
+        ..lm_settings.clone()
+    };
+    // The level `j` counts away, its sliding friction refitted: (point in `problem`'s
+    // coordinates, cost there), or `None` where the level is not admissible.
+    let at_level = |j: i32| -> Result<Option<(Vec<f64>, f64)>> {
+        let mut q = p.clone();
+        for (st, co) in [
+            ("friction_static_nm", "friction_coulomb_nm"),
+            ("friction_static_neg_nm", "friction_coulomb_neg_nm"),
+        ] {
+            if !names.iter().any(|n| n == st) {
+                continue;
+            }
+            let (Some(s0), Some(c)) = (q.get(st), q.get(co)) else {
+                continue;
+            };
+            let s1 = s0 + j as f64 * count;
+            if s1 <= c * 1.001 || q.set(st, s1).is_err() {
+                return Ok(None);
+            }
+        }
+        if !sliding.is_empty() {
+            let Ok(m) = model.with_params(&q) else {
+                return Ok(None);
+            };
+            let mut sub = OeProblem::new(&m, &q, &sliding, problem.runs(), problem.method())?;
+            sub.set_sigmas(&sigmas)?;
+            let x0 = sub.to_x(&q)?;
+            let rep = lm::levenberg_marquardt(&sub, x0, &settings)?;
+            if rep.cost.is_finite() {
+                q = sub.params_at(&rep.params)?;
+            }
+        }
+        let Ok(xq) = problem.to_x(&q) else {
+            return Ok(None);
+        };
+        let cq = half_sq(&lm::LeastSquaresProblem::residuals(problem, &xq));
+        Ok(cq.is_finite().then_some((xq, cq)))
+    };
+    let mut best: Option<(Vec<f64>, i32, f64)> = None;
+    for dir in [-1i32, 1] {
+        let mut j = dir;
+        while j.abs() <= BREAKAWAY_MAX_COUNTS {
+            let Some((xq, cq)) = at_level(j)? else {
+                break;
+            };
+            if cq >= best.as_ref().map_or(c0, |b| b.2) {
+                break;
+            }
+            best = Some((xq, j, cq));
+            j += dir;
+        }
+        if best.is_some() {
+            break;
         }
     }
     Ok(best)
@@ -1713,6 +2031,7 @@ pub fn polish_contact(
         direct_start: false,
         starts: 1,
         direct_intervals: false,
+        breakaway_search: false,
         ..FitSettings::default()
     };
     let on_window = fit_campaign(&m0.with_params(&q)?, &window, &fs)?;

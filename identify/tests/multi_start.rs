@@ -9,8 +9,7 @@ mod oe_common;
 use oe_common as common;
 
 use flexarm_datasets::Truth;
-use flexarm_identify::fit::{fit_campaign, FitResult, FitSettings, EARLY_STALL_ITERS};
-use flexarm_identify::lm::FitStatus;
+use flexarm_identify::fit::{fit_campaign, FitResult, FitSettings};
 use flexarm_simulate::Rig;
 
 #[test]
@@ -41,11 +40,12 @@ fn an_early_stall_restarts_and_leaves_the_wrong_basin_of_seed_1() {
         },
     )
     .unwrap();
-    assert_eq!(once.status, FitStatus::Stalled);
+    // Stalled within two iterations, before the breakaway-level search's LM (which moves
+    // the static level by a count here and adds its own iterations).
     assert!(
-        once.lm_iterations <= EARLY_STALL_ITERS,
-        "{}",
-        once.lm_iterations
+        once.stalled_early,
+        "{:?} after {} iterations",
+        once.status, once.lm_iterations
     );
     assert!(
         out_of_tolerance(&once, &truth)

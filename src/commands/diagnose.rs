@@ -114,6 +114,7 @@ pub fn run(args: Args) -> Result<()> {
             staged_start: false,
             // The diagnosis' own intervals: diagnose does not widen them.
             direct_intervals: false,
+            breakaway_search: false,
             ..FitSettings::default()
         };
         let inputs: Vec<&Path> = files.read.iter().map(PathBuf::as_path).collect();

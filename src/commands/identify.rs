@@ -82,6 +82,13 @@ pub struct Args {
     /// show.
     #[arg(long)]
     pub no_direct_intervals: bool,
+    /// Keep the static friction level where LM leaves it, and its 95 % interval as the
+    /// Jacobian gives it. By default the level is stepped by whole counts of the rig's
+    /// torque quantiser (Coulomb and viscous friction refitted at each) while that lowers
+    /// the cost, and its interval widened to the levels the open-loop runs cannot tell
+    /// apart: a breakaway happens only when a whole count exceeds the level.
+    #[arg(long)]
+    pub no_breakaway_search: bool,
     /// Write the fitted parameter file (JSON) here.
     #[arg(long)]
     pub params_out: Option<PathBuf>,
@@ -136,6 +143,7 @@ pub fn run(args: Args) -> Result<()> {
         direct_start: args.direct_start,
         stall_restarts: args.stall_restarts,
         direct_intervals: !args.no_direct_intervals,
+        breakaway_search: !args.no_breakaway_search,
         ..FitSettings::default()
     };
     if settings.lm_iters == 0 {

@@ -316,6 +316,7 @@ impl Stage for Diagnose {
             initial_estimates: false,
             // The diagnosis' own intervals: diagnose does not widen them.
             direct_intervals: false,
+            breakaway_search: false,
             ..FitSettings::default()
         };
         let files: Vec<&Path> = ctx.files.iter().map(PathBuf::as_path).collect();

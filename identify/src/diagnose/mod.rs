@@ -603,6 +603,7 @@ fn fixed_weight_settings(
         // in for the early-stall restarts.
         stall_restarts: 0,
         direct_intervals: false,
+        breakaway_search: false,
         ..FitSettings::default()
     }
 }
@@ -796,6 +797,8 @@ impl Scoring<'_> {
             // Diagnose reports its accepted parameters' intervals as this fit gives them;
             // the hull is not measured on its sweeps.
             direct_intervals: false,
+            // Nor the breakaway-level search and range: diagnose's sweeps did not measure them.
+            breakaway_search: false,
             ..FitSettings::default()
         };
         if !(self.direct_start && self.settled) {
