@@ -1187,9 +1187,9 @@ fn fit_once(
                         notes.push(format!(
                             "friction_static_nm: its 95 % interval [{a:.4e}, {b:.4e}] widened \
                              to the breakaway levels the data do not tell apart from the \
-                             estimate, [{lo:.4e}, {hi:.4e}] N·m (the open-loop runs' cost within \
-                             χ²₁(0.95)/2 with the rest held; the torque quantiser's count is {:.3} % of the \
-                             level)",
+                             estimate, [{lo:.4e}, {hi:.4e}] N·m (the open-loop runs' cost \
+                             within χ²₁(0.95)/2 with the rest held; the torque quantiser's \
+                             count is {:.3} % of the level)",
                             100.0 * torque_count(model).unwrap_or(f64::NAN) / e.value
                         ));
                     }
@@ -1394,11 +1394,10 @@ const BREAKAWAY_RANGE_BISECTIONS: u32 = 3;
 /// With the static level free and a torque quantiser: the static levels around the optimum
 /// `x` whose cost over the runs replayed open loop (the torque ramp, the step; on
 /// `problem`'s weights), every other parameter held, is within `χ²₁(0.95)/2` of the
-/// optimum's, stepping out a quarter count at a time (up to two counts each
-/// way) until one is not, that last step bisected: `(low, high)` in N·m, a likelihood-ratio
-/// range. Every level within
-/// one count breaks away on the same sample of a torque ramp ([`breakaway_level_search`]),
-/// so the cost is flat there and the Jacobian's interval, a linearisation at one point of a
+/// optimum's, stepping out a quarter count at a time (up to two counts each way) until one
+/// is not, that last step bisected: `(low, high)` in N·m, a likelihood-ratio range. Every
+/// level within one count breaks away on the same sample of a torque ramp
+/// ([`breakaway_level_search`]), so the cost is flat there and the Jacobian's interval, a linearisation at one point of a
 /// staircase, cannot represent the uncertainty (identify sweep: static friction missed by
 /// 0.7–1.4 % against a count of 1.2–2.0 % on seeds 1, 5, 7 and 10). Open loop only: a
 /// replayed feedback loop's noise-free replay cannot follow the run's own stick-slip timing

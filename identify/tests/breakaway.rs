@@ -25,19 +25,17 @@ fn count(nominal: &flexarm_simulate::ArmModel) -> f64 {
     nominal.chain.as_ref().unwrap().torque_per_count_nm()
 }
 
-const FRICTION: [&str; 3] = [
-    "friction_static_nm",
-    "friction_coulomb_nm",
-    "friction_viscous_nms",
-];
-
-#[test]
-fn a_breakaway_level_two_counts_off_is_stepped_back_on_seed_4() {
-    let seed = 4;
+/// Sweep seed `seed`'s campaign and truth, the stock model, and its fit without the search.
+fn without_the_search(
+    seed: u64,
+) -> (
+    flexarm_identify::campaign::FitData,
+    flexarm_datasets::Truth,
+    flexarm_simulate::ArmModel,
+    FitResult,
+) {
     let (data, truth) = common::campaign(&common::rig_of_seed(seed), common::EFFECTS, seed);
     let nominal = common::nominal(&Rig::paper(), common::EFFECTS);
-    let q = count(&nominal);
-    let st = truth.params["friction_static_nm"];
     let without = fit_campaign(
         &nominal,
         &data,
@@ -47,6 +45,20 @@ fn a_breakaway_level_two_counts_off_is_stepped_back_on_seed_4() {
         },
     )
     .unwrap();
+    (data, truth, nominal, without)
+}
+
+const FRICTION: [&str; 3] = [
+    "friction_static_nm",
+    "friction_coulomb_nm",
+    "friction_viscous_nms",
+];
+
+#[test]
+fn a_breakaway_level_two_counts_off_is_stepped_back_on_seed_4() {
+    let (data, truth, nominal, without) = without_the_search(4);
+    let q = count(&nominal);
+    let st = truth.params["friction_static_nm"];
     let (s0, _) = estimate(&without, "friction_static_nm");
     assert!(
         (s0 - st) > q,
@@ -90,20 +102,9 @@ fn a_breakaway_level_two_counts_off_is_stepped_back_on_seed_4() {
 
 #[test]
 fn the_static_interval_spans_the_count_the_data_cannot_split_on_seed_10() {
-    let seed = 10;
-    let (data, truth) = common::campaign(&common::rig_of_seed(seed), common::EFFECTS, seed);
-    let nominal = common::nominal(&Rig::paper(), common::EFFECTS);
+    let (data, truth, nominal, without) = without_the_search(10);
     let q = count(&nominal);
     let st = truth.params["friction_static_nm"];
-    let without = fit_campaign(
-        &nominal,
-        &data,
-        &FitSettings {
-            breakaway_search: false,
-            ..FitSettings::default()
-        },
-    )
-    .unwrap();
     let (v0, (a0, b0)) = estimate(&without, "friction_static_nm");
     assert!(
         !(a0 <= st && st <= b0),
