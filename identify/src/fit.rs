@@ -1397,12 +1397,12 @@ const BREAKAWAY_RANGE_BISECTIONS: u32 = 3;
 /// optimum's, stepping out a quarter count at a time (up to two counts each way) until one
 /// is not, that last step bisected: `(low, high)` in N·m, a likelihood-ratio range. Every
 /// level within one count breaks away on the same sample of a torque ramp
-/// ([`breakaway_level_search`]), so the cost is flat there and the Jacobian's interval, a linearisation at one point of a
-/// staircase, cannot represent the uncertainty (identify sweep: static friction missed by
-/// 0.7–1.4 % against a count of 1.2–2.0 % on seeds 1, 5, 7 and 10). Open loop only: a
-/// replayed feedback loop's noise-free replay cannot follow the run's own stick-slip timing
-/// (`docs/intervals.md`), so its cost moves with the level by more than the likelihood ratio
-/// allows, at the truth too.
+/// ([`breakaway_level_search`]), so the cost is flat there, and the Jacobian's interval (a
+/// linearisation at one point of a staircase) cannot represent the uncertainty (identify
+/// sweep: static friction missed by 0.7–1.4 % against a count of 1.2–2.0 % on seeds 1, 5, 7
+/// and 10). Open loop only: a replayed feedback loop's noise-free replay cannot follow the
+/// run's own stick-slip timing (`docs/intervals.md`), so its cost moves with the level by
+/// more than the likelihood ratio allows, at the truth too.
 fn breakaway_range(
     model: &ArmModel,
     problem: &OeProblem<'_>,
@@ -1506,7 +1506,7 @@ const BREAKAWAY_REFIT_ITERS: u64 = 4;
 /// Why counts: a breakaway happens when the applied torque exceeds the static level, and the
 /// applied torque is the quantiser's output, so every level within one count breaks away on
 /// the same sample (seed 4 of the identify sweep: the torque ramp's cost is flat over 1.3 %
-/// of the static level, one count, and jumps by 10⁵ between counts). A slower or faster
+/// of the static level, one count, and jumps by about 3·10⁵ between counts). A slower or faster
 /// acceleration after breakaway (the Coulomb level) can make up for a breakaway one count
 /// late, so the fit may settle there; only a refit of the sliding friction at the other
 /// level shows which count the data break away at.
