@@ -1364,24 +1364,19 @@ fn torque_count(model: &ArmModel) -> Option<f64> {
 }
 
 /// The runs of `problem` replayed open loop under its method (under the direct replay, all
-/// of them), at the parameters `p`: no feedback loop whose noise-free replay could fall
-/// out of step with the run's own stick-slip timing.
-fn open_loop_runs(
-    model: &ArmModel,
-    problem: &OeProblem<'_>,
-    p: &ParamSet,
-) -> Result<Vec<crate::campaign::FitRun>> {
-    let m = model.with_params(p)?;
+/// of them) by the model `m`: no feedback loop whose noise-free replay could fall out of
+/// step with the run's own stick-slip timing.
+fn open_loop_runs(m: &ArmModel, problem: &OeProblem<'_>) -> Vec<crate::campaign::FitRun> {
     let all = problem.runs();
-    Ok((0..all.len())
+    (0..all.len())
         .filter(|&k| {
             matches!(
-                problem.law_for(&m, k).0,
+                problem.law_for(m, k).0,
                 flexarm_simulate::law::Law::OpenLoop { .. }
             )
         })
         .map(|k| all[k].clone())
-        .collect())
+        .collect()
 }
 
 /// Steps per D/A count of [`breakaway_range`]'s scan, and the counts it goes each way.
@@ -1411,11 +1406,8 @@ fn breakaway_range(
     let Some(count) = torque_count(model) else {
         return Ok(None);
     };
-    if !problem
-        .free_names()
-        .iter()
-        .any(|n| n == "friction_static_nm")
-    {
+    let names = problem.free_names();
+    if !names.iter().any(|n| n == "friction_static_nm") {
         return Ok(None);
     }
     let p = problem.params_at(x)?;
@@ -1425,11 +1417,10 @@ fn breakaway_range(
     // The runs replayed open loop, on `problem`'s noise levels.
     let m = model.with_params(&p)?;
     let all = problem.runs();
-    let open = open_loop_runs(model, problem, &p)?;
+    let open = open_loop_runs(&m, problem);
     if open.is_empty() {
         return Ok(None);
     }
-    let names = problem.free_names();
     let mut sub = OeProblem::new(&m, &p, &names, &open, problem.method())?;
     let sigmas: Option<Vec<f64>> = sub
         .blocks()
