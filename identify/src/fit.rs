@@ -1175,28 +1175,29 @@ fn fit_once(
         });
     }
     if settings.breakaway_search {
-        let range = breakaway_range(model, &problem, &x)?;
-        prof.lap("breakaway range", &mut notes);
-        if let Some((lo, hi)) = range {
-            if let Some(e) = estimates
-                .iter_mut()
-                .find(|e| e.name == "friction_static_nm")
-            {
-                if let Some((a, b)) = e.interval_95 {
-                    if lo < a || hi > b {
-                        notes.push(format!(
-                            "friction_static_nm: its 95 % interval [{a:.4e}, {b:.4e}] widened \
-                             to the breakaway levels the data do not tell apart from the \
-                             estimate, [{lo:.4e}, {hi:.4e}] N·m (the open-loop runs' cost \
-                             within χ²₁(0.95)/2 with the rest held; the torque quantiser's \
-                             count is {:.3} % of the level)",
-                            100.0 * torque_count(model).unwrap_or(f64::NAN) / e.value
-                        ));
-                    }
-                    e.interval_95 = Some((a.min(lo), b.max(hi)));
+        // Each direction's level on its own (the other held at the estimate).
+        for level in STATIC_LEVELS {
+            let Some((lo, hi)) = breakaway_range(model, &problem, &x, level)? else {
+                continue;
+            };
+            let Some(e) = estimates.iter_mut().find(|e| e.name == level) else {
+                continue;
+            };
+            if let Some((a, b)) = e.interval_95 {
+                if lo < a || hi > b {
+                    notes.push(format!(
+                        "{level}: its 95 % interval [{a:.4e}, {b:.4e}] widened to the \
+                         breakaway levels the data do not tell apart from the estimate, \
+                         [{lo:.4e}, {hi:.4e}] N·m (the open-loop runs' cost within \
+                         χ²₁(0.95)/2 with the rest held; the torque quantiser's count is \
+                         {:.3} % of the level)",
+                        100.0 * torque_count(model).unwrap_or(f64::NAN) / e.value
+                    ));
                 }
+                e.interval_95 = Some((a.min(lo), b.max(hi)));
             }
         }
+        prof.lap("breakaway range", &mut notes);
     }
     notes.extend(loose_estimate_notes(&estimates, &fitted));
     let row = |i: usize| (grads[i].1.as_slice(), grads[i].2);
@@ -1386,12 +1387,24 @@ const BREAKAWAY_RANGE_COUNTS: i32 = 2;
 /// (to 1/32 count).
 const BREAKAWAY_RANGE_BISECTIONS: u32 = 3;
 
-/// With the static level free and a torque quantiser: the static levels around the optimum
-/// `x` whose cost over the runs replayed open loop (the torque ramp, the step; on
-/// `problem`'s weights), every other parameter held, is within `χ²₁(0.95)/2` of the
-/// optimum's, stepping out a quarter count at a time (up to two counts each way) until one
-/// is not, that last step bisected: `(low, high)` in N·m, a likelihood-ratio range. Every
-/// level within one count breaks away on the same sample of a torque ramp
+/// The Coulomb level that bounds the static level `level` from below (the same direction).
+fn coulomb_of(level: &str) -> &'static str {
+    if level == "friction_static_neg_nm" {
+        "friction_coulomb_neg_nm"
+    } else {
+        "friction_coulomb_nm"
+    }
+}
+
+/// The static levels [`breakaway_level_search`] and [`breakaway_range`] handle.
+const STATIC_LEVELS: [&str; 2] = ["friction_static_nm", "friction_static_neg_nm"];
+
+/// With the static level `level` (either direction's) free and a torque quantiser: the
+/// static levels around the optimum `x` whose cost over the runs replayed open loop (the
+/// torque ramp, the step; on `problem`'s weights), every other parameter held, is within
+/// `χ²₁(0.95)/2` of the optimum's, stepping out a quarter count at a time (up to two counts
+/// each way) until one is not, that last step bisected: `(low, high)` in N·m, a
+/// likelihood-ratio range. Every level within one count breaks away on the same sample of a torque ramp
 /// ([`breakaway_level_search`]), so the cost is flat there, and the Jacobian's interval (a
 /// linearisation at one point of a staircase) cannot represent the uncertainty (identify
 /// sweep: static friction missed by 0.7–1.4 % against a count of 1.2–2.0 % on seeds 1, 5, 7
@@ -1402,16 +1415,17 @@ fn breakaway_range(
     model: &ArmModel,
     problem: &OeProblem<'_>,
     x: &[f64],
+    level: &str,
 ) -> Result<Option<(f64, f64)>> {
     let Some(count) = torque_count(model) else {
         return Ok(None);
     };
     let names = problem.free_names();
-    if !names.iter().any(|n| n == "friction_static_nm") {
+    if !names.iter().any(|n| n == level) {
         return Ok(None);
     }
     let p = problem.params_at(x)?;
-    let (Some(s0), Some(c)) = (p.get("friction_static_nm"), p.get("friction_coulomb_nm")) else {
+    let (Some(s0), Some(c)) = (p.get(level), p.get(coulomb_of(level))) else {
         return Ok(None);
     };
     // The runs replayed open loop, on `problem`'s noise levels.
@@ -1449,7 +1463,7 @@ fn breakaway_range(
     let bound = c_open + 0.5 * dist::chi2_quantile(0.95, 1.0);
     let within = |v: f64| -> bool {
         let mut q = p.clone();
-        if v <= c * 1.001 || q.set("friction_static_nm", v).is_err() {
+        if v <= c * 1.001 || q.set(level, v).is_err() {
             return false;
         }
         let cq = cost(&q);
@@ -1492,7 +1506,10 @@ const BREAKAWAY_REFIT_ITERS: u64 = 4;
 /// everything else held; the direction that lowers the cost is followed a count at a time
 /// while the cost keeps falling, up to [`BREAKAWAY_MAX_COUNTS`]. Returns the best point when
 /// it lowers the cost: (point, counts moved, cost). The negative direction's level, when
-/// free, moves with the positive one.
+/// free, moves with the positive one. (Each direction's alone as well, after that, was tried
+/// on the per-direction stiction sweep of `identify/README.md`: seed 12's negative level
+/// moved a count the wrong way, −11.1 → −12.6 %, and on seed 3 a refit at one of the levels
+/// stick-slipped so often that its simulation ran for minutes; not kept.)
 ///
 /// Why counts: a breakaway happens when the applied torque exceeds the static level, and the
 /// applied torque is the quantiser's output, so every level within one count breaks away on
@@ -1534,14 +1551,11 @@ fn breakaway_level_search(
     // coordinates, cost there), or `None` where the level is not admissible.
     let at_level = |j: i32| -> Result<Option<(Vec<f64>, f64)>> {
         let mut q = p.clone();
-        for (st, co) in [
-            ("friction_static_nm", "friction_coulomb_nm"),
-            ("friction_static_neg_nm", "friction_coulomb_neg_nm"),
-        ] {
+        for st in STATIC_LEVELS {
             if !names.iter().any(|n| n == st) {
                 continue;
             }
-            let (Some(s0), Some(c)) = (q.get(st), q.get(co)) else {
+            let (Some(s0), Some(c)) = (q.get(st), q.get(coulomb_of(st))) else {
                 continue;
             };
             let s1 = s0 + j as f64 * count;

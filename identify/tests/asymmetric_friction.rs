@@ -2,9 +2,9 @@
 //! each direction when they differ"): breakaway and Coulomb levels drawn per seed and per
 //! direction, the fitter started from one symmetric guess with the per-direction
 //! parameters on, the run files read back as `identify` reads them. A fast slice (seeds 3
-//! and 6, picked before the sweep was run) of the 20-seed run in `identify/README.md`: there
-//! the negative-direction breakaway is within 10 % on 18 of 20 (seeds 12 and 15: −11 %),
-//! the three other levels on 20 of 20.
+//! and 6, picked before the sweep was run) of `examples/stiction_sweep.rs` (figures in
+//! `identify/README.md`): on its 20 seeds the negative-direction breakaway is within 10 % on
+//! 19 (seed 12: −11.1 %), the three other levels on 20.
 
 mod oe_common;
 use oe_common as common;
@@ -47,6 +47,15 @@ fn breakaway_and_coulomb_are_recovered_in_each_direction() {
             ));
             if (v / t - 1.0).abs() > 0.1 {
                 failures.push(format!("seed {seed} {n}: {v} vs {t}"));
+            }
+        }
+        // Each direction's breakaway interval (the Jacobian's, hulled with the levels the
+        // open-loop runs do not tell apart, that direction's alone) holds the truth.
+        for n in ["friction_static_nm", "friction_static_neg_nm"] {
+            let e = fit.estimates.iter().find(|e| e.name == n).unwrap();
+            let t = truth.params[n];
+            if !e.interval_95.is_some_and(|(a, b)| a <= t && t <= b) {
+                failures.push(format!("seed {seed} {n}: {:?} misses {t}", e.interval_95));
             }
         }
         // Stiction as its own regime: breakaway above Coulomb in each direction.
