@@ -451,3 +451,24 @@ fn fractional_actuation_delay_equals_the_modified_z_transform() {
         assert!(err < 1e-9, "delay {d} s: theta rel diff {err}");
     }
 }
+
+#[test]
+fn coulomb_above_breakaway_is_refused_not_chattered_through() {
+    // Sliding friction above the breakaway level has no consistent motion (stick, break
+    // away, stick again at every tick): the simulator refuses it, naming the level, in
+    // each direction; Coulomb equal to the breakaway is a valid limit and runs.
+    let (_, base) = paper();
+    let run = |f: JointFriction| {
+        let mut m = base.clone();
+        m.effects.joint_friction = Some(f);
+        HybridSim::new(&m, false, HybridOptions::default()).map(|_| ())
+    };
+    let err = run(JointFriction::symmetric(0.06, 0.0601, 0.002)).unwrap_err();
+    assert!(err.to_string().contains("friction_coulomb_nm"), "{err}");
+    let mut neg = JointFriction::symmetric(0.07, 0.056, 0.002);
+    neg.static_neg_nm = Some(0.0613529);
+    neg.coulomb_neg_nm = Some(0.0613872);
+    let err = run(neg).unwrap_err();
+    assert!(err.to_string().contains("friction_coulomb_neg_nm"), "{err}");
+    run(JointFriction::symmetric(0.09, 0.09, 0.002)).unwrap();
+}
