@@ -14,7 +14,6 @@ mod cli_args;
 mod common;
 
 use flexarm_identify::fit::{fit_campaign, FitSettings};
-use flexarm_identify::rng::SplitMix64;
 use flexarm_simulate::Rig;
 
 const LEVELS: [&str; 4] = [
@@ -34,23 +33,13 @@ fn main() {
         ..FitSettings::default()
     };
     let rig = Rig::paper();
-    let nominal = common::nominal(
-        &rig,
-        "joint_friction:static=0.09,coulomb=0.07,static_neg=0.09,coulomb_neg=0.07,viscous=0.002",
-    );
+    let nominal = common::nominal(&rig, common::ASYMMETRIC_FRICTION_GUESS);
     // Per level: (within 10 %, interval holds the truth, relative interval widths).
     let mut tally: Vec<(usize, usize, Vec<f64>)> = vec![(0, 0, Vec::new()); LEVELS.len()];
     let mut regime = 0usize;
     let mut done = 0usize;
     for seed in first..first + seeds {
-        let mut rng = SplitMix64::new(91_000 + seed);
-        let sp = rng.range(0.06, 0.13);
-        let cp = sp * rng.range(0.6, 0.85);
-        let sn = rng.range(0.06, 0.13);
-        let cn = sn * rng.range(0.6, 0.85);
-        let spec = format!(
-            "joint_friction:static={sp},coulomb={cp},static_neg={sn},coulomb_neg={cn},viscous=0.002"
-        );
+        let spec = common::asymmetric_friction_spec(seed);
         let (data, truth) = common::campaign(&rig, &spec, seed);
         let fit = match fit_campaign(&nominal, &data, &settings) {
             Ok(f) => f,

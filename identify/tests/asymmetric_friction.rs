@@ -10,27 +10,16 @@ mod oe_common;
 use oe_common as common;
 
 use flexarm_identify::fit::{fit_campaign, FitSettings};
-use flexarm_identify::rng::SplitMix64;
 use flexarm_simulate::Rig;
 
 #[test]
 fn breakaway_and_coulomb_are_recovered_in_each_direction() {
     let rig = Rig::paper();
-    let nominal = common::nominal(
-        &rig,
-        "joint_friction:static=0.09,coulomb=0.07,static_neg=0.09,coulomb_neg=0.07,viscous=0.002",
-    );
+    let nominal = common::nominal(&rig, common::ASYMMETRIC_FRICTION_GUESS);
     let mut failures = Vec::new();
     let mut report = Vec::new();
     for seed in [3u64, 6] {
-        let mut rng = SplitMix64::new(91_000 + seed);
-        let sp = rng.range(0.06, 0.13);
-        let cp = sp * rng.range(0.6, 0.85);
-        let sn = rng.range(0.06, 0.13);
-        let cn = sn * rng.range(0.6, 0.85);
-        let spec = format!(
-            "joint_friction:static={sp},coulomb={cp},static_neg={sn},coulomb_neg={cn},viscous=0.002"
-        );
+        let spec = common::asymmetric_friction_spec(seed);
         let (data, truth) = common::campaign(&rig, &spec, seed);
         let fit = fit_campaign(&nominal, &data, &FitSettings::default()).unwrap();
         let get = |n: &str| fit.estimates.iter().find(|e| e.name == n).unwrap().value;

@@ -124,3 +124,21 @@ pub fn truth_params(model: &ArmModel, truth: &Truth) -> ParamSet {
     }
     p
 }
+
+/// The per-direction stiction campaigns' friction (`tests/asymmetric_friction.rs`,
+/// `examples/stiction_sweep.rs`): breakaway 0.06–0.13 N·m and Coulomb 0.6–0.85 of it, drawn
+/// per seed and per direction, viscous 0.002, as a `joint_friction` effect spec.
+pub fn asymmetric_friction_spec(seed: u64) -> String {
+    let mut rng = flexarm_identify::rng::SplitMix64::new(91_000 + seed);
+    let sp = rng.range(0.06, 0.13);
+    let cp = sp * rng.range(0.6, 0.85);
+    let sn = rng.range(0.06, 0.13);
+    let cn = sn * rng.range(0.6, 0.85);
+    format!(
+        "joint_friction:static={sp},coulomb={cp},static_neg={sn},coulomb_neg={cn},viscous=0.002"
+    )
+}
+
+/// The symmetric guess of [`asymmetric_friction_spec`]'s campaigns.
+pub const ASYMMETRIC_FRICTION_GUESS: &str =
+    "joint_friction:static=0.09,coulomb=0.07,static_neg=0.09,coulomb_neg=0.07,viscous=0.002";
