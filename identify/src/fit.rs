@@ -1176,10 +1176,7 @@ fn fit_once(
     }
     if settings.breakaway_search {
         // Each direction's level on its own (the other held at the estimate).
-        for level in STATIC_LEVELS {
-            let Some((lo, hi)) = breakaway_range(model, &problem, &x, level)? else {
-                continue;
-            };
+        for (level, lo, hi) in breakaway_range(model, &problem, &x)? {
             let Some(e) = estimates.iter_mut().find(|e| e.name == level) else {
                 continue;
             };
@@ -1399,13 +1396,13 @@ fn coulomb_of(level: &str) -> &'static str {
 /// The static levels [`breakaway_level_search`] and [`breakaway_range`] handle.
 const STATIC_LEVELS: [&str; 2] = ["friction_static_nm", "friction_static_neg_nm"];
 
-/// With the static level `level` (either direction's) free and a torque quantiser: the
-/// static levels around the optimum `x` whose cost over the runs replayed open loop (the
+/// With a torque quantiser, for each free static level (either direction's, the other
+/// held): the levels around the optimum `x` whose cost over the runs replayed open loop (the
 /// torque ramp, the step; on `problem`'s weights), every other parameter held, is within
 /// `χ²₁(0.95)/2` of the optimum's, stepping out a quarter count at a time (up to two counts
-/// each way) until one is not, that last step bisected: `(low, high)` in N·m, a
-/// likelihood-ratio range. Every level within one count breaks away on the same sample of a torque ramp
-/// ([`breakaway_level_search`]), so the cost is flat there, and the Jacobian's interval (a
+/// each way) until one is not, that last step bisected: `(level, low, high)` in N·m, a
+/// likelihood-ratio range. Every level within one count breaks away on the same sample of
+/// a torque ramp ([`breakaway_level_search`]), so the cost is flat there, and the Jacobian's interval (a
 /// linearisation at one point of a staircase) cannot represent the uncertainty (identify
 /// sweep: static friction missed by 0.7–1.4 % against a count of 1.2–2.0 % on seeds 1, 5, 7
 /// and 10). Open loop only: a replayed feedback loop's noise-free replay cannot follow the
@@ -1415,25 +1412,26 @@ fn breakaway_range(
     model: &ArmModel,
     problem: &OeProblem<'_>,
     x: &[f64],
-    level: &str,
-) -> Result<Option<(f64, f64)>> {
+) -> Result<Vec<(&'static str, f64, f64)>> {
     let Some(count) = torque_count(model) else {
-        return Ok(None);
+        return Ok(Vec::new());
     };
     let names = problem.free_names();
-    if !names.iter().any(|n| n == level) {
-        return Ok(None);
+    let levels: Vec<&'static str> = STATIC_LEVELS
+        .into_iter()
+        .filter(|l| names.iter().any(|n| n == l))
+        .collect();
+    if levels.is_empty() {
+        return Ok(Vec::new());
     }
     let p = problem.params_at(x)?;
-    let (Some(s0), Some(c)) = (p.get(level), p.get(coulomb_of(level))) else {
-        return Ok(None);
-    };
-    // The runs replayed open loop, on `problem`'s noise levels.
+    // The runs replayed open loop, on `problem`'s noise levels: one sub-problem and one
+    // cost at the estimate for every level.
     let m = model.with_params(&p)?;
     let all = problem.runs();
     let open = open_loop_runs(&m, problem);
     if open.is_empty() {
-        return Ok(None);
+        return Ok(Vec::new());
     }
     let mut sub = OeProblem::new(&m, &p, &names, &open, problem.method())?;
     let sigmas: Option<Vec<f64>> = sub
@@ -1458,40 +1456,47 @@ fn breakaway_range(
     };
     let c_open = cost(&p);
     if !c_open.is_finite() {
-        return Ok(None);
+        return Ok(Vec::new());
     }
     let bound = c_open + 0.5 * dist::chi2_quantile(0.95, 1.0);
-    let within = |v: f64| -> bool {
-        let mut q = p.clone();
-        if v <= c * 1.001 || q.set(level, v).is_err() {
-            return false;
-        }
-        let cq = cost(&q);
-        cq.is_finite() && cq <= bound
-    };
     let step = count / BREAKAWAY_RANGE_STEPS as f64;
-    let reach = |dir: f64| {
-        let mut edge = s0;
-        for k in 1..=BREAKAWAY_RANGE_STEPS * BREAKAWAY_RANGE_COUNTS {
-            let v = s0 + dir * step * k as f64;
-            if !within(v) {
-                // The edge lies between the last level within and this one: bisected.
-                let mut out = v;
-                for _ in 0..BREAKAWAY_RANGE_BISECTIONS {
-                    let mid = 0.5 * (edge + out);
-                    if within(mid) {
-                        edge = mid;
-                    } else {
-                        out = mid;
-                    }
-                }
-                break;
+    let mut ranges = Vec::new();
+    for level in levels {
+        let (Some(s0), Some(c)) = (p.get(level), p.get(coulomb_of(level))) else {
+            continue;
+        };
+        let within = |v: f64| -> bool {
+            let mut q = p.clone();
+            if v <= c * 1.001 || q.set(level, v).is_err() {
+                return false;
             }
-            edge = v;
-        }
-        edge
-    };
-    Ok(Some((reach(-1.0), reach(1.0))))
+            let cq = cost(&q);
+            cq.is_finite() && cq <= bound
+        };
+        let reach = |dir: f64| {
+            let mut edge = s0;
+            for k in 1..=BREAKAWAY_RANGE_STEPS * BREAKAWAY_RANGE_COUNTS {
+                let v = s0 + dir * step * k as f64;
+                if !within(v) {
+                    // The edge lies between the last level within and this one: bisected.
+                    let mut out = v;
+                    for _ in 0..BREAKAWAY_RANGE_BISECTIONS {
+                        let mid = 0.5 * (edge + out);
+                        if within(mid) {
+                            edge = mid;
+                        } else {
+                            out = mid;
+                        }
+                    }
+                    break;
+                }
+                edge = v;
+            }
+            edge
+        };
+        ranges.push((level, reach(-1.0), reach(1.0)));
+    }
+    Ok(ranges)
 }
 
 /// Most D/A counts [`breakaway_level_search`] steps the breakaway level in one direction.
@@ -1508,8 +1513,8 @@ const BREAKAWAY_REFIT_ITERS: u64 = 4;
 /// it lowers the cost: (point, counts moved, cost). The negative direction's level, when
 /// free, moves with the positive one. (Each direction's alone as well, after that, was tried
 /// on the per-direction stiction sweep of `identify/README.md`: seed 12's negative level
-/// moved a count the wrong way, −11.1 → −12.6 %, and on seed 3 a refit at one of the levels
-/// stick-slipped so often that its simulation ran for minutes; not kept.)
+/// moved a count the wrong way, −11.1 → −12.6 %; not kept. On seed 3 a refit there took a
+/// Coulomb level above its breakaway, which the simulator now refuses.)
 ///
 /// Why counts: a breakaway happens when the applied torque exceeds the static level, and the
 /// applied torque is the quantiser's output, so every level within one count breaks away on

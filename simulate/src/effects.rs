@@ -274,18 +274,13 @@ impl Effects {
             {
                 return Err("friction magnitudes must be >= 0".into());
             }
-            if f.coulomb_nm > f.static_nm {
-                return Err(format!(
-                    "Coulomb {} N·m above breakaway {} N·m",
-                    f.coulomb_nm, f.static_nm
-                ));
-            }
-            if f.coulomb_neg() > f.static_neg() {
-                return Err(format!(
-                    "negative-direction Coulomb {} N·m above breakaway {} N·m",
-                    f.coulomb_neg(),
-                    f.static_neg()
-                ));
+            if let Some((name, c, s)) = f.coulomb_above_breakaway() {
+                let which = if name == "friction_coulomb_nm" {
+                    ""
+                } else {
+                    "negative-direction "
+                };
+                return Err(format!("{which}Coulomb {c} N·m above breakaway {s} N·m"));
             }
         }
         if let Some(z) = &self.modal_damping {

@@ -328,20 +328,17 @@ impl HybridSim {
         // breaks away, cannot keep sliding, sticks, breaks away again, at every tick (a
         // 2 s run took 458 s and 9·10⁸ events). Parameter sets come from fits and files too,
         // not only from validated effect specs.
-        if let Some(f) = &e.joint_friction {
-            for (what, c, st) in [
-                ("friction_coulomb_nm", f.coulomb_pos(), f.static_pos()),
-                ("friction_coulomb_neg_nm", f.coulomb_neg(), f.static_neg()),
-            ] {
-                if c > st {
-                    return Err(SimError::InvalidInput {
-                        what,
-                        value: c,
-                        reason: "Coulomb friction above the breakaway (static) level of its \
-                                 direction: the joint would stick and slip at every tick",
-                    });
-                }
-            }
+        if let Some((what, value, _)) = e
+            .joint_friction
+            .as_ref()
+            .and_then(|f| f.coulomb_above_breakaway())
+        {
+            return Err(SimError::InvalidInput {
+                what,
+                value,
+                reason: "Coulomb friction above the breakaway (static) level of its direction: \
+                         the joint would stick and slip at every tick",
+            });
         }
         let layout = match (contact, &model.sensor, &e.contact_separation) {
             (false, _, _) => Layout::Free,

@@ -95,6 +95,20 @@ impl JointFriction {
     pub fn coulomb_neg(&self) -> f64 {
         self.coulomb_neg_nm.unwrap_or(self.coulomb_nm)
     }
+    /// The first direction whose Coulomb level is above its breakaway level, as (the Coulomb
+    /// parameter's name, Coulomb, breakaway); `None` when static ≥ Coulomb both ways.
+    pub fn coulomb_above_breakaway(&self) -> Option<(&'static str, f64, f64)> {
+        [
+            ("friction_coulomb_nm", self.coulomb_pos(), self.static_pos()),
+            (
+                "friction_coulomb_neg_nm",
+                self.coulomb_neg(),
+                self.static_neg(),
+            ),
+        ]
+        .into_iter()
+        .find(|(_, c, s)| c > s)
+    }
 }
 
 /// Low-pass dynamics of the force measurement (effect `sensor_filter`).
