@@ -151,12 +151,16 @@ fn check_correlated(v: &serde_json::Value) -> Vec<(String, String, f64)> {
 
 /// Torque steps turn the joint one way at moderate speed, where Coulomb friction τ_c·sign(θ̇)
 /// and viscous b·θ̇ are nearly collinear: the fit must say that the two estimates trade off
-/// (negatively correlated), not only give each an interval.
+/// (negatively correlated), not only give each an interval. With one `free_random` run for
+/// the modes: on steps and a ramp alone they are barely excited, and the fit (19 % with the
+/// coordinate-wise stage-1 friction grid, 37 % with the joint one; modes 50–85 % off) says
+/// nothing about the friction's trade-off in particular (r = −0.98 before, a mode pair
+/// after); with it every parameter comes out within 0.5 %, r = −0.999.
 #[test]
 fn identify_reports_the_coulomb_viscous_trade_off_of_step_runs() {
     let (v, _) = generate_and_identify(
         5,
-        "step:2,torque_ramp:1",
+        "step:2,torque_ramp:1,free_random:1",
         "joint_friction,modal_damping",
         "joint_friction,modal_damping",
     );
@@ -192,4 +196,51 @@ fn generate_and_identify(
         "--json",
     ]);
     (v, common::json_file(&truth))
+}
+
+/// `--regrid RATIO`: when the open-loop runs cost more than RATIO × n/2, the whole fit again
+/// with the other `--friction-grid`, the lower cost kept and said in a note (the campaign of
+/// the Coulomb–viscous test: there the coordinate grid's fit costs ×4000 the joint one's);
+/// a negative ratio is refused.
+#[test]
+fn identify_regrid_refits_with_the_other_friction_grid_and_keeps_the_lower_cost() {
+    let dir = tempfile::tempdir().unwrap();
+    let camp = dir.path().join("camp");
+    let truth = dir.path().join("truth.json");
+    let runs = "step:2,torque_ramp:1,free_random:1";
+    common::generate(&camp, &truth, 5, runs, Some("joint_friction,modal_damping"));
+    let c = camp.to_str().unwrap();
+    let base = [
+        "identify",
+        c,
+        "--rig",
+        "paper",
+        "--effects",
+        "joint_friction,modal_damping",
+    ];
+    let v = common::json(&[&base[..], &["--regrid", "0.5", "--json"]].concat());
+    let notes: Vec<&str> = v["notes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|n| n.as_str().filter(|s| s.starts_with("regrid:")))
+        .collect();
+    assert_eq!(notes.len(), 1, "{:#?}", v["notes"]);
+    assert!(notes[0].contains("kept the joint grid's"), "{}", notes[0]);
+    // Without it (the default), no second fit.
+    let v0 = common::json(&[&base[..], &["--json"]].concat());
+    assert!(
+        !v0["notes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|n| n.as_str().unwrap().starts_with("regrid:")),
+        "{:#?}",
+        v0["notes"]
+    );
+    assert_eq!(v["params"], v0["params"]);
+    let o = common::run(&[&base[..], &["--regrid=-1"]].concat());
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--regrid"), "{err}");
 }

@@ -7,7 +7,11 @@
 //! also exports its data to `target/reference_fit/` for `benches/reference_fit.py`
 //! (scipy.optimize.least_squares on the same model written in numpy), which prints the ratio.
 //!
-//! Last measured (`cargo bench --profile dev -p flexarm-identify --bench identify -- fit/
+//! Re-measured with the joint stage-1 friction grid (2026-12-24, last): 2.33–2.50 s in the
+//! dev profile, 2600 run simulations, against 2.32 s (2399) for the code before it in the
+//! same minutes (`README.md`, performance table).
+//!
+//! Measured (`cargo bench --profile dev -p flexarm-identify --bench identify -- fit/
 //! --quick`, 2026-12-17; the dev profile optimises identify and simulate at opt-level 3;
 //! one thread; idle 2-core machine whose timings vary by about ±15 %):
 //! - whole fit, 5 runs / 20 s, 3 effects, default settings (staged start + LM, static-friction
@@ -260,6 +264,7 @@ fn bench_fit(c: &mut Criterion) {
         n.starts_with("profile")
             || n.starts_with("direct intervals")
             || n.starts_with("friction_static_nm")
+            || n.starts_with("regrid")
     }) {
         eprintln!("    {n}");
     }

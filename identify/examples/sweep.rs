@@ -17,7 +17,11 @@
 //! restarts' costs are printed before the seed's line. With `--direct-start`:
 //! `FitSettings::direct_start` (the direct-replay fit refined closed-loop, kept when cheaper).
 //! `--stall-restarts N`, `--no-direct-intervals` and `--no-breakaway-search` set those
-//! defaults of `FitSettings`.
+//! defaults of `FitSettings`, `--friction-grid coordinate` and `--regrid X` its
+//! `friction_grid` and `regrid_above`. With `--z`: per seed, where the truth sits in each
+//! interval (its distance from the estimate over the interval's half on that side; beyond ±1
+//! is out), the fit's cost on the data's noise levels over n/2, and the open-loop runs' at
+//! the fit and at the truth.
 
 #[path = "cli_args/mod.rs"]
 mod cli_args;
@@ -75,6 +79,13 @@ fn main() {
             .unwrap_or(FitSettings::default().stall_restarts),
         direct_intervals: !args.iter().any(|a| a == "--no-direct-intervals"),
         breakaway_search: !args.iter().any(|a| a == "--no-breakaway-search"),
+        friction_grid: match get("--friction-grid").as_deref() {
+            Some("coordinate") => flexarm_identify::fit::FrictionGrid::Coordinate,
+            _ => flexarm_identify::fit::FrictionGrid::Joint,
+        },
+        regrid_above: get("--regrid")
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(FitSettings::default().regrid_above),
         ..FitSettings::default()
     };
     if starts > 0 {
@@ -128,6 +139,38 @@ fn main() {
             "seed {seed}: {:?} fit {:.1}% {:.1}s {} sims {} LM it |",
             fit.status, fit.fit_percent, fit.elapsed_s, fit.simulations, fit.lm_iterations
         );
+        if args.iter().any(|a| a == "--z") {
+            // The cost on the data's third-difference weights, over half the residual count.
+            let c = common_cost(&nominal, &data, &free, settings.method, &fit.params);
+            let n = flexarm_identify::problem::OeProblem::new(
+                &nominal,
+                &fit.params,
+                &free,
+                &data.runs,
+                settings.method,
+            )
+            .map_or(0, |p| p.residuals_at(&fit.params).len());
+            let open = flexarm_identify::fit::open_loop_noise_ratio(
+                &nominal,
+                &data,
+                &free,
+                settings.method,
+                &fit.params,
+            )
+            .unwrap_or(f64::NAN);
+            let open_t = flexarm_identify::fit::open_loop_noise_ratio(
+                &nominal,
+                &data,
+                &free,
+                settings.method,
+                &common::truth_params(&nominal, &truth),
+            )
+            .unwrap_or(f64::NAN);
+            print!(
+                " common {c:.0} ({:.2} of n/2, open loop {open:.2}, at the truth {open_t:.2}) |",
+                2.0 * c / n.max(1) as f64
+            );
+        }
         for e in &fit.estimates {
             let t = truth.params[&e.name];
             let err = error(&e.name, e.value, t, ts);
@@ -165,6 +208,30 @@ fn main() {
             }
         }
         println!();
+        for n in fit.notes.iter().filter(|n| n.starts_with("regrid")) {
+            println!("    {n}");
+        }
+        if args.iter().any(|a| a == "--z") {
+            // Where the truth sits in the interval: its distance from the estimate over the
+            // interval's half on that side (log coordinates for positive parameters); beyond
+            // ±1 is outside.
+            print!("    z:");
+            for e in &fit.estimates {
+                let t = truth.params[&e.name];
+                if let Some((a, b)) = e.interval_95 {
+                    let log = e.value > 0.0 && a > 0.0 && t > 0.0;
+                    let f = |u: f64| if log { u.ln() } else { u };
+                    let (v, t, a, b) = (f(e.value), f(t), f(a), f(b));
+                    let z = if t >= v {
+                        (t - v) / (b - v)
+                    } else {
+                        (t - v) / (v - a)
+                    };
+                    print!(" {}={z:+.2}", e.name);
+                }
+            }
+            println!();
+        }
         for c in &fit.correlated {
             println!("    correlated: {} ~ {} r = {:+.3}", c.a, c.b, c.r);
             *pairs.entry(format!("{} ~ {}", c.a, c.b)).or_default() += 1;

@@ -95,6 +95,60 @@ pub struct FitSettings {
     /// No effect without a D/A quantiser or with the static level fixed.
     #[serde(default = "default_breakaway_search")]
     pub breakaway_search: bool,
+    /// How stage 1 of the staged start places Coulomb and viscous friction before its LM
+    /// ([`FrictionGrid`]).
+    #[serde(default)]
+    pub friction_grid: FrictionGrid,
+    /// With `initial_estimates` and `staged_start`, one start: when the fit's cost over the
+    /// runs replayed open loop ([`open_loop_noise_ratio`]) is above this many times half
+    /// their residual count (the cost of a model that replays them to their sensor noise),
+    /// the whole fit is run again with the other [`FrictionGrid`], and the fit of lower
+    /// cost on every run ([`common_cost`]) kept. 0 (the default): never. On the identify
+    /// sweep's 20 seeds, at 2 it reran 4 fits and kept the other grid's on seeds 4 and 19
+    /// (open-loop ratio 3.75 and 3.14 against 1.37 and 1.18 at the truth); but the ratio
+    /// at the truth itself reaches 2.35 there and a correct fit of the whole-fit bench
+    /// sits at 4.6, so no threshold separates the two, and on the bench it doubles the fit
+    /// (3.4 s against 1.9 s): an option for accuracy over speed (`identify/README.md`).
+    #[serde(default = "default_regrid_above")]
+    pub regrid_above: f64,
+}
+
+/// How stage 1 of the staged start grids Coulomb and viscous friction on the free-motion
+/// runs (the torque ramp's slide carries them; they trade against each other, r ≈ −0.99).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FrictionGrid {
+    /// On the first pass, the grid of Coulomb (0.50–0.95 of the breakaway in 0.05 steps)
+    /// × viscous (10 levels, 10⁻⁴–10⁻² N·m·s) jointly, then coordinate-wise on every pass.
+    /// Coordinate-wise alone, a coarse Coulomb level picks the viscous level that makes up
+    /// for it and stays there (identify sweep seed 14: Coulomb +11 %, viscous −38 %, the
+    /// torque ramp's cost ×116 of the truth's after stage 1's LM).
+    #[default]
+    Joint,
+    /// Coordinate-wise only: Coulomb (8 levels), then viscous (9 levels), on every pass.
+    Coordinate,
+}
+
+impl FrictionGrid {
+    /// The other grid ([`FitSettings::regrid_above`]).
+    pub fn other(self) -> Self {
+        match self {
+            FrictionGrid::Joint => FrictionGrid::Coordinate,
+            FrictionGrid::Coordinate => FrictionGrid::Joint,
+        }
+    }
+
+    /// `joint` or `coordinate`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FrictionGrid::Joint => "joint",
+            FrictionGrid::Coordinate => "coordinate",
+        }
+    }
+}
+
+fn default_regrid_above() -> f64 {
+    0.0
 }
 
 fn default_breakaway_search() -> bool {
@@ -155,6 +209,8 @@ impl Default for FitSettings {
             stall_restarts: default_stall_restarts(),
             direct_intervals: default_direct_intervals(),
             breakaway_search: default_breakaway_search(),
+            friction_grid: FrictionGrid::default(),
+            regrid_above: default_regrid_above(),
         }
     }
 }
@@ -584,7 +640,12 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
         return direct_started(model, data, settings);
     }
     if settings.starts <= 1 {
-        let first = fit_once(model, data, settings, None)?;
+        let first = regridded(
+            model,
+            data,
+            settings,
+            fit_once(model, data, settings, None)?,
+        );
         if settings.stall_restarts == 0
             || !(settings.initial_estimates && settings.staged_start)
             || !first.stalled_early
@@ -608,6 +669,106 @@ pub fn fit_campaign(model: &ArmModel, data: &FitData, settings: &FitSettings) ->
         return Ok(f);
     }
     multi_start(model, data, settings, None)
+}
+
+/// `2 ½‖r‖² / n` at `p` over the runs replayed open loop (torque ramps, steps: no
+/// feedback loop whose noise path a replay cannot follow), on the data's third-difference
+/// noise levels ([`common_cost`]): about 1 for a model that replays them to their sensor
+/// noise (0.27–2.35 at the truth on the identify sweep's 20 seeds: stick-slip timing and
+/// the noise estimates spread it). `None` without such a run; ∞ when the model cannot be
+/// simulated there.
+pub fn open_loop_noise_ratio(
+    model: &ArmModel,
+    data: &FitData,
+    free: &[String],
+    method: Method,
+    p: &ParamSet,
+) -> Option<f64> {
+    let Ok(m) = model.with_params(p) else {
+        return Some(f64::INFINITY);
+    };
+    let Ok(all) = OeProblem::new(&m, p, free, &data.runs, method) else {
+        return Some(f64::INFINITY);
+    };
+    let open = open_loop_runs(&m, &all);
+    if open.is_empty() {
+        return None;
+    }
+    let Ok(pr) = OeProblem::new(&m, p, free, &open, method) else {
+        return Some(f64::INFINITY);
+    };
+    let r = pr.residuals_at(p);
+    let c = half_sq(&r);
+    Some(if c.is_finite() && !r.is_empty() {
+        2.0 * c / r.len() as f64
+    } else {
+        f64::INFINITY
+    })
+}
+
+/// [`FitSettings::regrid_above`] after the fit `first`: when its open-loop runs' cost on the
+/// data's noise levels is above the threshold, the fit again with the other
+/// [`FrictionGrid`]; the lower cost over every run is kept, with a note on both (`first` as
+/// it was when the second fit fails).
+fn regridded(
+    model: &ArmModel,
+    data: &FitData,
+    settings: &FitSettings,
+    mut first: FitResult,
+) -> FitResult {
+    if !(settings.regrid_above > 0.0 && settings.initial_estimates && settings.staged_start)
+        || is_rigid(model)
+    {
+        return first;
+    }
+    let free = settings
+        .free
+        .clone()
+        .unwrap_or_else(|| default_free(&model.params()));
+    let Some(ratio) = open_loop_noise_ratio(model, data, &free, settings.method, &first.params)
+    else {
+        return first;
+    };
+    if ratio <= settings.regrid_above {
+        return first;
+    }
+    let other = FitSettings {
+        friction_grid: settings.friction_grid.other(),
+        ..settings.clone()
+    };
+    let (a, b) = (
+        settings.friction_grid.as_str(),
+        other.friction_grid.as_str(),
+    );
+    match fit_once(model, data, &other, None) {
+        Ok(second) => {
+            let c1 = common_cost(model, data, &free, settings.method, &first.params);
+            let c2 = common_cost(model, data, &free, settings.method, &second.params);
+            let keep_second = c2 < c1;
+            let note = format!(
+                "regrid: with the {a} friction grid the open-loop runs cost {ratio:.2} × n/2 \
+                 on the data's noise levels (above {}); the fit again with the {b} grid: cost \
+                 {c2:.1} against {c1:.1} on every run, kept the {} grid's",
+                settings.regrid_above,
+                if keep_second { b } else { a }
+            );
+            let (sims, sim_s, el) = (first.simulations, first.simulate_s, first.elapsed_s);
+            let (sims2, sim_s2, el2) = (second.simulations, second.simulate_s, second.elapsed_s);
+            let mut kept = if keep_second { second } else { first };
+            kept.notes.push(note);
+            kept.simulations = sims + sims2;
+            kept.simulate_s = sim_s + sim_s2;
+            kept.elapsed_s = el + el2;
+            kept
+        }
+        Err(e) => {
+            first.notes.push(format!(
+                "regrid: the fit with the {a} friction grid costs {ratio:.2} × n/2 on the                  data's noise levels (above {}); the fit with the {b} grid failed ({e})",
+                settings.regrid_above
+            ));
+            first
+        }
+    }
 }
 
 /// [`FitSettings::direct_intervals`] once the closed-loop fit `fit` has run (`settings`:
@@ -2227,6 +2388,24 @@ fn staged_start(
             // Coulomb level (as a share of the breakaway) and viscous level, on every
             // free-motion run (the slides of the torque ramps carry them).
             if let Some(st) = p.get("friction_static_nm") {
+                if settings.friction_grid == FrictionGrid::Joint
+                    && pass == 0
+                    && stage1.iter().any(|n| n == "friction_coulomb_nm")
+                    && stage1.iter().any(|n| n == "friction_viscous_nms")
+                {
+                    let mut best_c = cost(&free_prob, &p);
+                    let cs: Vec<f64> = (0..10).map(|i| st * (0.5 + 0.05 * i as f64)).collect();
+                    let bs = [
+                        1e-4, 3e-4, 6e-4, 1e-3, 1.5e-3, 2e-3, 3e-3, 4.5e-3, 7e-3, 1e-2,
+                    ];
+                    p = grid2(
+                        &free_prob,
+                        &p,
+                        ("friction_coulomb_nm", &cs),
+                        Some(("friction_viscous_nms", &bs)),
+                        &mut best_c,
+                    );
+                }
                 if stage1.iter().any(|n| n == "friction_coulomb_nm") {
                     let mut best_c = cost(&free_prob, &p);
                     for ratio in [0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95] {

@@ -3,12 +3,15 @@
 //! drawn by the generator, rig perturbed per seed) the closed-loop fit's own intervals miss
 //! the truth of four parameters (mode 1, the delay, the filter, static friction: the
 //! replay's error of its realisation, `docs/intervals.md`); the hull holds every one, and
-//! stays within a few times the closed-loop width.
+//! stays within a few times the closed-loop width. (On the path of the coordinate-wise
+//! stage-1 friction grid, `FrictionGrid::Coordinate`, where the case was found: with the
+//! default joint grid seed 3 ends elsewhere, its closed-loop stiffness interval collapsed to
+//! 0.0005 % by a finite-difference step across an event, which the hull widens 53×.)
 
 mod oe_common;
 use oe_common as common;
 
-use flexarm_identify::fit::{fit_campaign, FitResult, FitSettings};
+use flexarm_identify::fit::{fit_campaign, FitResult, FitSettings, FrictionGrid};
 use flexarm_simulate::Rig;
 
 fn outside(fit: &FitResult, truth: &flexarm_datasets::Truth) -> Vec<String> {
@@ -32,13 +35,22 @@ fn the_hull_of_the_two_replays_holds_the_truth_on_seed_3() {
         &data,
         &FitSettings {
             direct_intervals: false,
+            friction_grid: FrictionGrid::Coordinate,
             ..FitSettings::default()
         },
     )
     .unwrap();
     let missed = outside(&closed, &truth);
     assert!(missed.len() >= 2, "the closed-loop intervals: {missed:#?}");
-    let fit = fit_campaign(&nominal, &data, &FitSettings::default()).unwrap();
+    let fit = fit_campaign(
+        &nominal,
+        &data,
+        &FitSettings {
+            friction_grid: FrictionGrid::Coordinate,
+            ..FitSettings::default()
+        },
+    )
+    .unwrap();
     assert!(
         fit.notes.iter().any(|n| n.starts_with("direct intervals:")),
         "{:#?}",

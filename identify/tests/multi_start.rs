@@ -3,13 +3,24 @@
 //! perturbed per seed) the single start lands in a wrong basin: viscous friction ×5.7,
 //! ζ₁ +66.8 %, the filter −77 % (README, identification table). Four starts find the basin
 //! of the truth, and so do the further starts `FitSettings::stall_restarts` adds when LM
-//! ends stalled within two iterations of the staged start, as it does there.
+//! ends stalled within two iterations of the staged start, as it does there. (With the
+//! coordinate-wise stage-1 friction grid, `FrictionGrid::Coordinate`: the default joint grid
+//! starts seed 1 in the truth's basin, with no stall to restart from.)
 
 mod oe_common;
 use oe_common as common;
 
 use flexarm_datasets::Truth;
-use flexarm_identify::fit::{fit_campaign, FitResult, FitSettings};
+use flexarm_identify::fit::{fit_campaign, FitResult, FitSettings, FrictionGrid};
+
+/// The default settings with the coordinate-wise stage-1 friction grid (the start that
+/// lands seed 1 in its wrong basin).
+fn coordinate() -> FitSettings {
+    FitSettings {
+        friction_grid: FrictionGrid::Coordinate,
+        ..FitSettings::default()
+    }
+}
 use flexarm_simulate::Rig;
 
 #[test]
@@ -19,7 +30,7 @@ fn four_starts_leave_the_wrong_basin_of_seed_1() {
     let nominal = common::nominal(&Rig::paper(), common::EFFECTS);
     let settings = FitSettings {
         starts: 4,
-        ..FitSettings::default()
+        ..coordinate()
     };
     let fit = fit_campaign(&nominal, &data, &settings).unwrap();
     assert_the_best_start_is_within_tolerance(&fit, &truth);
@@ -36,7 +47,7 @@ fn an_early_stall_restarts_and_leaves_the_wrong_basin_of_seed_1() {
         &data,
         &FitSettings {
             stall_restarts: 0,
-            ..FitSettings::default()
+            ..coordinate()
         },
     )
     .unwrap();
@@ -55,7 +66,7 @@ fn an_early_stall_restarts_and_leaves_the_wrong_basin_of_seed_1() {
         once.params
     );
     // The default: the early stall is seen and three further starts are tried.
-    let fit = fit_campaign(&nominal, &data, &FitSettings::default()).unwrap();
+    let fit = fit_campaign(&nominal, &data, &coordinate()).unwrap();
     assert!(
         fit.notes
             .iter()

@@ -11,7 +11,7 @@
 use super::{load_model, print_json, Modes};
 use anyhow::{bail, Context, Result};
 use flexarm_identify::campaign::FitData;
-use flexarm_identify::fit::{fit_campaign, FitSettings};
+use flexarm_identify::fit::{fit_campaign, FitSettings, FrictionGrid};
 use flexarm_identify::paramfile::ParamFile;
 use flexarm_identify::problem::Method;
 use flexarm_simulate::Effects;
@@ -27,6 +27,15 @@ pub enum MethodArg {
     Direct,
     /// The run's controller replayed with the plant, from the reference.
     ClosedLoop,
+}
+
+/// `--friction-grid`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum FrictionGridArg {
+    /// Coulomb × viscous friction on one grid on the staged start's first pass.
+    Joint,
+    /// Coulomb, then viscous friction, one at a time (the start before 2026-12-24).
+    Coordinate,
 }
 
 /// Arguments of `flexarm identify`.
@@ -89,6 +98,16 @@ pub struct Args {
     /// apart: a breakaway happens only when a whole count exceeds the level.
     #[arg(long)]
     pub no_breakaway_search: bool,
+    /// How the staged start grids Coulomb and viscous friction on the free-motion runs
+    /// (they trade against each other on a torque ramp's slide).
+    #[arg(long, value_enum, default_value_t = FrictionGridArg::Joint)]
+    pub friction_grid: FrictionGridArg,
+    /// When the runs replayed open loop (torque ramps, steps) cost more than RATIO times
+    /// half their sample count on the data's noise levels, fit again with the other
+    /// `--friction-grid` and keep the lower cost (0: never). Up to twice as slow; a correct
+    /// fit's ratio can exceed 2 (`identify/README.md`).
+    #[arg(long, value_name = "RATIO", default_value_t = 0.0)]
+    pub regrid: f64,
     /// Write the fitted parameter file (JSON) here.
     #[arg(long)]
     pub params_out: Option<PathBuf>,
@@ -144,8 +163,16 @@ pub fn run(args: Args) -> Result<()> {
         stall_restarts: args.stall_restarts,
         direct_intervals: !args.no_direct_intervals,
         breakaway_search: !args.no_breakaway_search,
+        friction_grid: match args.friction_grid {
+            FrictionGridArg::Joint => FrictionGrid::Joint,
+            FrictionGridArg::Coordinate => FrictionGrid::Coordinate,
+        },
+        regrid_above: args.regrid,
         ..FitSettings::default()
     };
+    if !(settings.regrid_above.is_finite() && settings.regrid_above >= 0.0) {
+        bail!("--regrid must be a finite ratio ≥ 0 (0: never)");
+    }
     if settings.lm_iters == 0 {
         bail!("--lm-iters must be > 0");
     }

@@ -95,8 +95,8 @@ pub use signatures::Signature;
 use crate::campaign::{FitData, FitRun};
 use crate::error::{IdentifyError, Result};
 use crate::fit::{
-    direct_start_after, fit_campaign, BlockFit, Estimate, FitResult, FitSettings, GAP_GRID_M,
-    RESTITUTION_GRID,
+    direct_start_after, fit_campaign, BlockFit, Estimate, FitResult, FitSettings, FrictionGrid,
+    GAP_GRID_M, RESTITUTION_GRID,
 };
 use crate::problem::{Method, OeProblem};
 use crate::stats;
@@ -604,6 +604,8 @@ fn fixed_weight_settings(
         stall_restarts: 0,
         direct_intervals: false,
         breakaway_search: false,
+        // Nor the joint friction grid: diagnose keeps the staged start its sweeps measured.
+        friction_grid: FrictionGrid::Coordinate,
         ..FitSettings::default()
     }
 }
@@ -799,6 +801,8 @@ impl Scoring<'_> {
             direct_intervals: false,
             // Nor the breakaway-level search and range: diagnose's sweeps did not measure them.
             breakaway_search: false,
+            // Nor the joint friction grid (the staged start its sweeps measured).
+            friction_grid: FrictionGrid::Coordinate,
             ..FitSettings::default()
         };
         if !(self.direct_start && self.settled) {
