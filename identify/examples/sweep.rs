@@ -141,15 +141,15 @@ fn main() {
         );
         if args.iter().any(|a| a == "--z") {
             // The cost on the data's third-difference weights, over half the residual count.
-            let c = common_cost(&nominal, &data, &free, settings.method, &fit.params);
-            let n = flexarm_identify::problem::OeProblem::new(
+            let r = flexarm_identify::problem::OeProblem::new(
                 &nominal,
                 &fit.params,
                 &free,
                 &data.runs,
                 settings.method,
             )
-            .map_or(0, |p| p.residuals_at(&fit.params).len());
+            .map_or_else(|_| Vec::new(), |p| p.residuals_at(&fit.params));
+            let (c, n) = (0.5 * r.iter().map(|v| v * v).sum::<f64>(), r.len());
             let open = flexarm_identify::fit::open_loop_noise_ratio(
                 &nominal,
                 &data,
