@@ -763,7 +763,8 @@ fn regridded(
         }
         Err(e) => {
             first.notes.push(format!(
-                "regrid: the fit with the {a} friction grid costs {ratio:.2} × n/2 on the                  data's noise levels (above {}); the fit with the {b} grid failed ({e})",
+                "regrid: with the {a} friction grid the open-loop runs cost {ratio:.2} × n/2 \
+                 on the data's noise levels (above {}); the fit with the {b} grid failed ({e})",
                 settings.regrid_above
             ));
             first
@@ -1553,6 +1554,10 @@ fn coulomb_of(level: &str) -> &'static str {
         "friction_coulomb_nm"
     }
 }
+
+/// Viscous friction levels (N·m·s) of stage 1's coordinate-wise friction grid
+/// ([`FrictionGrid`]); the joint grid takes these and 1.5·10⁻³.
+const VISCOUS_GRID_NMS: [f64; 9] = [1e-4, 3e-4, 6e-4, 1e-3, 2e-3, 3e-3, 4.5e-3, 7e-3, 1e-2];
 
 /// The static levels [`breakaway_level_search`] and [`breakaway_range`] handle.
 const STATIC_LEVELS: [&str; 2] = ["friction_static_nm", "friction_static_neg_nm"];
@@ -2395,9 +2400,10 @@ fn staged_start(
                 {
                     let mut best_c = cost(&free_prob, &p);
                     let cs: Vec<f64> = (0..10).map(|i| st * (0.5 + 0.05 * i as f64)).collect();
-                    let bs = [
-                        1e-4, 3e-4, 6e-4, 1e-3, 1.5e-3, 2e-3, 3e-3, 4.5e-3, 7e-3, 1e-2,
-                    ];
+                    // The coordinate grid's viscous levels and 1.5·10⁻³ N·m·s, in order.
+                    let mut bs = VISCOUS_GRID_NMS.to_vec();
+                    bs.push(1.5e-3);
+                    bs.sort_by(f64::total_cmp);
                     p = grid2(
                         &free_prob,
                         &p,
@@ -2418,7 +2424,7 @@ fn staged_start(
                         );
                     }
                     if stage1.iter().any(|n| n == "friction_viscous_nms") {
-                        for b in [1e-4, 3e-4, 6e-4, 1e-3, 2e-3, 3e-3, 4.5e-3, 7e-3, 1e-2] {
+                        for b in VISCOUS_GRID_NMS {
                             try_value(&free_prob, &mut p, &mut best_c, "friction_viscous_nms", b);
                         }
                     }
