@@ -72,6 +72,7 @@ fn main() {
                         stall_restarts: 0,
                         direct_intervals: false,
                         breakaway_search: false,
+                        ridge_search: false,
                         ..FitSettings::default()
                     };
                     fits.push((format!("{} fit from {from}", method.as_str()), m0, fs));
@@ -83,6 +84,7 @@ fn main() {
                     stall_restarts: 0,
                     direct_intervals: false,
                     breakaway_search: false,
+                    ridge_search: false,
                     ..FitSettings::default()
                 };
                 fits.push(("direct-start fit from stock".into(), &stock, fs));

@@ -4,8 +4,8 @@
 //! 6), the fitter started from one symmetric guess with the per-direction parameters free.
 //!
 //! `cargo run --release -p flexarm-identify --example stiction_sweep -- --seeds 20 [--first 1]
-//!  [--no-breakaway-search]` prints per seed and level the estimate against the truth, its
-//! error and whether the 95 % interval holds the truth, then per level how many seeds are
+//!  [--no-breakaway-search] [--no-ridge-search] [--notes]` prints per seed and level the estimate against the
+//! truth, its error, whether the 95 % interval holds the truth and the interval (with `--notes`, the fit's notes), then per level how many seeds are
 //! within 10 %, how many intervals hold the truth, and their median width.
 
 #[path = "cli_args/mod.rs"]
@@ -30,6 +30,7 @@ fn main() {
     let first: u64 = get("--first").and_then(|s| s.parse().ok()).unwrap_or(1);
     let settings = FitSettings {
         breakaway_search: !args.iter().any(|a| a == "--no-breakaway-search"),
+        ridge_search: !args.iter().any(|a| a == "--no-ridge-search"),
         ..FitSettings::default()
     };
     let rig = Rig::paper();
@@ -65,11 +66,23 @@ fn main() {
             if let Some((a, b)) = e.interval_95 {
                 tally[k].2.push(100.0 * (b - a) / t);
             }
+            let span = e.interval_95.map_or(String::new(), |(a, b)| {
+                format!(
+                    " [{:+.2}, {:+.2}] %",
+                    100.0 * (a / t - 1.0),
+                    100.0 * (b / t - 1.0)
+                )
+            });
             println!(
-                "seed {seed:3} {name:24} {:.5} vs {t:.5} ({err:+6.2} %) {}",
+                "seed {seed:3} {name:24} {:.5} vs {t:.5} ({err:+6.2} %) {}{span}",
                 e.value,
                 if holds { "held" } else { "MISSED" }
             );
+        }
+        if args.iter().any(|a| a == "--notes") {
+            for n in &fit.notes {
+                println!("    {n}");
+            }
         }
         let v = |n: &str| est(n).map_or(f64::NAN, |e| e.value);
         if v("friction_static_nm") > v("friction_coulomb_nm")

@@ -16,7 +16,7 @@
 //! lowers the cost on the data's third-difference weights (`fit::common_cost`); the
 //! restarts' costs are printed before the seed's line. With `--direct-start`:
 //! `FitSettings::direct_start` (the direct-replay fit refined closed-loop, kept when cheaper).
-//! `--stall-restarts N`, `--no-direct-intervals` and `--no-breakaway-search` set those
+//! `--stall-restarts N`, `--no-direct-intervals`, `--no-breakaway-search` and `--no-ridge-search` set those
 //! defaults of `FitSettings`, `--friction-grid coordinate` and `--regrid X` its
 //! `friction_grid` and `regrid_above`. With `--z`: per seed, where the truth sits in each
 //! interval (its distance from the estimate over the interval's half on that side; beyond ±1
@@ -79,6 +79,7 @@ fn main() {
             .unwrap_or(FitSettings::default().stall_restarts),
         direct_intervals: !args.iter().any(|a| a == "--no-direct-intervals"),
         breakaway_search: !args.iter().any(|a| a == "--no-breakaway-search"),
+        ridge_search: !args.iter().any(|a| a == "--no-ridge-search"),
         friction_grid: match get("--friction-grid").as_deref() {
             Some("coordinate") => flexarm_identify::fit::FrictionGrid::Coordinate,
             _ => flexarm_identify::fit::FrictionGrid::Joint,

@@ -111,6 +111,14 @@ pub struct FitSettings {
     /// (3.4 s against 1.9 s): an option for accuracy over speed (`identify/README.md`).
     #[serde(default = "default_regrid_above")]
     pub regrid_above: f64,
+    /// After the final LM, the static scan and the breakaway search: probe the cost with the
+    /// Coulomb level moved by up to ±0.5 % along the Coulomb–viscous ridge and along its
+    /// profile, and go on with LM from a probe of lower cost ([`friction_ridge_search`]).
+    /// LM can stop on a ledge of the stick-slip runs' cost along that ridge (identify sweep
+    /// seeds 4 and 19: 1.89 and 1.99 × n/2 on the data's noise levels against 1.24 and 1.24
+    /// after the search). No effect unless both levels are free.
+    #[serde(default = "default_ridge_search")]
+    pub ridge_search: bool,
 }
 
 /// How stage 1 of the staged start grids Coulomb and viscous friction on the free-motion
@@ -145,6 +153,10 @@ impl FrictionGrid {
             FrictionGrid::Coordinate => "coordinate",
         }
     }
+}
+
+fn default_ridge_search() -> bool {
+    true
 }
 
 fn default_regrid_above() -> f64 {
@@ -211,6 +223,7 @@ impl Default for FitSettings {
             breakaway_search: default_breakaway_search(),
             friction_grid: FrictionGrid::default(),
             regrid_above: default_regrid_above(),
+            ridge_search: default_ridge_search(),
         }
     }
 }
@@ -804,6 +817,7 @@ fn with_direct_intervals(
                     reweight_passes: 0,
                     static_scan: false,
                     breakaway_search: false,
+                    ridge_search: false,
                     ..settings.clone()
                 },
             )
@@ -1267,6 +1281,32 @@ fn fit_once(
             &mut notes,
         );
     }
+    let ridged = if settings.ridge_search {
+        let r = friction_ridge_search(&problem, &rep)?;
+        if r.is_none() {
+            prof.lap("friction ridge search (no lower cost)", &mut notes);
+        }
+        r
+    } else {
+        None
+    };
+    if let Some(r) = ridged {
+        notes.push(format!(
+            "friction ridge search: Coulomb friction {:+} % along {} costs less (cost {:.1} \
+             -> {:.1}); LM refined from there",
+            r.step_percent,
+            r.direction.describe(),
+            rep.cost,
+            r.cost
+        ));
+        let again = lm::levenberg_marquardt(&problem, r.x, &lm_settings)?;
+        lm_iterations += again.iterations;
+        rep = again;
+        prof.lap(
+            &format!("friction ridge search + LM ({} it)", rep.iterations),
+            &mut notes,
+        );
+    }
     let x = rep.params.clone();
     let fitted = problem.params_at(&x)?;
     let unc = stats::parameter_uncertainty(
@@ -1509,6 +1549,156 @@ fn static_friction_scan(
         let cq = half_sq(&lm::LeastSquaresProblem::residuals(problem, &xq));
         if cq.is_finite() && cq < best.as_ref().map_or(c0, |b| b.2) {
             best = Some((xq, f, cq));
+        }
+    }
+    Ok(best)
+}
+
+/// Steps of [`friction_ridge_search`], in per cent of the Coulomb level.
+const RIDGE_STEPS_PERCENT: [f64; 10] = [-0.5, -0.3, -0.2, -0.1, -0.05, 0.05, 0.1, 0.2, 0.3, 0.5];
+
+/// A direction of [`friction_ridge_search`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum RidgeDirection {
+    /// Coulomb and viscous friction along the regression of one on the other in their HAC
+    /// covariance (log coordinates), every other parameter held (the static level in N·m).
+    Pair,
+    /// Every free parameter along the Gauss–Newton covariance's column of Coulomb friction:
+    /// where the quadratic model's minimum moves as the Coulomb level is pushed.
+    Profile,
+}
+
+impl RidgeDirection {
+    fn describe(self) -> &'static str {
+        match self {
+            RidgeDirection::Pair => "the Coulomb–viscous ridge (the rest held)",
+            RidgeDirection::Profile => "its profile (every free parameter following)",
+        }
+    }
+}
+
+/// What [`friction_ridge_search`] found: a point of lower cost.
+struct RidgeStep {
+    x: Vec<f64>,
+    direction: RidgeDirection,
+    step_percent: f64,
+    cost: f64,
+}
+
+/// [`FitSettings::ridge_search`]: from the LM optimum `rep`, the cost (on `problem`'s
+/// weights) at the Coulomb level moved by each of [`RIDGE_STEPS_PERCENT`] along the two
+/// [`RidgeDirection`]s; the lowest point when it is below the optimum's cost.
+///
+/// Why: Coulomb and viscous friction trade against each other on a slide (r ≈ −0.95 to
+/// −0.99), and along that ridge the cost of a stick-slip run is not smooth at the scale of
+/// LM's steps — each stick or slip that starts a sample earlier or later moves it by a step
+/// — so LM can stop on a ledge a few tenths of a per cent from a lower one (identify sweep,
+/// joint friction grid: seed 4 at Coulomb −0.14 %, viscous +0.33 %, the campaign's cost on the
+/// data's noise levels 1.89 × n/2; seed 19 at −0.32 %, +0.54 %, 1.99 × n/2; after the search
+/// −0.04 %, +0.10 % and −0.03 %, +0.05 %, both at 1.24 × n/2). A probe that lands past the
+/// ledge is a start LM can go on from.
+fn friction_ridge_search(problem: &OeProblem<'_>, rep: &lm::LmReport) -> Result<Option<RidgeStep>> {
+    let x = &rep.params;
+    let names = problem.free_names();
+    let (Some(ic), Some(iv)) = (
+        names.iter().position(|n| n == "friction_coulomb_nm"),
+        names.iter().position(|n| n == "friction_viscous_nms"),
+    ) else {
+        return Ok(None);
+    };
+    let transforms = problem.transforms();
+    if transforms[ic] != crate::problem::Transform::Log
+        || transforms[iv] != crate::problem::Transform::Log
+        || rep.jacobian.len() != rep.residuals.len()
+    {
+        return Ok(None);
+    }
+    // No covariance (too few residuals): no direction, and the fit goes on without.
+    let Ok(hac) = stats::parameter_uncertainty(
+        x,
+        &rep.jacobian,
+        &rep.residuals,
+        &stats::CovarianceConfig::hac(
+            problem
+                .blocks()
+                .iter()
+                .map(|b| stats::ResidualBlock {
+                    len: problem.block_len(b),
+                    group: b.run,
+                })
+                .collect(),
+        ),
+    ) else {
+        return Ok(None);
+    };
+    let Ok(gn) = stats::parameter_uncertainty(
+        x,
+        &rep.jacobian,
+        &rep.residuals,
+        &stats::CovarianceConfig::default(),
+    ) else {
+        return Ok(None);
+    };
+    let p = problem.params_at(x)?;
+    let (Some(c0), Some(v0)) = (p.get("friction_coulomb_nm"), p.get("friction_viscous_nms")) else {
+        return Ok(None);
+    };
+    let slope = hac.covariance[ic][iv] / hac.covariance[ic][ic];
+    let profile: Vec<f64> = (0..x.len())
+        .map(|i| gn.covariance[i][ic] / gn.covariance[ic][ic])
+        .collect();
+    let mut best: Option<RidgeStep> = None;
+    // With per-direction levels free, the pair direction would hold the negative
+    // direction's levels, which trade against the positive ones and the viscous level on
+    // every slide: there the profile alone (the per-direction stiction sweep: positive
+    // Coulomb intervals hold the truth on 13 of 20 seeds with it alone, 12 with both and 11
+    // without the search).
+    let dirs: &[RidgeDirection] = if names.iter().any(|n| n == "friction_coulomb_neg_nm") {
+        &[RidgeDirection::Profile]
+    } else {
+        &[RidgeDirection::Pair, RidgeDirection::Profile]
+    };
+    for &direction in dirs {
+        for step in RIDGE_STEPS_PERCENT {
+            let d = step / 100.0;
+            let q = match direction {
+                RidgeDirection::Pair => {
+                    if !slope.is_finite() {
+                        continue;
+                    }
+                    let mut q = p.clone();
+                    if q.set("friction_coulomb_nm", c0 * d.exp()).is_err()
+                        || q.set("friction_viscous_nms", v0 * (slope * d).exp())
+                            .is_err()
+                    {
+                        continue;
+                    }
+                    q
+                }
+                RidgeDirection::Profile => {
+                    if profile.iter().any(|v| !v.is_finite()) {
+                        continue;
+                    }
+                    let xq: Vec<f64> = x.iter().zip(&profile).map(|(xi, g)| xi + d * g).collect();
+                    match problem.params_at(&xq) {
+                        Ok(q) => q,
+                        Err(_) => continue,
+                    }
+                }
+            };
+            let Ok(xq) = problem.to_x(&q) else {
+                continue;
+            };
+            let bound = best.as_ref().map_or(rep.cost, |b| b.cost);
+            let cost = problem.cost_below(&q, bound);
+            if cost.is_finite() && cost < bound {
+                best = Some(RidgeStep {
+                    x: xq,
+                    direction,
+                    step_percent: step,
+                    cost,
+                });
+            }
         }
     }
     Ok(best)
@@ -2207,6 +2397,7 @@ pub fn polish_contact(
         starts: 1,
         direct_intervals: false,
         breakaway_search: false,
+        ridge_search: false,
         ..FitSettings::default()
     };
     let on_window = fit_campaign(&m0.with_params(&q)?, &window, &fs)?;

@@ -115,6 +115,7 @@ pub fn run(args: Args) -> Result<()> {
             // The diagnosis' own intervals: diagnose does not widen them.
             direct_intervals: false,
             breakaway_search: false,
+            ridge_search: false,
             ..FitSettings::default()
         };
         let inputs: Vec<&Path> = files.read.iter().map(PathBuf::as_path).collect();

@@ -98,6 +98,12 @@ pub struct Args {
     /// apart: a breakaway happens only when a whole count exceeds the level.
     #[arg(long)]
     pub no_breakaway_search: bool,
+    /// Keep Coulomb and viscous friction where LM leaves them. By default the cost is probed
+    /// with the Coulomb level moved by up to ±0.5 % along the Coulomb–viscous ridge and
+    /// along its profile, and LM goes on from a probe of lower cost: along that ridge the
+    /// cost of stick-slip runs has ledges LM stops on.
+    #[arg(long)]
+    pub no_ridge_search: bool,
     /// How the staged start grids Coulomb and viscous friction on the free-motion runs
     /// (they trade against each other on a torque ramp's slide).
     #[arg(long, value_enum, default_value_t = FrictionGridArg::Joint)]
@@ -163,6 +169,7 @@ pub fn run(args: Args) -> Result<()> {
         stall_restarts: args.stall_restarts,
         direct_intervals: !args.no_direct_intervals,
         breakaway_search: !args.no_breakaway_search,
+        ridge_search: !args.no_ridge_search,
         friction_grid: match args.friction_grid {
             FrictionGridArg::Joint => FrictionGrid::Joint,
             FrictionGridArg::Coordinate => FrictionGrid::Coordinate,

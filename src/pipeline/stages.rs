@@ -317,6 +317,7 @@ impl Stage for Diagnose {
             // The diagnosis' own intervals: diagnose does not widen them.
             direct_intervals: false,
             breakaway_search: false,
+            ridge_search: false,
             ..FitSettings::default()
         };
         let files: Vec<&Path> = ctx.files.iter().map(PathBuf::as_path).collect();

@@ -606,6 +606,8 @@ fn fixed_weight_settings(
         breakaway_search: false,
         // Nor the joint friction grid: diagnose keeps the staged start its sweeps measured.
         friction_grid: FrictionGrid::Coordinate,
+        // Nor the friction ridge search.
+        ridge_search: false,
         ..FitSettings::default()
     }
 }
@@ -803,6 +805,8 @@ impl Scoring<'_> {
             breakaway_search: false,
             // Nor the joint friction grid (the staged start its sweeps measured).
             friction_grid: FrictionGrid::Coordinate,
+            // Nor the friction ridge search.
+            ridge_search: false,
             ..FitSettings::default()
         };
         if !(self.direct_start && self.settled) {
