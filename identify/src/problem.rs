@@ -146,6 +146,10 @@ pub struct OeProblem<'a> {
     /// D/A step, whether there is a sensor): regenerating a position loop's band-limited
     /// excitation costs O(n · n_f), about as much as simulating the run.
     laws: RefCell<Vec<Option<(LawKey, Law, bool)>>>,
+    /// The order [`OeProblem::cost_below`] simulates the runs in: the costliest run of the
+    /// last candidate it simulated whole first, so that a worse candidate goes over the
+    /// bound, and stops, as early as it can. The cost it returns does not depend on it.
+    cost_order: RefCell<Vec<usize>>,
     /// Only the first `window` samples of each run are simulated and compared (`None`: all).
     window: Option<usize>,
 }
@@ -330,6 +334,7 @@ impl<'a> OeProblem<'a> {
             method,
             opts: HybridOptions::default(),
             laws: RefCell::new(vec![None; runs.len()]),
+            cost_order: RefCell::new((0..runs.len()).collect()),
             window: None,
         })
     }
@@ -667,7 +672,9 @@ impl<'a> OeProblem<'a> {
         let limit = 2.0 * bound * (1.0 + 1e-9);
         let mut done = 0.0;
         let mut traces: Vec<Option<Trace>> = vec![None; self.runs.len()];
-        for k in 0..self.runs.len() {
+        let order = self.cost_order.borrow().clone();
+        let mut run_cost = vec![0.0; self.runs.len()];
+        for &k in &order {
             let blocks: Vec<&Block> = self.blocks.iter().filter(|b| b.run == k).collect();
             if blocks.is_empty() {
                 continue;
@@ -701,9 +708,13 @@ impl<'a> OeProblem<'a> {
             if dropped.get() {
                 return f64::INFINITY;
             }
+            run_cost[k] = sum.get();
             done += sum.get();
             traces[k] = tr;
         }
+        let mut next = order;
+        next.sort_by(|a, b| run_cost[*b].total_cmp(&run_cost[*a]));
+        *self.cost_order.borrow_mut() = next;
         half_sq(&self.residuals_of(&traces))
     }
 

@@ -217,6 +217,19 @@ fn step_fixed<const N: usize>(packed: &[f64], x: &[f64], w: [f64; 2], out: &mut 
     }
 }
 
+/// [`EventFn::value`] for `N` state entries (`N > 0`), summed in the same order (from
+/// −0.0, as `Iterator::sum` of `f64` starts), so it is the same value to the bit.
+#[inline(always)]
+fn value_n<const N: usize>(ev: &EventFn, x: &[f64], w: [f64; 2]) -> f64 {
+    let a: &[f64; N] = ev.a[..N].try_into().expect("event length");
+    let x: &[f64; N] = x[..N].try_into().expect("state length");
+    let mut s = -0.0;
+    for i in 0..N {
+        s += a[i] * x[i];
+    }
+    s + ev.b[0] * w[0] + ev.b[1] * w[1]
+}
+
 /// Value and rate of an event function at `x` (`N` state entries; `N = 0`: any length).
 #[inline(always)]
 fn value_rate<const N: usize>(ev: &EventFn, x: &[f64], w: [f64; 2]) -> (f64, f64) {
@@ -786,7 +799,7 @@ impl HybridSim {
         x1: &mut Vec<f64>,
         xt: &mut Vec<f64>,
     ) -> Result<()> {
-        self.settle(st, w)?;
+        self.settle_n::<N>(st, w)?;
         let nx = self.nx;
         x1.resize(nx, 0.0);
         xt.resize(nx, 0.0);
@@ -851,7 +864,7 @@ impl HybridSim {
                 None => std::mem::swap(&mut st.x, xt),
             }
             ticks -= consumed;
-            self.settle(st, w)?;
+            self.settle_n::<N>(st, w)?;
         }
         Ok(())
     }
@@ -873,6 +886,29 @@ impl HybridSim {
             self.apply_event(st, kind);
         }
         // Sixteen transitions at one instant: accept the current phase (a grazing corner case).
+        Ok(())
+    }
+
+    /// [`HybridSim::settle`] for states of `N` entries (`N = 0`: any length): the same
+    /// arithmetic, unrolled. It runs once per controller sample at least.
+    #[inline(always)]
+    fn settle_n<const N: usize>(&mut self, st: &mut State, w: [f64; 2]) -> Result<()> {
+        if N == 0 {
+            return self.settle(st, w);
+        }
+        for _ in 0..16 {
+            let pi = self.ensure_phase(st.contact, st.fric)?;
+            let p = self.phases[pi].as_ref().unwrap();
+            let Some(kind) = p
+                .events
+                .iter()
+                .find(|e| value_n::<N>(e, &st.x, w) < -e.tol)
+                .map(|e| e.kind)
+            else {
+                return Ok(());
+            };
+            self.apply_event(st, kind);
+        }
         Ok(())
     }
 
