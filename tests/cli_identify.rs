@@ -244,3 +244,47 @@ fn identify_regrid_refits_with_the_other_friction_grid_and_keeps_the_lower_cost(
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("--regrid"), "{err}");
 }
+
+/// `--no-ridge-search`: the friction ridge search (on by default: its note or its profile
+/// line is in every fit's notes where Coulomb and viscous friction are free) does not run,
+/// and the parameter file's provenance says so.
+#[test]
+fn identify_no_ridge_search_skips_the_search_and_records_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let camp = dir.path().join("camp");
+    let truth = dir.path().join("truth.json");
+    common::generate(
+        &camp,
+        &truth,
+        5,
+        "step:2,torque_ramp:1,free_random:1",
+        Some("joint_friction,modal_damping"),
+    );
+    let c = camp.to_str().unwrap();
+    let ran = |v: &serde_json::Value| {
+        v["notes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|n| n.as_str().unwrap().contains("friction ridge search"))
+    };
+    for (flag, on) in [(None, true), (Some("--no-ridge-search"), false)] {
+        let pf = dir.path().join(format!("fit-{on}.json"));
+        let mut args = vec![
+            "identify",
+            c,
+            "--rig",
+            "paper",
+            "--effects",
+            "joint_friction,modal_damping",
+            "--params-out",
+            pf.to_str().unwrap(),
+            "--json",
+        ];
+        args.extend(flag);
+        let v = common::json(&args);
+        assert_eq!(ran(&v), on, "{flag:?}: {:#?}", v["notes"]);
+        let p = common::json_file(&pf);
+        assert_eq!(p["settings"]["ridge_search"], on, "{flag:?}");
+    }
+}

@@ -7,9 +7,9 @@
 //! also exports its data to `target/reference_fit/` for `benches/reference_fit.py`
 //! (scipy.optimize.least_squares on the same model written in numpy), which prints the ratio.
 //!
-//! Re-measured with the joint stage-1 friction grid (2026-12-24, last): 2.33–2.50 s in the
-//! dev profile, 2600 run simulations, against 2.32 s (2399) for the code before it in the
-//! same minutes (`README.md`, performance table).
+//! Re-measured with the friction ridge search, the run order of `cost_below` and the
+//! simulator's fixed-size event check (2026-12-24, last): 1.95–2.10 s in release, 2.21 s in
+//! the dev profile, 2570 run simulations (`README.md`, performance table).
 //!
 //! Measured (`cargo bench --profile dev -p flexarm-identify --bench identify -- fit/
 //! --quick`, 2026-12-17; the dev profile optimises identify and simulate at opt-level 3;
