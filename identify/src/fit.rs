@@ -1309,22 +1309,8 @@ fn fit_once(
     }
     let x = rep.params.clone();
     let fitted = problem.params_at(&x)?;
-    let unc = stats::parameter_uncertainty(
-        &x,
-        &rep.jacobian,
-        &rep.residuals,
-        // HAC sandwich per run (docs/intervals.md): robust to residuals correlated in time.
-        &stats::CovarianceConfig::hac(
-            problem
-                .blocks()
-                .iter()
-                .map(|b| stats::ResidualBlock {
-                    len: problem.block_len(b),
-                    group: b.run,
-                })
-                .collect(),
-        ),
-    )?;
+    let unc =
+        stats::parameter_uncertainty(&x, &rep.jacobian, &rep.residuals, &hac_config(&problem))?;
     let tq = dist::student_t_quantile(0.975, unc.dof.max(1) as f64);
     let names = problem.free_names();
     let rows = problem.delta_rows(&x);
@@ -1554,6 +1540,21 @@ fn static_friction_scan(
     Ok(best)
 }
 
+/// The covariance of `problem`'s intervals: the HAC sandwich per run (`docs/intervals.md`),
+/// robust to residuals correlated in time; every signal of a run in one group.
+fn hac_config(problem: &OeProblem<'_>) -> stats::CovarianceConfig {
+    stats::CovarianceConfig::hac(
+        problem
+            .blocks()
+            .iter()
+            .map(|b| stats::ResidualBlock {
+                len: problem.block_len(b),
+                group: b.run,
+            })
+            .collect(),
+    )
+}
+
 /// Steps of [`friction_ridge_search`], in per cent of the Coulomb level.
 const RIDGE_STEPS_PERCENT: [f64; 10] = [-0.5, -0.3, -0.2, -0.1, -0.05, 0.05, 0.1, 0.2, 0.3, 0.5];
 
@@ -1614,21 +1615,9 @@ fn friction_ridge_search(problem: &OeProblem<'_>, rep: &lm::LmReport) -> Result<
         return Ok(None);
     }
     // No covariance (too few residuals): no direction, and the fit goes on without.
-    let Ok(hac) = stats::parameter_uncertainty(
-        x,
-        &rep.jacobian,
-        &rep.residuals,
-        &stats::CovarianceConfig::hac(
-            problem
-                .blocks()
-                .iter()
-                .map(|b| stats::ResidualBlock {
-                    len: problem.block_len(b),
-                    group: b.run,
-                })
-                .collect(),
-        ),
-    ) else {
+    let Ok(hac) =
+        stats::parameter_uncertainty(x, &rep.jacobian, &rep.residuals, &hac_config(problem))
+    else {
         return Ok(None);
     };
     let Ok(gn) = stats::parameter_uncertainty(

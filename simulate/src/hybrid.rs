@@ -217,10 +217,13 @@ fn step_fixed<const N: usize>(packed: &[f64], x: &[f64], w: [f64; 2], out: &mut 
     }
 }
 
-/// [`EventFn::value`] for `N` state entries (`N > 0`), summed in the same order (from
-/// −0.0, as `Iterator::sum` of `f64` starts), so it is the same value to the bit.
+/// [`EventFn::value`] for `N` state entries (`N = 0`: any length), summed in the same order
+/// (from −0.0, as `Iterator::sum` of `f64` starts), so it is the same value to the bit.
 #[inline(always)]
 fn value_n<const N: usize>(ev: &EventFn, x: &[f64], w: [f64; 2]) -> f64 {
+    if N == 0 {
+        return ev.value(x, w);
+    }
     let a: &[f64; N] = ev.a[..N].try_into().expect("event length");
     let x: &[f64; N] = x[..N].try_into().expect("state length");
     let mut s = -0.0;
@@ -799,7 +802,7 @@ impl HybridSim {
         x1: &mut Vec<f64>,
         xt: &mut Vec<f64>,
     ) -> Result<()> {
-        self.settle_n::<N>(st, w)?;
+        self.settle::<N>(st, w)?;
         let nx = self.nx;
         x1.resize(nx, 0.0);
         xt.resize(nx, 0.0);
@@ -864,38 +867,17 @@ impl HybridSim {
                 None => std::mem::swap(&mut st.x, xt),
             }
             ticks -= consumed;
-            self.settle_n::<N>(st, w)?;
+            self.settle::<N>(st, w)?;
         }
         Ok(())
     }
 
     /// Resolves every violated condition at the current instant (impact, separation, slip,
-    /// stick), possibly several in a row; builds the phases it enters.
-    fn settle(&mut self, st: &mut State, w: [f64; 2]) -> Result<()> {
-        for _ in 0..16 {
-            let pi = self.ensure_phase(st.contact, st.fric)?;
-            let p = self.phases[pi].as_ref().unwrap();
-            let Some(kind) = p
-                .events
-                .iter()
-                .find(|e| e.value(&st.x, w) < -e.tol)
-                .map(|e| e.kind)
-            else {
-                return Ok(());
-            };
-            self.apply_event(st, kind);
-        }
-        // Sixteen transitions at one instant: accept the current phase (a grazing corner case).
-        Ok(())
-    }
-
-    /// [`HybridSim::settle`] for states of `N` entries (`N = 0`: any length): the same
-    /// arithmetic, unrolled. It runs once per controller sample at least.
+    /// stick), possibly several in a row; builds the phases it enters. For states of `N`
+    /// entries (`N = 0`: any length; unrolled for `N > 0` with the same arithmetic): it runs
+    /// once per controller sample at least.
     #[inline(always)]
-    fn settle_n<const N: usize>(&mut self, st: &mut State, w: [f64; 2]) -> Result<()> {
-        if N == 0 {
-            return self.settle(st, w);
-        }
+    fn settle<const N: usize>(&mut self, st: &mut State, w: [f64; 2]) -> Result<()> {
         for _ in 0..16 {
             let pi = self.ensure_phase(st.contact, st.fric)?;
             let p = self.phases[pi].as_ref().unwrap();
@@ -909,6 +891,7 @@ impl HybridSim {
             };
             self.apply_event(st, kind);
         }
+        // Sixteen transitions at one instant: accept the current phase (a grazing corner case).
         Ok(())
     }
 
