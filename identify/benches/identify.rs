@@ -8,8 +8,8 @@
 //! (scipy.optimize.least_squares on the same model written in numpy), which prints the ratio.
 //!
 //! Re-measured with the friction ridge search, the run order of `cost_below` and the
-//! simulator's fixed-size event check (2026-12-24, last): 1.95–2.10 s in release, 2.21 s in
-//! the dev profile, 2570 run simulations (`README.md`, performance table).
+//! simulator's fixed-size event check (2026-12-24, last): 1.95–2.37 s in release, 2.21–2.55 s
+//! in the dev profile, 2570 run simulations (`README.md`, performance table).
 //!
 //! Measured (`cargo bench --profile dev -p flexarm-identify --bench identify -- fit/
 //! --quick`, 2026-12-17; the dev profile optimises identify and simulate at opt-level 3;
