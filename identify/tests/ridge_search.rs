@@ -28,7 +28,7 @@ fn holds(fit: &FitResult, truth: &flexarm_datasets::Truth, name: &str) -> bool {
 }
 
 /// Fits sweep seed `seed` with and without the search; checks the note names `direction`,
-/// that the cost on the data's noise levels falls by a third or more, and the friction
+/// that the cost on the data's noise levels falls by a quarter or more, and the friction
 /// levels.
 fn check(seed: u64, direction: &str) {
     let (data, truth) = common::campaign(&common::rig_of_seed(seed), common::EFFECTS, seed);
