@@ -4,9 +4,10 @@
 //! 6), the fitter started from one symmetric guess with the per-direction parameters free.
 //!
 //! `cargo run --release -p flexarm-identify --example stiction_sweep -- --seeds 20 [--first 1]
-//!  [--no-breakaway-search] [--no-ridge-search] [--notes]` prints per seed and level the estimate against the
-//! truth, its error, whether the 95 % interval holds the truth and the interval (with `--notes`, the fit's notes), then per level how many seeds are
-//! within 10 %, how many intervals hold the truth, and their median width.
+//!  [--no-breakaway-search] [--no-ridge-search] [--notes]` prints per seed and level the
+//! estimate against the truth, its error, whether the 95 % interval holds the truth and the
+//! interval (with `--notes`, the fit's notes), then per level how many seeds are within
+//! 10 %, how many intervals hold the truth, and their median width.
 
 #[path = "cli_args/mod.rs"]
 mod cli_args;

@@ -16,12 +16,12 @@
 //! lowers the cost on the data's third-difference weights (`fit::common_cost`); the
 //! restarts' costs are printed before the seed's line. With `--direct-start`:
 //! `FitSettings::direct_start` (the direct-replay fit refined closed-loop, kept when cheaper).
-//! `--stall-restarts N`, `--no-direct-intervals`, `--no-breakaway-search` and `--no-ridge-search` set those
-//! defaults of `FitSettings`, `--friction-grid coordinate` and `--regrid X` its
-//! `friction_grid` and `regrid_above`. With `--z`: per seed, where the truth sits in each
-//! interval (its distance from the estimate over the interval's half on that side; beyond ±1
-//! is out), the fit's cost on the data's noise levels over n/2, and the open-loop runs' at
-//! the fit and at the truth.
+//! `--stall-restarts N`, `--no-direct-intervals`, `--no-breakaway-search` and
+//! `--no-ridge-search` set those defaults of `FitSettings`, `--friction-grid joint|coordinate`
+//! and `--regrid X` its `friction_grid` and `regrid_above`. With `--z`: per seed, where the
+//! truth sits in each interval (its distance from the estimate over the interval's half on
+//! that side; beyond ±1 is out), the fit's cost on the data's noise levels over n/2, and the
+//! open-loop runs' at the fit and at the truth.
 
 #[path = "cli_args/mod.rs"]
 mod cli_args;
@@ -81,8 +81,12 @@ fn main() {
         breakaway_search: !args.iter().any(|a| a == "--no-breakaway-search"),
         ridge_search: !args.iter().any(|a| a == "--no-ridge-search"),
         friction_grid: match get("--friction-grid").as_deref() {
+            None | Some("joint") => flexarm_identify::fit::FrictionGrid::Joint,
             Some("coordinate") => flexarm_identify::fit::FrictionGrid::Coordinate,
-            _ => flexarm_identify::fit::FrictionGrid::Joint,
+            Some(other) => {
+                eprintln!("--friction-grid: {other:?} is neither joint nor coordinate");
+                std::process::exit(2);
+            }
         },
         regrid_above: get("--regrid")
             .and_then(|s| s.parse().ok())

@@ -1636,25 +1636,25 @@ fn friction_ridge_search(problem: &OeProblem<'_>, rep: &lm::LmReport) -> Result<
     let profile: Vec<f64> = (0..x.len())
         .map(|i| gn.covariance[i][ic] / gn.covariance[ic][ic])
         .collect();
-    let mut best: Option<RidgeStep> = None;
     // With per-direction levels free, the pair direction would hold the negative
     // direction's levels, which trade against the positive ones and the viscous level on
     // every slide: there the profile alone (the per-direction stiction sweep: positive
     // Coulomb intervals hold the truth on 13 of 20 seeds with it alone, 12 with both and 11
-    // without the search).
-    let dirs: &[RidgeDirection] = if names.iter().any(|n| n == "friction_coulomb_neg_nm") {
-        &[RidgeDirection::Profile]
-    } else {
-        &[RidgeDirection::Pair, RidgeDirection::Profile]
-    };
-    for &direction in dirs {
+    // without the search). A direction whose covariance entries are not finite is skipped.
+    let per_direction = names.iter().any(|n| n == "friction_coulomb_neg_nm");
+    let dirs: Vec<RidgeDirection> = [RidgeDirection::Pair, RidgeDirection::Profile]
+        .into_iter()
+        .filter(|d| match d {
+            RidgeDirection::Pair => !per_direction && slope.is_finite(),
+            RidgeDirection::Profile => profile.iter().all(|v| v.is_finite()),
+        })
+        .collect();
+    let mut best: Option<RidgeStep> = None;
+    for direction in dirs {
         for step in RIDGE_STEPS_PERCENT {
             let d = step / 100.0;
             let q = match direction {
                 RidgeDirection::Pair => {
-                    if !slope.is_finite() {
-                        continue;
-                    }
                     let mut q = p.clone();
                     if q.set("friction_coulomb_nm", c0 * d.exp()).is_err()
                         || q.set("friction_viscous_nms", v0 * (slope * d).exp())
@@ -1665,9 +1665,6 @@ fn friction_ridge_search(problem: &OeProblem<'_>, rep: &lm::LmReport) -> Result<
                     q
                 }
                 RidgeDirection::Profile => {
-                    if profile.iter().any(|v| !v.is_finite()) {
-                        continue;
-                    }
                     let xq: Vec<f64> = x.iter().zip(&profile).map(|(xi, g)| xi + d * g).collect();
                     match problem.params_at(&xq) {
                         Ok(q) => q,
