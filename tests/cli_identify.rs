@@ -288,3 +288,44 @@ fn identify_no_ridge_search_skips_the_search_and_records_it() {
         assert_eq!(p["settings"]["ridge_search"], on, "{flag:?}");
     }
 }
+
+#[test]
+fn identify_static_hold_runs_the_held_lm_and_records_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let camp = dir.path().join("camp");
+    let truth = dir.path().join("truth.json");
+    common::generate(
+        &camp,
+        &truth,
+        5,
+        "step:2,torque_ramp:1,free_random:1",
+        Some("joint_friction,modal_damping"),
+    );
+    let c = camp.to_str().unwrap();
+    let ran = |v: &serde_json::Value| {
+        v["notes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|n| n.as_str().unwrap().contains("static levels held"))
+    };
+    for (flag, on) in [(None, false), (Some("--static-hold"), true)] {
+        let pf = dir.path().join(format!("fit-{on}.json"));
+        let mut args = vec![
+            "identify",
+            c,
+            "--rig",
+            "paper",
+            "--effects",
+            "joint_friction,modal_damping",
+            "--params-out",
+            pf.to_str().unwrap(),
+            "--json",
+        ];
+        args.extend(flag);
+        let v = common::json(&args);
+        assert_eq!(ran(&v), on, "{flag:?}: {:#?}", v["notes"]);
+        let p = common::json_file(&pf);
+        assert_eq!(p["settings"]["static_hold"], on, "{flag:?}");
+    }
+}

@@ -73,6 +73,7 @@ fn main() {
                         direct_intervals: false,
                         breakaway_search: false,
                         ridge_search: false,
+                        static_hold: false,
                         ..FitSettings::default()
                     };
                     fits.push((format!("{} fit from {from}", method.as_str()), m0, fs));
@@ -85,6 +86,7 @@ fn main() {
                     direct_intervals: false,
                     breakaway_search: false,
                     ridge_search: false,
+                    static_hold: false,
                     ..FitSettings::default()
                 };
                 fits.push(("direct-start fit from stock".into(), &stock, fs));

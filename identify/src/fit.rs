@@ -119,6 +119,20 @@ pub struct FitSettings {
     /// after the search). No effect unless both levels are free.
     #[serde(default = "default_ridge_search")]
     pub ridge_search: bool,
+    /// Last, LM with the static friction levels held where the scan and the searches left
+    /// them; its end point, with the Jacobian there, is the fit's when it costs less
+    /// ([`static_held_lm`]). Off by default. The cost is a staircase in a static level (a
+    /// torque ramp breaks away on the same sample for every level within one D/A count) and
+    /// the optimum can sit on a step's edge: every LM step that lowers the level by a hair
+    /// falls off it (the cost of seed 9 of the identify sweep rose by 1.3·10⁵ there), so LM
+    /// stops with the other parameters short of their optimum (seeds 9 and 20: the sensor
+    /// filter −15.8 and −21.0 % off; held, +4.9 and −5.9 %, at costs 0.3 and 0.1 % lower).
+    /// On the 20-seed sweep it brings every parameter within tolerance on every seed, but
+    /// the intervals at its optima hold the truth less often (ζ₁ on 17 of 20 seeds, ζ₂ on
+    /// 17; on the stiction sweep every level's on fewer), so it is not the default. No
+    /// effect unless a static level is free.
+    #[serde(default = "default_static_hold")]
+    pub static_hold: bool,
 }
 
 /// How stage 1 of the staged start grids Coulomb and viscous friction on the free-motion
@@ -157,6 +171,10 @@ impl FrictionGrid {
 
 fn default_ridge_search() -> bool {
     true
+}
+
+fn default_static_hold() -> bool {
+    false
 }
 
 fn default_regrid_above() -> f64 {
@@ -224,6 +242,7 @@ impl Default for FitSettings {
             friction_grid: FrictionGrid::default(),
             regrid_above: default_regrid_above(),
             ridge_search: default_ridge_search(),
+            static_hold: default_static_hold(),
         }
     }
 }
@@ -818,6 +837,7 @@ fn with_direct_intervals(
                     static_scan: false,
                     breakaway_search: false,
                     ridge_search: false,
+                    static_hold: false,
                     ..settings.clone()
                 },
             )
@@ -1306,6 +1326,44 @@ fn fit_once(
             &format!("friction ridge search + LM ({} it)", rep.iterations),
             &mut notes,
         );
+    }
+    let held = if settings.static_hold {
+        static_held_lm(model, &problem, &rep, &lm_settings)?
+    } else {
+        None
+    };
+    match held {
+        Some(h) => {
+            notes.push(format!(
+                "friction_static_nm: LM with the static level(s) held went on to a lower cost \
+                 ({} iterations, cost {:.1} -> {:.1}); the fit ends there (its Jacobian with \
+                 every free parameter)",
+                h.iterations, rep.cost, h.cost
+            ));
+            lm_iterations += h.iterations;
+            let residuals = lm::LeastSquaresProblem::residuals(&problem, &h.x);
+            let jacobian = lm::LeastSquaresProblem::jacobian(&problem, &h.x, &residuals);
+            rep = lm::LmReport {
+                params: h.x,
+                residuals,
+                jacobian,
+                cost: h.cost,
+                status: h.status,
+                test: h.test,
+                iterations: h.iterations,
+                residual_evals: rep.residual_evals,
+                jacobian_evals: rep.jacobian_evals + 1,
+                damping: rep.damping,
+            };
+            prof.lap(
+                &format!("static levels held ({} it)", h.iterations),
+                &mut notes,
+            );
+        }
+        None if settings.static_hold => {
+            prof.lap("static levels held (no lower cost)", &mut notes);
+        }
+        None => {}
     }
     let x = rep.params.clone();
     let fitted = problem.params_at(&x)?;
@@ -1948,6 +2006,58 @@ fn breakaway_level_search(
     Ok(best)
 }
 
+/// What [`static_held_lm`] found: a point of lower cost in `problem`'s coordinates.
+struct HeldStatic {
+    x: Vec<f64>,
+    cost: f64,
+    iterations: u64,
+    status: FitStatus,
+    test: Option<lm::ConvergenceTest>,
+}
+
+/// [`FitSettings::static_hold`]: LM from the optimum `rep` with every free static friction
+/// level held (on `problem`'s weights); its end point when it costs less than `rep`.
+fn static_held_lm(
+    model: &ArmModel,
+    problem: &OeProblem<'_>,
+    rep: &lm::LmReport,
+    lm_settings: &LmSettings,
+) -> Result<Option<HeldStatic>> {
+    let names = problem.free_names();
+    let rest: Vec<String> = names
+        .iter()
+        .filter(|n| !STATIC_LEVELS.contains(&n.as_str()))
+        .cloned()
+        .collect();
+    if rest.len() == names.len() || rest.is_empty() || !rep.cost.is_finite() {
+        return Ok(None);
+    }
+    let p = problem.params_at(&rep.params)?;
+    let Ok(m) = model.with_params(&p) else {
+        return Ok(None);
+    };
+    let mut sub = OeProblem::new(&m, &p, &rest, problem.runs(), problem.method())?;
+    let sigmas: Vec<f64> = problem.blocks().iter().map(|b| b.sigma).collect();
+    sub.set_sigmas(&sigmas)?;
+    let held = lm::levenberg_marquardt(&sub, sub.to_x(&p)?, lm_settings)?;
+    let Ok(q) = sub.params_at(&held.params) else {
+        return Ok(None);
+    };
+    let Ok(x) = problem.to_x(&q) else {
+        return Ok(None);
+    };
+    // The cost on `problem` itself (the same weights and runs: the same number, recomputed
+    // so that the comparison cannot rest on a different layout).
+    let cost = half_sq(&lm::LeastSquaresProblem::residuals(problem, &x));
+    Ok((cost.is_finite() && cost < rep.cost).then_some(HeldStatic {
+        x,
+        cost,
+        iterations: held.iterations,
+        status: held.status,
+        test: held.test,
+    }))
+}
+
 /// The rigid-joint estimates of each run that moves both ways (every run if none does),
 /// averaged with the runs' regression rows as weights; `(estimates, rows)`.
 fn pooled_rigid_estimates(data: &FitData) -> ([f64; 4], usize) {
@@ -2384,6 +2494,7 @@ pub fn polish_contact(
         direct_intervals: false,
         breakaway_search: false,
         ridge_search: false,
+        static_hold: false,
         ..FitSettings::default()
     };
     let on_window = fit_campaign(&m0.with_params(&q)?, &window, &fs)?;

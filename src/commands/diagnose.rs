@@ -116,6 +116,7 @@ pub fn run(args: Args) -> Result<()> {
             direct_intervals: false,
             breakaway_search: false,
             ridge_search: false,
+            static_hold: false,
             ..FitSettings::default()
         };
         let inputs: Vec<&Path> = files.read.iter().map(PathBuf::as_path).collect();

@@ -318,6 +318,7 @@ impl Stage for Diagnose {
             direct_intervals: false,
             breakaway_search: false,
             ridge_search: false,
+            static_hold: false,
             ..FitSettings::default()
         };
         let files: Vec<&Path> = ctx.files.iter().map(PathBuf::as_path).collect();

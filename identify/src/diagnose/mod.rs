@@ -608,6 +608,7 @@ fn fixed_weight_settings(
         friction_grid: FrictionGrid::Coordinate,
         // Nor the friction ridge search.
         ridge_search: false,
+        static_hold: false,
         ..FitSettings::default()
     }
 }
@@ -807,6 +808,7 @@ impl Scoring<'_> {
             friction_grid: FrictionGrid::Coordinate,
             // Nor the friction ridge search.
             ridge_search: false,
+            static_hold: false,
             ..FitSettings::default()
         };
         if !(self.direct_start && self.settled) {
