@@ -248,8 +248,9 @@ fn identify_regrid_refits_with_the_other_friction_grid_and_keeps_the_lower_cost(
 /// `--no-ridge-search`: the friction ridge search (on by default: its note or its profile
 /// line is in every fit's notes where Coulomb and viscous friction are free) does not run,
 /// and the parameter file's provenance says so.
-#[test]
-fn identify_no_ridge_search_skips_the_search_and_records_it() {
+/// `flexarm identify` on a 5-run campaign with and without `flag`: by default a note holds
+/// `note`, with the flag none does, and the parameter file's `settings.<key>` says which.
+fn default_step_turned_off_by(flag: &str, note: &str, key: &str) {
     let dir = tempfile::tempdir().unwrap();
     let camp = dir.path().join("camp");
     let truth = dir.path().join("truth.json");
@@ -266,9 +267,9 @@ fn identify_no_ridge_search_skips_the_search_and_records_it() {
             .as_array()
             .unwrap()
             .iter()
-            .any(|n| n.as_str().unwrap().contains("friction ridge search"))
+            .any(|n| n.as_str().unwrap().contains(note))
     };
-    for (flag, on) in [(None, true), (Some("--no-ridge-search"), false)] {
+    for (flag, on) in [(None, true), (Some(flag), false)] {
         let pf = dir.path().join(format!("fit-{on}.json"));
         let mut args = vec![
             "identify",
@@ -285,47 +286,16 @@ fn identify_no_ridge_search_skips_the_search_and_records_it() {
         let v = common::json(&args);
         assert_eq!(ran(&v), on, "{flag:?}: {:#?}", v["notes"]);
         let p = common::json_file(&pf);
-        assert_eq!(p["settings"]["ridge_search"], on, "{flag:?}");
+        assert_eq!(p["settings"][key], on, "{flag:?}");
     }
 }
 
 #[test]
-fn identify_static_hold_runs_the_held_lm_and_records_it() {
-    let dir = tempfile::tempdir().unwrap();
-    let camp = dir.path().join("camp");
-    let truth = dir.path().join("truth.json");
-    common::generate(
-        &camp,
-        &truth,
-        5,
-        "step:2,torque_ramp:1,free_random:1",
-        Some("joint_friction,modal_damping"),
-    );
-    let c = camp.to_str().unwrap();
-    let ran = |v: &serde_json::Value| {
-        v["notes"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .any(|n| n.as_str().unwrap().contains("static levels held"))
-    };
-    for (flag, on) in [(None, false), (Some("--static-hold"), true)] {
-        let pf = dir.path().join(format!("fit-{on}.json"));
-        let mut args = vec![
-            "identify",
-            c,
-            "--rig",
-            "paper",
-            "--effects",
-            "joint_friction,modal_damping",
-            "--params-out",
-            pf.to_str().unwrap(),
-            "--json",
-        ];
-        args.extend(flag);
-        let v = common::json(&args);
-        assert_eq!(ran(&v), on, "{flag:?}: {:#?}", v["notes"]);
-        let p = common::json_file(&pf);
-        assert_eq!(p["settings"]["static_hold"], on, "{flag:?}");
-    }
+fn identify_no_ridge_search_skips_the_search_and_records_it() {
+    default_step_turned_off_by("--no-ridge-search", "friction ridge search", "ridge_search");
+}
+
+#[test]
+fn identify_no_static_hold_skips_the_held_lm_and_records_it() {
+    default_step_turned_off_by("--no-static-hold", "static level held", "static_hold");
 }

@@ -4,7 +4,7 @@
 //! 6), the fitter started from one symmetric guess with the per-direction parameters free.
 //!
 //! `cargo run --release -p flexarm-identify --example stiction_sweep -- --seeds 20 [--first 1]
-//!  [--no-breakaway-search] [--no-ridge-search] [--static-hold] [--notes]` prints per seed and level the
+//!  [--no-breakaway-search] [--no-ridge-search] [--no-static-hold] [--notes]` prints per seed and level the
 //! estimate against the truth, its error, whether the 95 % interval holds the truth and the
 //! interval (with `--notes`, the fit's notes), then per level how many seeds are within
 //! 10 %, how many intervals hold the truth, and their median width.
@@ -32,7 +32,7 @@ fn main() {
     let settings = FitSettings {
         breakaway_search: !args.iter().any(|a| a == "--no-breakaway-search"),
         ridge_search: !args.iter().any(|a| a == "--no-ridge-search"),
-        static_hold: args.iter().any(|a| a == "--static-hold"),
+        static_hold: !args.iter().any(|a| a == "--no-static-hold"),
         ..FitSettings::default()
     };
     let rig = Rig::paper();

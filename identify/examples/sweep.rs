@@ -17,8 +17,8 @@
 //! restarts' costs are printed before the seed's line. With `--direct-start`:
 //! `FitSettings::direct_start` (the direct-replay fit refined closed-loop, kept when cheaper).
 //! `--stall-restarts N`, `--no-direct-intervals`, `--no-breakaway-search` and
-//! `--no-ridge-search` set those defaults of `FitSettings` (`--static-hold` turns on
-//! `FitSettings::static_hold`), `--friction-grid joint|coordinate`
+//! `--no-ridge-search` and `--no-static-hold` set those defaults of `FitSettings`,
+//! `--friction-grid joint|coordinate`
 //! and `--regrid X` its `friction_grid` and `regrid_above`. With `--z`: per seed, where the
 //! truth sits in each interval (its distance from the estimate over the interval's half on
 //! that side; beyond ±1 is out), the fit's cost on the data's noise levels over n/2, and the
@@ -81,7 +81,7 @@ fn main() {
         direct_intervals: !args.iter().any(|a| a == "--no-direct-intervals"),
         breakaway_search: !args.iter().any(|a| a == "--no-breakaway-search"),
         ridge_search: !args.iter().any(|a| a == "--no-ridge-search"),
-        static_hold: args.iter().any(|a| a == "--static-hold"),
+        static_hold: !args.iter().any(|a| a == "--no-static-hold"),
         friction_grid: match get("--friction-grid").as_deref() {
             None | Some("joint") => flexarm_identify::fit::FrictionGrid::Joint,
             Some("coordinate") => flexarm_identify::fit::FrictionGrid::Coordinate,

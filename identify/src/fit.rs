@@ -119,18 +119,18 @@ pub struct FitSettings {
     /// after the search). No effect unless both levels are free.
     #[serde(default = "default_ridge_search")]
     pub ridge_search: bool,
-    /// Last, LM with the static friction levels held where the scan and the searches left
-    /// them; its end point, with the Jacobian there, is the fit's when it costs less
-    /// ([`static_held_lm`]). Off by default. The cost is a staircase in a static level (a
-    /// torque ramp breaks away on the same sample for every level within one D/A count) and
-    /// the optimum can sit on a step's edge: every LM step that lowers the level by a hair
-    /// falls off it (the cost of seed 9 of the identify sweep rose by 1.3·10⁵ there), so LM
-    /// stops with the other parameters short of their optimum (seeds 9 and 20: the sensor
-    /// filter −15.8 and −21.0 % off; held, +4.9 and −5.9 %, at costs 0.3 and 0.1 % lower).
-    /// On the 20-seed sweep it brings every parameter within tolerance on every seed, but
-    /// the intervals at its optima hold the truth less often (ζ₁ on 17 of 20 seeds, ζ₂ on
-    /// 17; on the stiction sweep every level's on fewer), so it is not the default. No
-    /// effect unless a static level is free.
+    /// Last, LM with the static friction level held where the scan and the searches left
+    /// it; its end point, with the Jacobian there, is the fit's when it costs less
+    /// ([`static_held_lm`]); the direct-replay refinement of the intervals holds it too. The
+    /// cost is a staircase in the static level (a torque ramp breaks away on the same sample
+    /// for every level within one D/A count) and the optimum can sit on a step's edge: every
+    /// LM step that lowers the level by a hair falls off it (the cost of seed 9 of the
+    /// identify sweep rose by 1.3·10⁵ there), so LM stops with the other parameters short of
+    /// their optimum (seeds 9 and 20: the sensor filter −15.8 and −21.0 % off; held, +4.7 and
+    /// −5.3 %, at lower costs). Not with per-direction levels (`friction_static_neg_nm`
+    /// free): on the stiction sweep the held LM lowered the cost of starts whose negative
+    /// level was further off (seed 3: −7.7 → −13.0 %) and fewer breakaway intervals held the
+    /// truth (17 and 13 of 20 against 20 and 16). No effect unless the static level is free.
     #[serde(default = "default_static_hold")]
     pub static_hold: bool,
 }
@@ -174,7 +174,7 @@ fn default_ridge_search() -> bool {
 }
 
 fn default_static_hold() -> bool {
-    false
+    true
 }
 
 fn default_regrid_above() -> f64 {
@@ -837,7 +837,10 @@ fn with_direct_intervals(
                     static_scan: false,
                     breakaway_search: false,
                     ridge_search: false,
-                    static_hold: false,
+                    // With the static level held for the fit's last LM, the direct
+                    // replay's LM holds it too: it would otherwise stop on the same
+                    // step's edge.
+                    static_hold: settings.static_hold,
                     ..settings.clone()
                 },
             )
@@ -1328,16 +1331,16 @@ fn fit_once(
         );
     }
     let held = if settings.static_hold {
-        static_held_lm(model, &problem, &rep, &lm_settings)?
+        static_held_lm(model, &problem, &rep.params, rep.cost, &lm_settings)?
     } else {
         None
     };
     match held {
         Some(h) => {
             notes.push(format!(
-                "friction_static_nm: LM with the static level(s) held went on to a lower cost \
-                 ({} iterations, cost {:.1} -> {:.1}); the fit ends there (its Jacobian with \
-                 every free parameter)",
+                "friction_static_nm: LM with the static level held went on to a lower cost ({} \
+                 iterations, cost {:.1} -> {:.1}); the fit ends there (its Jacobian with every \
+                 free parameter)",
                 h.iterations, rep.cost, h.cost
             ));
             lm_iterations += h.iterations;
@@ -1356,12 +1359,15 @@ fn fit_once(
                 damping: rep.damping,
             };
             prof.lap(
-                &format!("static levels held ({} it)", h.iterations),
+                &format!("static level held ({} it)", h.iterations),
                 &mut notes,
             );
         }
         None if settings.static_hold => {
-            prof.lap("static levels held (no lower cost)", &mut notes);
+            prof.lap(
+                "static level held (no lower cost, or per-direction levels)",
+                &mut notes,
+            );
         }
         None => {}
     }
@@ -2015,12 +2021,14 @@ struct HeldStatic {
     test: Option<lm::ConvergenceTest>,
 }
 
-/// [`FitSettings::static_hold`]: LM from the optimum `rep` with every free static friction
-/// level held (on `problem`'s weights); its end point when it costs less than `rep`.
+/// [`FitSettings::static_hold`]: LM from `x0` (cost `c0`) with the free static friction level
+/// held (on `problem`'s weights); its end point when it costs less than `c0`. `None` with
+/// per-direction levels free.
 fn static_held_lm(
     model: &ArmModel,
     problem: &OeProblem<'_>,
-    rep: &lm::LmReport,
+    x0: &[f64],
+    c0: f64,
     lm_settings: &LmSettings,
 ) -> Result<Option<HeldStatic>> {
     let names = problem.free_names();
@@ -2029,10 +2037,12 @@ fn static_held_lm(
         .filter(|n| !STATIC_LEVELS.contains(&n.as_str()))
         .cloned()
         .collect();
-    if rest.len() == names.len() || rest.is_empty() || !rep.cost.is_finite() {
+    // Per-direction levels: not held ([`FitSettings::static_hold`]).
+    let per_direction = names.iter().any(|n| n == "friction_static_neg_nm");
+    if per_direction || rest.len() == names.len() || rest.is_empty() || !c0.is_finite() {
         return Ok(None);
     }
-    let p = problem.params_at(&rep.params)?;
+    let p = problem.params_at(x0)?;
     let Ok(m) = model.with_params(&p) else {
         return Ok(None);
     };
@@ -2049,7 +2059,7 @@ fn static_held_lm(
     // The cost on `problem` itself (the same weights and runs: the same number, recomputed
     // so that the comparison cannot rest on a different layout).
     let cost = half_sq(&lm::LeastSquaresProblem::residuals(problem, &x));
-    Ok((cost.is_finite() && cost < rep.cost).then_some(HeldStatic {
+    Ok((cost.is_finite() && cost < c0).then_some(HeldStatic {
         x,
         cost,
         iterations: held.iterations,

@@ -4,8 +4,10 @@
 //! ζ₁ +66.8 %, the filter −77 % (README, identification table). Four starts find the basin
 //! of the truth, and so do the further starts `FitSettings::stall_restarts` adds when LM
 //! ends stalled within two iterations of the staged start, as it does there. (With the
-//! coordinate-wise stage-1 friction grid, `FrictionGrid::Coordinate`: the default joint grid
-//! starts seed 1 in the truth's basin, with no stall to restart from.)
+//! coordinate-wise stage-1 friction grid, `FrictionGrid::Coordinate`, and without the
+//! static-level hold, `FitSettings::static_hold`: the default joint grid starts seed 1 in
+//! the truth's basin, with no stall to restart from, and with the hold the single start's
+//! ζ₁ comes within tolerance.)
 
 mod oe_common;
 use oe_common as common;
@@ -14,10 +16,12 @@ use flexarm_datasets::Truth;
 use flexarm_identify::fit::{fit_campaign, FitResult, FitSettings, FrictionGrid};
 
 /// The default settings with the coordinate-wise stage-1 friction grid (the start that
-/// lands seed 1 in its wrong basin).
+/// lands seed 1 in its wrong basin) and without the static-level hold (which takes the
+/// single start out of it).
 fn coordinate() -> FitSettings {
     FitSettings {
         friction_grid: FrictionGrid::Coordinate,
+        static_hold: false,
         ..FitSettings::default()
     }
 }

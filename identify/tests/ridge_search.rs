@@ -8,18 +8,15 @@
 //! - seed 19: only the profile (every free parameter following) does.
 //!
 //! With the search the fit's Coulomb and viscous levels come out closer to the truth, within
-//! 0.2 %, and their intervals hold it.
+//! 0.2 %, and their intervals hold it. Both fits run without the static-level hold
+//! (`FitSettings::static_hold`), which runs after the search: on these two seeds the hold
+//! alone also takes LM off the ledge (to the same cost within 0.003 %).
 
 mod oe_common;
 use oe_common as common;
 
 use flexarm_identify::fit::{common_cost, default_free, fit_campaign, FitResult, FitSettings};
 use flexarm_simulate::Rig;
-
-fn error(fit: &FitResult, truth: &flexarm_datasets::Truth, name: &str) -> f64 {
-    let e = fit.estimates.iter().find(|e| e.name == name).unwrap();
-    e.value / truth.params[name] - 1.0
-}
 
 fn holds(fit: &FitResult, truth: &flexarm_datasets::Truth, name: &str) -> bool {
     let e = fit.estimates.iter().find(|e| e.name == name).unwrap();
@@ -38,11 +35,20 @@ fn check(seed: u64, direction: &str) {
         &data,
         &FitSettings {
             ridge_search: false,
+            static_hold: false,
             ..FitSettings::default()
         },
     )
     .unwrap();
-    let with = fit_campaign(&nominal, &data, &FitSettings::default()).unwrap();
+    let with = fit_campaign(
+        &nominal,
+        &data,
+        &FitSettings {
+            static_hold: false,
+            ..FitSettings::default()
+        },
+    )
+    .unwrap();
     let note = with
         .notes
         .iter()
@@ -65,7 +71,10 @@ fn check(seed: u64, direction: &str) {
         "seed {seed}: cost on the data's noise levels {c1:.1} with the search, {c0:.1} without"
     );
     for name in ["friction_coulomb_nm", "friction_viscous_nms"] {
-        let (e0, e1) = (error(&without, &truth, name), error(&with, &truth, name));
+        let (e0, e1) = (
+            common::rel_error(&without, &truth, name),
+            common::rel_error(&with, &truth, name),
+        );
         assert!(
             e1.abs() < e0.abs() && e1.abs() < 2e-3,
             "seed {seed}: {name} {:+.3} % with the search, {:+.3} % without",

@@ -104,12 +104,12 @@ pub struct Args {
     /// cost of stick-slip runs has ledges LM stops on.
     #[arg(long)]
     pub no_ridge_search: bool,
-    /// Last, run LM with the static friction levels held where the searches left them and
-    /// keep its end point when it costs less. The cost is a staircase in a static level and
-    /// LM can stop on a step's edge with the other parameters short of their optimum; the
-    /// intervals at the held optimum hold the truth less often, so it is off by default.
+    /// Keep the fit where LM leaves the static friction level. By default LM runs once more
+    /// with it held where the searches left it, and its end point is kept when it costs
+    /// less: the cost is a staircase in the level, and LM can stop on a step's edge with the
+    /// other parameters short of their optimum (not with per-direction levels).
     #[arg(long)]
-    pub static_hold: bool,
+    pub no_static_hold: bool,
     /// How the staged start grids Coulomb and viscous friction on the free-motion runs
     /// (they trade against each other on a torque ramp's slide).
     #[arg(long, value_enum, default_value_t = FrictionGridArg::Joint)]
@@ -176,7 +176,7 @@ pub fn run(args: Args) -> Result<()> {
         direct_intervals: !args.no_direct_intervals,
         breakaway_search: !args.no_breakaway_search,
         ridge_search: !args.no_ridge_search,
-        static_hold: args.static_hold,
+        static_hold: !args.no_static_hold,
         friction_grid: match args.friction_grid {
             FrictionGridArg::Joint => FrictionGrid::Joint,
             FrictionGridArg::Coordinate => FrictionGrid::Coordinate,

@@ -142,3 +142,9 @@ pub fn asymmetric_friction_spec(seed: u64) -> String {
 /// The symmetric guess of [`asymmetric_friction_spec`]'s campaigns.
 pub const ASYMMETRIC_FRICTION_GUESS: &str =
     "joint_friction:static=0.09,coulomb=0.07,static_neg=0.09,coulomb_neg=0.07,viscous=0.002";
+
+/// The relative error of `fit`'s estimate of `name` against the truth.
+pub fn rel_error(fit: &flexarm_identify::fit::FitResult, truth: &Truth, name: &str) -> f64 {
+    let e = fit.estimates.iter().find(|e| e.name == name).unwrap();
+    e.value / truth.params[name] - 1.0
+}
