@@ -71,10 +71,7 @@ fn main() {
                         method,
                         stall_restarts: 0,
                         direct_intervals: false,
-                        breakaway_search: false,
-                        ridge_search: false,
-                        static_hold: false,
-                        ..FitSettings::default()
+                        ..FitSettings::default().without_final_searches()
                     };
                     fits.push((format!("{} fit from {from}", method.as_str()), m0, fs));
                 }
@@ -84,10 +81,7 @@ fn main() {
                     direct_start: true,
                     stall_restarts: 0,
                     direct_intervals: false,
-                    breakaway_search: false,
-                    ridge_search: false,
-                    static_hold: false,
-                    ..FitSettings::default()
+                    ..FitSettings::default().without_final_searches()
                 };
                 fits.push(("direct-start fit from stock".into(), &stock, fs));
             }

@@ -247,6 +247,22 @@ impl Default for FitSettings {
     }
 }
 
+impl FitSettings {
+    /// These settings without the searches that follow the final LM: the breakaway-level
+    /// search and range ([`FitSettings::breakaway_search`]), the friction ridge search
+    /// ([`FitSettings::ridge_search`]) and the static-level hold
+    /// ([`FitSettings::static_hold`]). For refits from an optimum and for diagnose, whose
+    /// sweeps did not measure them.
+    pub fn without_final_searches(self) -> Self {
+        FitSettings {
+            breakaway_search: false,
+            ridge_search: false,
+            static_hold: false,
+            ..self
+        }
+    }
+}
+
 /// The parameters moved by default: everything the effects and the locked model bring that
 /// the standard experiments excite (modal frequencies and damping, friction, sensor
 /// stiffness, delay, filter cut-off). Inertia, sensor mass, contact gap/restitution/sensor
@@ -835,13 +851,11 @@ fn with_direct_intervals(
                     direct_intervals: false,
                     reweight_passes: 0,
                     static_scan: false,
-                    breakaway_search: false,
-                    ridge_search: false,
                     // With the static level held for the fit's last LM, the direct
                     // replay's LM holds it too: it would otherwise stop on the same
                     // step's edge.
                     static_hold: settings.static_hold,
-                    ..settings.clone()
+                    ..settings.clone().without_final_searches()
                 },
             )
         });
@@ -1344,11 +1358,10 @@ fn fit_once(
                 h.iterations, rep.cost, h.cost
             ));
             lm_iterations += h.iterations;
-            let residuals = lm::LeastSquaresProblem::residuals(&problem, &h.x);
-            let jacobian = lm::LeastSquaresProblem::jacobian(&problem, &h.x, &residuals);
+            let jacobian = lm::LeastSquaresProblem::jacobian(&problem, &h.x, &h.residuals);
             rep = lm::LmReport {
                 params: h.x,
-                residuals,
+                residuals: h.residuals,
                 jacobian,
                 cost: h.cost,
                 status: h.status,
@@ -2015,6 +2028,8 @@ fn breakaway_level_search(
 /// What [`static_held_lm`] found: a point of lower cost in `problem`'s coordinates.
 struct HeldStatic {
     x: Vec<f64>,
+    /// `problem`'s residuals at `x`.
+    residuals: Vec<f64>,
     cost: f64,
     iterations: u64,
     status: FitStatus,
@@ -2056,11 +2071,13 @@ fn static_held_lm(
     let Ok(x) = problem.to_x(&q) else {
         return Ok(None);
     };
-    // The cost on `problem` itself (the same weights and runs: the same number, recomputed
-    // so that the comparison cannot rest on a different layout).
-    let cost = half_sq(&lm::LeastSquaresProblem::residuals(problem, &x));
+    // The residuals on `problem` itself (the same weights and runs, in its layout): the
+    // fit's report and intervals go on from them.
+    let residuals = lm::LeastSquaresProblem::residuals(problem, &x);
+    let cost = half_sq(&residuals);
     Ok((cost.is_finite() && cost < c0).then_some(HeldStatic {
         x,
+        residuals,
         cost,
         iterations: held.iterations,
         status: held.status,
@@ -2502,10 +2519,7 @@ pub fn polish_contact(
         direct_start: false,
         starts: 1,
         direct_intervals: false,
-        breakaway_search: false,
-        ridge_search: false,
-        static_hold: false,
-        ..FitSettings::default()
+        ..FitSettings::default().without_final_searches()
     };
     let on_window = fit_campaign(&m0.with_params(&q)?, &window, &fs)?;
     let mut out = fit.clone();

@@ -114,10 +114,7 @@ pub fn run(args: Args) -> Result<()> {
             staged_start: false,
             // The diagnosis' own intervals: diagnose does not widen them.
             direct_intervals: false,
-            breakaway_search: false,
-            ridge_search: false,
-            static_hold: false,
-            ..FitSettings::default()
+            ..FitSettings::default().without_final_searches()
         };
         let inputs: Vec<&Path> = files.read.iter().map(PathBuf::as_path).collect();
         let pf = ParamFile::from_fit(&args.rig, modes, &d.final_model, &d.fit, &fs, &inputs)?;

@@ -316,10 +316,7 @@ impl Stage for Diagnose {
             initial_estimates: false,
             // The diagnosis' own intervals: diagnose does not widen them.
             direct_intervals: false,
-            breakaway_search: false,
-            ridge_search: false,
-            static_hold: false,
-            ..FitSettings::default()
+            ..FitSettings::default().without_final_searches()
         };
         let files: Vec<&Path> = ctx.files.iter().map(PathBuf::as_path).collect();
         let pf = ParamFile::from_fit(

@@ -603,13 +603,10 @@ fn fixed_weight_settings(
         // in for the early-stall restarts.
         stall_restarts: 0,
         direct_intervals: false,
-        breakaway_search: false,
         // Nor the joint friction grid: diagnose keeps the staged start its sweeps measured.
         friction_grid: FrictionGrid::Coordinate,
-        // Nor the friction ridge search.
-        ridge_search: false,
-        static_hold: false,
-        ..FitSettings::default()
+        // Nor the searches after the final LM.
+        ..FitSettings::default().without_final_searches()
     }
 }
 
@@ -802,14 +799,11 @@ impl Scoring<'_> {
             // Diagnose reports its accepted parameters' intervals as this fit gives them;
             // the hull is not measured on its sweeps.
             direct_intervals: false,
-            // Nor the breakaway-level search and range: diagnose's sweeps did not measure them.
-            breakaway_search: false,
             // Nor the joint friction grid (the staged start its sweeps measured).
             friction_grid: FrictionGrid::Coordinate,
-            // Nor the friction ridge search.
-            ridge_search: false,
-            static_hold: false,
-            ..FitSettings::default()
+            // Nor the searches after the final LM (the breakaway-level search and range, the
+            // ridge search, the static-level hold): diagnose's sweeps did not measure them.
+            ..FitSettings::default().without_final_searches()
         };
         if !(self.direct_start && self.settled) {
             return self.score(model, fit_campaign(model, self.est, &fs)?);
