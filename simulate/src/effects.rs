@@ -14,7 +14,7 @@ use crate::modes;
 use crate::rig::Rig;
 
 /// The effect names of cli.md.
-pub const EFFECT_NAMES: [&str; 7] = [
+pub const EFFECT_NAMES: [&str; 8] = [
     "contact_separation",
     "joint_friction",
     "modal_damping",
@@ -22,6 +22,7 @@ pub const EFFECT_NAMES: [&str; 7] = [
     "sensor_filter",
     "unmodeled_mode",
     "torque_saturation",
+    "hub_root_coupling",
 ];
 
 /// Default magnitudes when an effect is switched on without values: the paper's reports
@@ -171,6 +172,7 @@ impl Effects {
                 self.torque_saturation_nm
                     .get_or_insert(rig_limit.unwrap_or(7.5));
             }
+            "hub_root_coupling" => self.hub_root_coupling = true,
             _ => unreachable!("checked against EFFECT_NAMES"),
         }
     }
@@ -344,6 +346,8 @@ impl ArmModel {
             }
         }
         let mut effects = effects;
+        // A rig of the consistent formulation keeps it under any effect set.
+        effects.hub_root_coupling |= rig.formulation == crate::rig::Formulation::Consistent;
         if let Some(z) = effects.modal_damping.as_mut() {
             let last = z.last().copied().unwrap_or(defaults::MODAL_ZETA);
             z.resize(m.n_modes(), last);

@@ -306,6 +306,11 @@ pub struct HybridSim {
     meas_force_row: Vec<f64>,
     tip_row: Vec<f64>,
     strain_row: Option<Vec<f64>>,
+    /// The hub row over q ([`ArmModel::hub_row`], zero on the sensor's coordinate): torque
+    /// and friction act through it, the encoder and the tachometer read it.
+    hub: Vec<f64>,
+    /// `hub` is `e₀` (the paper's formulation): θ and θ̇ are read without a dot product.
+    hub_plain: bool,
     phases: Vec<Option<Phase>>,
     r_x: DMatrix<f64>,
     r_w: DMatrix<f64>,
@@ -434,13 +439,18 @@ impl HybridSim {
             r[1..1 + g.len()].copy_from_slice(g);
             r
         });
-        // rhs = R_x x + R_w w with R_x = [−K, −D, 0], R_w = [b, c].
+        let mut hub = vec![0.0; nq];
+        hub[..n_link].copy_from_slice(&model.hub_row());
+        let hub_plain = !e.hub_root_coupling;
+        // rhs = R_x x + R_w w with R_x = [−K, −D, 0], R_w = [g, g τ_offset].
         let mut r_x = DMatrix::zeros(nq, nx);
         r_x.view_mut((0, 0), (nq, nq)).copy_from(&(-&k));
         r_x.view_mut((0, nq), (nq, nq)).copy_from(&(-&d));
         let mut r_w = DMatrix::zeros(nq, 2);
-        r_w[(0, 0)] = 1.0;
-        r_w[(0, 1)] = model.torque_offset_nm;
+        for i in 0..nq {
+            r_w[(i, 0)] = hub[i];
+            r_w[(i, 1)] = hub[i] * model.torque_offset_nm;
+        }
         let mut meas_force_row = force_row.clone();
         let a_filter = if n_filter > 0 {
             let f = e.sensor_filter.as_ref().unwrap();
@@ -492,6 +502,8 @@ impl HybridSim {
             meas_force_row,
             tip_row,
             strain_row,
+            hub,
+            hub_plain,
             phases: (0..8).map(|_| None).collect(),
             r_x,
             r_w,
@@ -531,6 +543,26 @@ impl HybridSim {
         0.5 * v.dot(&(&self.m * &v)) + 0.5 * q.dot(&(&self.k * &q))
     }
 
+    /// Hub angle `g · q` of a state.
+    #[inline]
+    fn hub_angle(&self, x: &[f64]) -> f64 {
+        if self.hub_plain {
+            x[0]
+        } else {
+            dot(&self.hub, &x[..self.nq])
+        }
+    }
+
+    /// Hub rate `g · q̇` of a state.
+    #[inline]
+    fn hub_rate(&self, x: &[f64]) -> f64 {
+        if self.hub_plain {
+            x[self.nq]
+        } else {
+            dot(&self.hub, &x[self.nq..2 * self.nq])
+        }
+    }
+
     fn phase_index(contact: bool, fric: Fric) -> usize {
         (contact as usize) * 4 + fric.index()
     }
@@ -550,9 +582,7 @@ impl HybridSim {
             );
         }
         if fric == Fric::Stick {
-            let mut e = DVector::zeros(nq);
-            e[0] = 1.0;
-            cols.push(e);
+            cols.push(DVector::from_column_slice(&self.hub));
         }
         let na = cols.len();
         let mut kkt = DMatrix::zeros(nq + na, nq + na);
@@ -565,10 +595,17 @@ impl HybridSim {
         }
         let mut r_w = self.r_w.clone();
         if let Some(f) = self.friction() {
-            match fric {
-                Fric::SlipPos => r_w[(0, 1)] -= f.coulomb_pos(),
-                Fric::SlipNeg => r_w[(0, 1)] += f.coulomb_neg(),
-                _ => {}
+            let level = match fric {
+                Fric::SlipPos => -f.coulomb_pos(),
+                Fric::SlipNeg => f.coulomb_neg(),
+                _ => 0.0,
+            };
+            if level != 0.0 {
+                for i in 0..nq {
+                    if self.hub[i] != 0.0 {
+                        r_w[(i, 1)] += level * self.hub[i];
+                    }
+                }
             }
         }
         let mut rhs = DMatrix::zeros(nq + na, nx + 2);
@@ -663,8 +700,11 @@ impl HybridSim {
                     ));
                 }
                 Fric::SlipPos | Fric::SlipNeg => {
+                    let sign = if fric == Fric::SlipPos { 1.0 } else { -1.0 };
                     let mut av = vec![0.0; nx];
-                    av[nq] = if fric == Fric::SlipPos { 1.0 } else { -1.0 };
+                    for i in 0..nq {
+                        av[nq + i] = sign * self.hub[i];
+                    }
                     let kind = if fric == Fric::SlipPos {
                         EventKind::VelPos
                     } else {
@@ -905,9 +945,9 @@ impl HybridSim {
             EventKind::VelPos | EventKind::VelNeg => {
                 // A continuous crossing (interpolated to θ̇ ≈ 0) starts sticking; a velocity
                 // that jumped across zero (an impact impulse) just reverses the slip.
-                let v = st.x[self.nq];
+                let v = self.hub_rate(&st.x);
                 if v.abs() <= 1e-9 {
-                    st.x[self.nq] = 0.0;
+                    self.zero_hub_rate(&mut st.x);
                     st.fric = Fric::Stick;
                 } else {
                     st.fric = if v > 0.0 {
@@ -916,6 +956,26 @@ impl HybridSim {
                         Fric::SlipNeg
                     };
                 }
+            }
+        }
+    }
+
+    /// Sets the hub rate to zero: `θ̇ = 0` in the paper's formulation; with the hub on the
+    /// root slope the mass-consistent projection `Δq̇ = −M⁻¹g (gᵀM⁻¹g)⁻¹ (g · q̇)` (the
+    /// least kinetic-energy change that stops the hub).
+    fn zero_hub_rate(&self, x: &mut [f64]) {
+        let nq = self.nq;
+        if self.hub_plain {
+            x[nq] = 0.0;
+            return;
+        }
+        let rate = self.hub_rate(x);
+        let g = DVector::from_column_slice(&self.hub);
+        let mg = &self.minv * &g;
+        let gmg = g.dot(&mg);
+        if gmg > 0.0 {
+            for i in 0..nq {
+                x[nq + i] -= mg[i] * rate / gmg;
             }
         }
     }
@@ -945,9 +1005,7 @@ impl HybridSim {
         let target_n = if bounce { -self.restitution * vn } else { 0.0 };
         let mut cols = vec![w.clone()];
         if st.fric == Fric::Stick {
-            let mut e = DVector::zeros(nq);
-            e[0] = 1.0;
-            cols.push(e);
+            cols.push(DVector::from_column_slice(&self.hub));
         }
         let wm = DMatrix::from_columns(&cols);
         let g_mat = wm.transpose() * &self.minv * &wm;
@@ -964,7 +1022,7 @@ impl HybridSim {
         st.contact = !bounce;
         // The impulse may reverse a slipping joint: friction follows the new velocity.
         if matches!(st.fric, Fric::SlipPos | Fric::SlipNeg) {
-            let v = st.x[nq];
+            let v = self.hub_rate(&st.x);
             st.fric = if v > 0.0 {
                 Fric::SlipPos
             } else if v < 0.0 {
@@ -1016,8 +1074,8 @@ impl HybridSim {
         }
         let fric = match self.friction() {
             None => Fric::Off,
-            Some(_) if x[nq] > 0.0 => Fric::SlipPos,
-            Some(_) if x[nq] < 0.0 => Fric::SlipNeg,
+            Some(_) if self.hub_rate(&x) > 0.0 => Fric::SlipPos,
+            Some(_) if self.hub_rate(&x) < 0.0 => Fric::SlipNeg,
             Some(_) => Fric::Stick,
         };
         let contact = self.layout == Layout::Unilateral
@@ -1052,8 +1110,8 @@ impl HybridSim {
                 dot(&self.meas_force_row, &st.x) + noise(meas.force_noise_n),
                 q_force,
             );
-            let theta = quant(st.x[0] + noise(meas.theta_noise_rad), q_theta);
-            let theta_dot = quant(st.x[nq] + noise(meas.theta_dot_noise_rad_s), q_vel);
+            let theta = quant(self.hub_angle(&st.x) + noise(meas.theta_noise_rad), q_theta);
+            let theta_dot = quant(self.hub_rate(&st.x) + noise(meas.theta_dot_noise_rad_s), q_vel);
             let u = law.torque(k, t, force, theta, theta_dot);
             tr.t.push(t);
             tr.tau_cmd.push(u);

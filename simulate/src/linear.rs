@@ -94,6 +94,11 @@ fn run_fixed<const N: usize>(
     let mut x = [0.0; N];
     x.copy_from_slice(x0);
     let nq = N / 2;
+    let plain = plain_hub(d);
+    let mut hth = [0.0; N];
+    hth.copy_from_slice(&d.continuous.h_theta);
+    let mut hthd = [0.0; N];
+    hthd.copy_from_slice(&d.continuous.h_theta_dot);
     let ts = d.sample_period_s;
     let n = tr.t.len();
     let mut strain = tr.strain.take();
@@ -105,11 +110,16 @@ fn run_fixed<const N: usize>(
         // Two-accumulator dots: f is on the recursion's critical path (f → u → x).
         let f = dot_fixed(&h, &x);
         let tip = dot_fixed(&ht, &x);
-        let u = law.torque(k, t, f, x[0], x[nq]);
+        let (th, thd) = if plain {
+            (x[0], x[nq])
+        } else {
+            (dot_fixed(&hth, &x), dot_fixed(&hthd, &x))
+        };
+        let u = law.torque(k, t, f, th, thd);
         tr.t[k] = t;
         tr.tau_cmd[k] = u;
-        tr.theta[k] = x[0];
-        tr.theta_dot[k] = x[nq];
+        tr.theta[k] = th;
+        tr.theta_dot[k] = thd;
         tr.tip_m[k] = tip;
         force[k] = f;
         if let (Some(s), Some(hs)) = (strain.as_mut(), hs.as_ref()) {
@@ -136,14 +146,23 @@ fn run_dyn(d: &Discrete, law: &Law, x0: &[f64], tr: &mut Trace, force: &mut [f64
         s.resize(n, 0.0);
     }
     let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(a, b)| a * b).sum::<f64>();
+    let plain = plain_hub(d);
     for k in 0..n {
         let t = k as f64 * d.sample_period_s;
         let f = dot(&d.continuous.h_force, &x);
-        let u = law.torque(k, t, f, x[0], x[nq]);
+        let (th, thd) = if plain {
+            (x[0], x[nq])
+        } else {
+            (
+                dot(&d.continuous.h_theta, &x),
+                dot(&d.continuous.h_theta_dot, &x),
+            )
+        };
+        let u = law.torque(k, t, f, th, thd);
         tr.t[k] = t;
         tr.tau_cmd[k] = u;
-        tr.theta[k] = x[0];
-        tr.theta_dot[k] = x[nq];
+        tr.theta[k] = th;
+        tr.theta_dot[k] = thd;
         tr.tip_m[k] = dot(&d.continuous.h_tip, &x);
         force[k] = f;
         if let (Some(s), Some(hs)) = (strain.as_mut(), d.continuous.h_strain.as_ref()) {
@@ -155,6 +174,14 @@ fn run_dyn(d: &Discrete, law: &Law, x0: &[f64], tr: &mut Trace, force: &mut [f64
         std::mem::swap(&mut x, &mut xn);
     }
     tr.strain = strain;
+}
+
+/// Whether the encoder and tachometer read the first coordinate and its rate (the paper's
+/// formulation), so the loops read them without a dot product.
+fn plain_hub(d: &Discrete) -> bool {
+    let nq = d.continuous.n_q;
+    let unit = |row: &[f64], at: usize| row.iter().enumerate().all(|(i, &v)| v == (i == at) as u8 as f64);
+    unit(&d.continuous.h_theta, 0) && unit(&d.continuous.h_theta_dot, nq)
 }
 
 /// Dot product with a two-way split accumulation (shorter dependency chain than a plain fold).

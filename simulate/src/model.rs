@@ -163,6 +163,14 @@ pub struct Effects {
     pub unmodeled_modes: usize,
     /// Actuator torque limit in N·m.
     pub torque_saturation_nm: Option<f64>,
+    /// The consistent formulation (effect `hub_root_coupling`): the hub's inertia, the motor
+    /// torque, the joint friction and the measured hub angle and rate act on the beam's root
+    /// slope `θ + Σ y_i'(0) ν_i` instead of on θ alone. The hub-inertia mode shapes of Eq. 2
+    /// already contain the hub's motion; the paper's Appendix A couples the hub to θ again
+    /// (`../shared/seed/NOTES.md`, item 5; Barbieri and Özgüner, ASME J. Dyn. Sys. Meas.
+    /// Control 110, 1988). Off: the paper's formulation.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub hub_root_coupling: bool,
 }
 
 impl Effects {
@@ -189,6 +197,9 @@ impl Effects {
         }
         if self.torque_saturation_nm.is_some() {
             v.push("torque_saturation");
+        }
+        if self.hub_root_coupling {
+            v.push("hub_root_coupling");
         }
         v
     }
@@ -253,6 +264,11 @@ pub struct StateSpace {
     pub h_tip: Vec<f64>,
     /// Strain row `(h/2) Σ y_i''(x_g) ν_i`, if the gauge is known.
     pub h_strain: Option<Vec<f64>>,
+    /// Measured hub angle (encoder) row: `θ` in the paper's formulation, the root slope
+    /// `θ + Σ y_i'(0) ν_i` with `hub_root_coupling`.
+    pub h_theta: Vec<f64>,
+    /// Measured hub rate (tachometer) row: the hub angle's row on the velocity half.
+    pub h_theta_dot: Vec<f64>,
 }
 
 /// Eq. 8: `x_{k+1} = Φ x_k + Γ u_k`, `y_k = H x_k`.
@@ -324,7 +340,10 @@ impl ArmModel {
             sample_period_s: rig.sample_period_s,
             strain_gain: None,
             torque_offset_nm: 0.0,
-            effects: Effects::default(),
+            effects: Effects {
+                hub_root_coupling: rig.formulation == crate::rig::Formulation::Consistent,
+                ..Effects::default()
+            },
             measurement: Measurement::default(),
             chain: rig.signal_chain.clone(),
             rig_filter_hz: rig.sensor.as_ref().and_then(|s| s.filter_hz),
@@ -352,20 +371,70 @@ impl ArmModel {
         self.modal.n_modes()
     }
 
-    /// Mass and stiffness of the free link (Appendix A, any n): coordinates (θ, ν).
+    /// Root slopes `y_i'(0)` of the mode shapes: from the solved shapes when known, else
+    /// from the orthogonality of the hub-inertia shapes to the rigid rotation,
+    /// `2E_i + I_h y_i'(0) = 0` (NOTES.md item 5; exact for shapes solved without a tip mass,
+    /// as Table 2's are).
+    pub fn root_slopes(&self) -> Vec<f64> {
+        match &self.modal.shapes {
+            Some(sh) if sh.len() == self.n_modes() => {
+                sh.iter().map(|s| s.derivative(1, 0.0)).collect()
+            }
+            _ => self
+                .modal
+                .e
+                .iter()
+                .map(|e| -2.0 * e / self.hub_inertia_kg_m2)
+                .collect(),
+        }
+    }
+
+    /// The hub row `g` over (θ, ν): hub angle `= g · q`. `(1, 0, .., 0)` in the paper's
+    /// formulation, `(1, y₁'(0), .., yₙ'(0))` with `hub_root_coupling`. The motor torque and
+    /// the joint friction act through it (generalized force `g τ`), the encoder and the
+    /// tachometer read it.
+    pub fn hub_row(&self) -> Vec<f64> {
+        let mut g = vec![0.0; self.n_modes() + 1];
+        g[0] = 1.0;
+        if self.effects.hub_root_coupling {
+            g[1..].copy_from_slice(&self.root_slopes());
+        }
+        g
+    }
+
+    /// Mass and stiffness of the free link, any n, coordinates (θ, ν). The paper's formulation
+    /// (Appendix A): the hub inertia on θ alone, stiffness `ω_i²` on `2C_ii`. With
+    /// `hub_root_coupling` (the consistent one): the hub inertia on the root slope,
+    /// `M = M_beam + I_h g gᵀ`, and the modal stiffness `ω_i² M_ii`, so that each shape
+    /// keeps its Eq. 2 frequency (for exact shapes M is diagonal: NOTES.md item 5).
     pub fn free_matrices(&self) -> (DMatrix<f64>, DMatrix<f64>) {
         let n = self.n_modes();
         let md = &self.modal;
         let mut m = DMatrix::zeros(n + 1, n + 1);
         let mut k = DMatrix::zeros(n + 1, n + 1);
-        m[(0, 0)] = 2.0 * md.a + self.hub_inertia_kg_m2;
+        m[(0, 0)] = 2.0 * md.a;
         for i in 0..n {
             m[(0, i + 1)] = 2.0 * md.e[i];
             m[(i + 1, 0)] = 2.0 * md.e[i];
             for j in 0..n {
                 m[(i + 1, j + 1)] = 2.0 * md.c[i][j];
             }
-            k[(i + 1, i + 1)] = md.omega_sq[i];
+        }
+        if self.effects.hub_root_coupling {
+            let g = self.hub_row();
+            for r in 0..=n {
+                for c in 0..=n {
+                    m[(r, c)] += self.hub_inertia_kg_m2 * g[r] * g[c];
+                }
+            }
+            for i in 0..n {
+                k[(i + 1, i + 1)] = md.omega_sq[i] * m[(i + 1, i + 1)];
+            }
+        } else {
+            m[(0, 0)] += self.hub_inertia_kg_m2;
+            for i in 0..n {
+                k[(i + 1, i + 1)] = md.omega_sq[i];
+            }
         }
         (m, k)
     }
@@ -394,19 +463,35 @@ impl ArmModel {
         Ok((m, k))
     }
 
-    /// Linear damping on (θ, ν): modal damping `2 ζ_i ω_i (2C_ii)` and viscous joint friction.
+    /// Linear damping on (θ, ν): modal damping `2 ζ_i ω_i M_ii` (`M_ii = 2C_ii` in the paper's
+    /// formulation, the modal mass with the hub's share under `hub_root_coupling`) and viscous
+    /// joint friction on the hub rate (`c_v g gᵀ`).
     pub fn damping_matrix(&self) -> DMatrix<f64> {
         let n = self.n_modes();
         let mut d = DMatrix::zeros(n + 1, n + 1);
+        let coupled = self.effects.hub_root_coupling;
+        let g = self.hub_row();
         if let Some(z) = &self.effects.modal_damping {
             for i in 0..n {
                 let zeta = z.get(i).copied().unwrap_or(0.0);
-                d[(i + 1, i + 1)] =
-                    2.0 * zeta * self.modal.omega_sq[i].sqrt() * 2.0 * self.modal.c[i][i];
+                let mii = if coupled {
+                    2.0 * self.modal.c[i][i] + self.hub_inertia_kg_m2 * g[i + 1] * g[i + 1]
+                } else {
+                    2.0 * self.modal.c[i][i]
+                };
+                d[(i + 1, i + 1)] = 2.0 * zeta * self.modal.omega_sq[i].sqrt() * mii;
             }
         }
         if let Some(f) = &self.effects.joint_friction {
-            d[(0, 0)] += f.viscous_nms;
+            if coupled {
+                for r in 0..=n {
+                    for c in 0..=n {
+                        d[(r, c)] += f.viscous_nms * g[r] * g[c];
+                    }
+                }
+            } else {
+                d[(0, 0)] += f.viscous_nms;
+            }
         }
         d
     }
@@ -458,10 +543,15 @@ impl ArmModel {
                 a[(nq + i) * nx + nq + j] = -md[(i, j)];
             }
         }
+        let g = self.hub_row();
         let mut b = vec![0.0; nx];
         for i in 0..nq {
-            b[nq + i] = minv[(i, 0)];
+            b[nq + i] = (0..nq).map(|j| minv[(i, j)] * g[j]).sum();
         }
+        let mut h_theta = vec![0.0; nx];
+        h_theta[..nq].copy_from_slice(&g);
+        let mut h_theta_dot = vec![0.0; nx];
+        h_theta_dot[nq..].copy_from_slice(&g);
         let j = self.tip_row();
         let mut h_tip = vec![0.0; nx];
         h_tip[..nq].copy_from_slice(&j);
@@ -483,6 +573,8 @@ impl ArmModel {
             h_force,
             h_tip,
             h_strain,
+            h_theta,
+            h_theta_dot,
         })
     }
 
@@ -506,11 +598,14 @@ impl ArmModel {
         })
     }
 
-    /// Static response of the locked model to a joint torque: `z = K⁻¹ F`, `F = (τ, 0, ..)`.
+    /// Static response of the locked model to a joint torque: `z = K⁻¹ F`, `F = g τ`
+    /// ([`ArmModel::hub_row`]: `(τ, 0, ..)` in the paper's formulation).
     pub fn locked_static(&self, torque_nm: f64) -> Result<Vec<f64>> {
         let (_, k) = self.locked_matrices()?;
-        let mut f = nalgebra::DVector::zeros(k.nrows());
-        f[0] = torque_nm;
+        let f = nalgebra::DVector::from_iterator(
+            k.nrows(),
+            self.hub_row().into_iter().map(|g| g * torque_nm),
+        );
         let z = k.lu().solve(&f).ok_or(SimError::Singular {
             context: "locked stiffness K",
         })?;

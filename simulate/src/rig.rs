@@ -41,6 +41,29 @@ pub struct Rig {
     /// Tabulated modal data (the paper's Table 2), used by `--modes table`.
     #[serde(default)]
     pub modal_table: Option<ModalTable>,
+    /// How the modal model couples the hub to the beam (default `paper`): `consistent` builds
+    /// every model of this rig with the effect `hub_root_coupling` on (the hub's inertia, the
+    /// torque and the measured hub angle on the beam's root slope).
+    #[serde(default, skip_serializing_if = "Formulation::is_paper")]
+    pub formulation: Formulation,
+}
+
+/// The modal model's formulation of the hub (`formulation` in a rig file).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Formulation {
+    /// The seed paper's Appendix A: the hub inertia, the torque and the tachometer on θ.
+    #[default]
+    Paper,
+    /// The hub on the beam's root slope `θ + Σ y_i'(0) ν_i` (NOTES.md item 5).
+    Consistent,
+}
+
+impl Formulation {
+    /// True for the paper's formulation (the default, left out of written rig files).
+    pub fn is_paper(&self) -> bool {
+        *self == Formulation::Paper
+    }
 }
 
 fn default_period() -> f64 {

@@ -1,7 +1,8 @@
 //! Closed-loop poles of the discrete locked model under Eq. 9, the critical gain, and sweeps.
 //!
 //! With `u_k = K_f (H x_k − f_d) − K_v θ̇_k + l f_d`, the homogeneous part of the loop is
-//! `x_{k+1} = (Φ + Γ (K_f H − K_v e_θ̇ᵀ)) x_k`; its eigenvalues are the closed-loop poles.
+//! `x_{k+1} = (Φ + Γ (K_f H − K_v h_θ̇)) x_k` (`h_θ̇` the tachometer's row: `e_θ̇ᵀ` in the
+//! paper's formulation); its eigenvalues are the closed-loop poles.
 
 use crate::classify::{classify_run, Classification, ClassifySettings};
 use crate::error::{Result, SimError};
@@ -14,16 +15,16 @@ use nalgebra::Complex;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// Closed-loop matrix `Φ + Γ (K_f H − K_v e_θ̇ᵀ)` (row-major).
+/// Closed-loop matrix `Φ + Γ (K_f H − K_v h_θ̇)` (row-major).
 pub fn closed_loop_matrix(d: &Discrete, kf: f64, kv: f64) -> Vec<f64> {
     let nx = d.n_x();
-    let nq = d.continuous.n_q;
     let mut a = d.phi.clone();
     for i in 0..nx {
         for j in 0..nx {
             let mut kj = kf * d.continuous.h_force[j];
-            if j == nq {
-                kj -= kv;
+            let rate = d.continuous.h_theta_dot[j];
+            if rate != 0.0 {
+                kj -= kv * rate;
             }
             a[i * nx + j] += d.gamma[i] * kj;
         }

@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Signature {
     /// `separation`, `impacts`, `delay`, `stick`, `damping`, `missing_mode`, `filter`,
-    /// `saturation`.
+    /// `saturation`, `resonances`.
     pub name: String,
     /// The measured number.
     pub value: f64,
@@ -148,6 +148,7 @@ pub fn compute(model: &ArmModel, views: &[RunView<'_>]) -> Vec<Signature> {
         missing_mode(model, views),
         filter(views, qf),
         saturation(views, qa, qf),
+        resonances(views),
     ];
     // An effect that is already in the model cannot be proposed again.
     for s in out.iter_mut() {
@@ -705,6 +706,94 @@ fn missing_mode(model: &ArmModel, views: &[RunView<'_>]) -> Signature {
         &["unmodeled_mode"],
         detail,
     )
+}
+
+/// Resonances of the measured joint-rate response (τ → θ̇, Welch H1) that the model's
+/// simulation of the same run puts at other frequencies: for each run with free motion
+/// (`free_random`) or a force loop (`closed_loop`, `open_then_closed`), the peaks of the
+/// measured and the simulated response are matched (nearest within 20 %; farther ones are
+/// [`missing_mode`]'s) and the largest relative offset of the two most prominent measured
+/// peaks is the value. A model whose modal frequencies are fitted cannot place the free and
+/// the contact resonances both where the data have them when its hub coupling is wrong
+/// (the paper's formulation against a consistent rig: free 32.1/117.7 Hz against locked
+/// 18.5/102.3 Hz from the same ω_i, where the hub-on-the-root-slope model has 23.7/82.5
+/// against 16.6/58.1 Hz; NOTES.md item 5), so the signature points to
+/// `hub_root_coupling`. Threshold: 3 %, or two frequency bins of the estimate relative to
+/// the peak where that is more.
+fn resonances(views: &[RunView<'_>]) -> Signature {
+    let mut worst: Option<(f64, f64, f64, String, f64)> = None;
+    for v in views {
+        let (Some(thd), Some(sim)) = (&v.run.theta_dot, v.sim) else {
+            continue;
+        };
+        if !matches!(
+            v.run.experiment.as_str(),
+            "free_random" | "closed_loop" | "open_then_closed"
+        ) || sim.theta_dot.len() != thd.len()
+        {
+            continue;
+        }
+        let fs = 1.0 / v.run.sample_period_s;
+        let Ok(cfg) = WelchConfig::for_record(thd.len(), 8) else {
+            continue;
+        };
+        let (Ok(a), Ok(b)) = (
+            frf_h1(&v.run.tau_cmd, thd, fs, &cfg),
+            frf_h1(&sim.tau_cmd, &sim.theta_dot, fs, &cfg),
+        ) else {
+            continue;
+        };
+        let pc = PeakConfig {
+            min_coherence: 0.6,
+            min_prominence_db: 10.0,
+            band_hz: (5.0, 0.45 * fs),
+            ..PeakConfig::default()
+        };
+        let mut measured = find_resonances_frf(&a, &pc);
+        let simulated = find_resonances_frf(&b, &pc);
+        if simulated.is_empty() {
+            continue;
+        }
+        measured.sort_by(|x, y| y.prominence_db.total_cmp(&x.prominence_db));
+        let bin = a.freq_hz.get(1).copied().unwrap_or(0.0) - a.freq_hz[0];
+        for m in measured.iter().take(2) {
+            let near = simulated
+                .iter()
+                .map(|s| s.hz)
+                .min_by(|x, y| (x / m.hz - 1.0).abs().total_cmp(&(y / m.hz - 1.0).abs()))
+                .expect("non-empty");
+            let rel = 100.0 * (near / m.hz - 1.0).abs();
+            let threshold = (3.0f64).max(100.0 * 2.0 * bin / m.hz);
+            if rel > 20.0 {
+                continue;
+            }
+            let excess = rel / threshold;
+            if worst.as_ref().is_none_or(|w| excess > w.0 / w.1) {
+                worst = Some((rel, threshold, m.hz, v.run.experiment.clone(), near));
+            }
+        }
+    }
+    match worst {
+        Some((rel, threshold, hz, exp, near)) => Signature::new(
+            "resonances",
+            rel,
+            threshold,
+            "%",
+            &["hub_root_coupling"],
+            format!(
+                "the {exp} run's joint-rate response peaks at {hz:.1} Hz where the model's \
+                 simulation of it peaks at {near:.1} Hz ({rel:.1} % off)"
+            ),
+        ),
+        None => Signature::new(
+            "resonances",
+            0.0,
+            3.0,
+            "%",
+            &["hub_root_coupling"],
+            "no resonance of the measured joint-rate response to compare".into(),
+        ),
+    }
 }
 
 /// High-frequency attenuation and phase lag of the force against the model: the time
