@@ -398,6 +398,7 @@ fn replay_model(
             sensor_filter: e.sensor_filter.or(base.sensor_filter),
             unmodeled_modes: e.unmodeled_modes.max(base.unmodeled_modes),
             torque_saturation_nm: e.torque_saturation_nm.or(base.torque_saturation_nm),
+            hub_root_coupling: e.hub_root_coupling || base.hub_root_coupling,
         };
         m.effects = Effects::default();
         m = m.with_effects(rig, merged)?;
