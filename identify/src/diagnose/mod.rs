@@ -1970,6 +1970,10 @@ pub fn diagnose(
         let mut extra: Vec<String> = Vec::new();
         if cur_stage.fit_percent < SWAP_BELOW_FIT_PERCENT {
             let on = cur_model.effects.names();
+            // The formulation switch never joins the union (it is screened in the rounds and
+            // offered by the runner-up swap): it changes what every modal frequency means,
+            // and a union refit that carried it spoiled separation-friction of the foreign
+            // set (held-out 95.5 → 20.7 %; it had passed one round's screening by 1.5 points).
             let fired = baseline_signatures
                 .iter()
                 .chain(sigs.iter())
@@ -1977,7 +1981,9 @@ pub fn diagnose(
                 .flat_map(|s| &s.points_to);
             push_candidates(
                 &mut extra,
-                fired.chain(&ever_passed),
+                fired
+                    .chain(&ever_passed)
+                    .filter(|e| e.as_str() != "hub_root_coupling"),
                 settings,
                 &excluded,
                 &on,

@@ -148,7 +148,7 @@ pub fn compute(model: &ArmModel, views: &[RunView<'_>]) -> Vec<Signature> {
         missing_mode(model, views),
         filter(views, qf),
         saturation(views, qa, qf),
-        resonances(views),
+        resonances(model, views),
     ];
     // An effect that is already in the model cannot be proposed again.
     for s in out.iter_mut() {
@@ -708,39 +708,49 @@ fn missing_mode(model: &ArmModel, views: &[RunView<'_>]) -> Signature {
     )
 }
 
-/// Resonances of the measured joint-rate response (τ → θ̇, Welch H1) that the model's
-/// simulation of the same run puts at other frequencies: for each run with free motion
-/// (`free_random`) or a force loop (`closed_loop`, `open_then_closed`), the peaks of the
-/// measured and the simulated response are matched (nearest within 20 %; farther ones are
-/// [`missing_mode`]'s) and the largest relative offset of the two most prominent measured
-/// peaks is the value. A model whose modal frequencies are fitted cannot place the free and
-/// the contact resonances both where the data have them when its hub coupling is wrong
-/// (the paper's formulation against a consistent rig: free 32.1/117.7 Hz against locked
-/// 18.5/102.3 Hz from the same ω_i, where the hub-on-the-root-slope model has 23.7/82.5
-/// against 16.6/58.1 Hz; NOTES.md item 5), so the signature points to
-/// `hub_root_coupling`. Threshold: 3 %, or two frequency bins of the estimate relative to
-/// the peak where that is more.
-fn resonances(views: &[RunView<'_>]) -> Signature {
+/// Resonances of the measured joint-rate response (τ → θ̇, Welch H1) away from the model's
+/// natural frequencies: the free-motion runs' peaks against the model's free frequencies,
+/// the force-loop runs' (`closed_loop`, `open_then_closed`: the H1 estimate from the
+/// logged torque is the locked plant's response) against its locked ones. The two most
+/// prominent peaks of each run are matched to the nearest model frequency within 40 % and
+/// the largest relative offset is the value. A model whose modal frequencies are fitted
+/// cannot place the free and the locked resonances both where the data have them when its
+/// hub coupling is wrong: the paper's formulation puts a consistent rig's first free
+/// resonance 36 % high (32.1 against 23.7 Hz from the same ω₁; NOTES.md item 5), so the
+/// signature points to `hub_root_coupling`. Threshold: 3 %, or two frequency bins of the
+/// estimate relative to the peak where that is more.
+fn resonances(model: &ArmModel, views: &[RunView<'_>]) -> Signature {
+    let above_1hz = |hz: Vec<f64>| -> Vec<f64> { hz.into_iter().filter(|h| *h > 1.0).collect() };
+    let (fm, fk) = model.free_matrices();
+    let free = above_1hz(ArmModel::natural_hz(&fm, &fk).unwrap_or_default());
+    let locked = above_1hz(
+        model
+            .locked_matrices()
+            .ok()
+            .and_then(|(m, k)| ArmModel::natural_hz(&m, &k).ok())
+            .unwrap_or_default(),
+    );
     let mut worst: Option<(f64, f64, f64, String, f64)> = None;
+    // The free-motion peaks, ascending: with the hub on the root slope the free natural
+    // frequencies are the ω_i themselves, so they start the candidate's modal frequencies.
+    let mut free_peaks: Option<Vec<f64>> = None;
     for v in views {
-        let (Some(thd), Some(sim)) = (&v.run.theta_dot, v.sim) else {
+        let Some(thd) = &v.run.theta_dot else {
             continue;
         };
-        if !matches!(
-            v.run.experiment.as_str(),
-            "free_random" | "closed_loop" | "open_then_closed"
-        ) || sim.theta_dot.len() != thd.len()
-        {
+        let nominal = match v.run.experiment.as_str() {
+            "free_random" => &free,
+            "closed_loop" | "open_then_closed" => &locked,
+            _ => continue,
+        };
+        if nominal.is_empty() {
             continue;
         }
         let fs = 1.0 / v.run.sample_period_s;
         let Ok(cfg) = WelchConfig::for_record(thd.len(), 8) else {
             continue;
         };
-        let (Ok(a), Ok(b)) = (
-            frf_h1(&v.run.tau_cmd, thd, fs, &cfg),
-            frf_h1(&sim.tau_cmd, &sim.theta_dot, fs, &cfg),
-        ) else {
+        let Ok(a) = frf_h1(&v.run.tau_cmd, thd, fs, &cfg) else {
             continue;
         };
         let pc = PeakConfig {
@@ -750,41 +760,52 @@ fn resonances(views: &[RunView<'_>]) -> Signature {
             ..PeakConfig::default()
         };
         let mut measured = find_resonances_frf(&a, &pc);
-        let simulated = find_resonances_frf(&b, &pc);
-        if simulated.is_empty() {
-            continue;
+        if v.run.experiment == "free_random" && free_peaks.is_none() && !measured.is_empty() {
+            let mut hz: Vec<f64> = measured.iter().map(|r| r.hz).collect();
+            hz.sort_by(f64::total_cmp);
+            free_peaks = Some(hz);
         }
         measured.sort_by(|x, y| y.prominence_db.total_cmp(&x.prominence_db));
-        let bin = a.freq_hz.get(1).copied().unwrap_or(0.0) - a.freq_hz[0];
+        let bin = a.freq_hz.get(1).copied().unwrap_or(0.0) - a.freq_hz.first().copied().unwrap_or(0.0);
         for m in measured.iter().take(2) {
-            let near = simulated
+            let near = nominal
                 .iter()
-                .map(|s| s.hz)
+                .copied()
                 .min_by(|x, y| (x / m.hz - 1.0).abs().total_cmp(&(y / m.hz - 1.0).abs()))
                 .expect("non-empty");
             let rel = 100.0 * (near / m.hz - 1.0).abs();
-            let threshold = (3.0f64).max(100.0 * 2.0 * bin / m.hz);
-            if rel > 20.0 {
+            if rel > 40.0 {
                 continue;
             }
-            let excess = rel / threshold;
-            if worst.as_ref().is_none_or(|w| excess > w.0 / w.1) {
+            let threshold = (3.0f64).max(100.0 * 2.0 * bin / m.hz);
+            if worst.as_ref().is_none_or(|w| rel / threshold > w.0 / w.1) {
                 worst = Some((rel, threshold, m.hz, v.run.experiment.clone(), near));
             }
         }
     }
+    let initial: Vec<(String, f64)> = free_peaks
+        .unwrap_or_default()
+        .into_iter()
+        .take(model.n_modes())
+        .enumerate()
+        .map(|(i, hz)| (format!("mode{}_hz", i + 1), hz))
+        .collect();
     match worst {
-        Some((rel, threshold, hz, exp, near)) => Signature::new(
-            "resonances",
-            rel,
-            threshold,
-            "%",
-            &["hub_root_coupling"],
-            format!(
-                "the {exp} run's joint-rate response peaks at {hz:.1} Hz where the model's \
-                 simulation of it peaks at {near:.1} Hz ({rel:.1} % off)"
-            ),
-        ),
+        Some((rel, threshold, hz, exp, near)) => {
+            let mut sig = Signature::new(
+                "resonances",
+                rel,
+                threshold,
+                "%",
+                &["hub_root_coupling"],
+                format!(
+                    "the {exp} run's joint-rate response peaks at {hz:.1} Hz where the model's \
+                     nearest natural frequency is {near:.1} Hz ({rel:.1} % off)"
+                ),
+            );
+            sig.initial = initial;
+            sig
+        }
         None => Signature::new(
             "resonances",
             0.0,
