@@ -198,6 +198,21 @@ pub fn run_experiment(
         },
     )?;
     let trace = sim.run(&law, n, None)?;
+    Ok(SimulatedRun {
+        metadata: run_metadata(model, exp, &law, run_id, contact),
+        trace,
+    })
+}
+
+/// The run-format.md metadata of one simulated experiment (shared by the modal and the
+/// finite-element generators).
+pub(crate) fn run_metadata(
+    model: &ArmModel,
+    exp: &Experiment,
+    law: &Law,
+    run_id: &str,
+    contact: bool,
+) -> Vec<(String, String)> {
     let mut md: Vec<(String, String)> = vec![
         ("run_id".into(), run_id.to_string()),
         ("rig".into(), model.rig.clone()),
@@ -214,7 +229,7 @@ pub fn run_experiment(
         md.push(("kv".into(), format!("{}", e.kv)));
         md.push(("f_d".into(), format!("{}", e.fd)));
     }
-    if let Law::PositionLoop { kp, kd, .. } = &law {
+    if let Law::PositionLoop { kp, kd, .. } = law {
         // The position loop of the free tests (`controller` stays `open_loop`, the
         // run-format.md value for "no force loop"): its gains, and how the excitation was
         // made, so the run can be replayed in closed loop ([`replay_law_with`]). Extra keys,
@@ -240,10 +255,7 @@ pub fn run_experiment(
     if let Some((x, _)) = &model.strain_gain {
         md.push(("strain_x_m".into(), format!("{x}")));
     }
-    Ok(SimulatedRun {
-        metadata: md,
-        trace,
-    })
+    md
 }
 
 /// What a run's metadata says about how to replay it: the law (Eq. 9 with the logged gains,

@@ -1111,7 +1111,10 @@ impl HybridSim {
                 q_force,
             );
             let theta = quant(self.hub_angle(&st.x) + noise(meas.theta_noise_rad), q_theta);
-            let theta_dot = quant(self.hub_rate(&st.x) + noise(meas.theta_dot_noise_rad_s), q_vel);
+            let theta_dot = quant(
+                self.hub_rate(&st.x) + noise(meas.theta_dot_noise_rad_s),
+                q_vel,
+            );
             let u = law.torque(k, t, force, theta, theta_dot);
             tr.t.push(t);
             tr.tau_cmd.push(u);

@@ -46,6 +46,7 @@ pub mod classify;
 pub mod effects;
 pub mod error;
 pub mod experiments;
+pub mod fe;
 pub mod hybrid;
 pub mod law;
 pub mod linalg;

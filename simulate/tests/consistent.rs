@@ -22,7 +22,10 @@ fn root_slopes_follow_from_orthogonality() {
     // Table 2: y_i'(0) = −2E_i / I_h = 39.45 and 8.00 (NOTES.md item 5).
     let m = coupled(ModeSource::Table);
     let s = m.root_slopes();
-    assert!((s[0] - 39.45).abs() < 0.01 && (s[1] - 8.00).abs() < 0.01, "{s:?}");
+    assert!(
+        (s[0] - 39.45).abs() < 0.01 && (s[1] - 8.00).abs() < 0.01,
+        "{s:?}"
+    );
     // The solver's shapes give the same slopes from their derivative at the root.
     let solved = coupled(ModeSource::Solve);
     let t = solved.root_slopes();
@@ -40,7 +43,11 @@ fn consistent_model_is_diagonal_with_eq2_frequencies() {
         for j in 0..n {
             if i != j {
                 let scale = (mm[(i, i)] * mm[(j, j)]).sqrt();
-                assert!(mm[(i, j)].abs() < 1e-6 * scale, "M[{i}][{j}] = {}", mm[(i, j)]);
+                assert!(
+                    mm[(i, j)].abs() < 1e-6 * scale,
+                    "M[{i}][{j}] = {}",
+                    mm[(i, j)]
+                );
                 assert!(kk[(i, j)].abs() < 1e-9 * kk.abs().max(), "K[{i}][{j}]");
             }
         }
@@ -51,7 +58,10 @@ fn consistent_model_is_diagonal_with_eq2_frequencies() {
         let exact = w2.sqrt() / std::f64::consts::TAU;
         assert!((h / exact - 1.0).abs() < 1e-9, "{h} vs {exact}");
     }
-    assert!((hz[0] - 23.68).abs() < 0.01 && (hz[1] - 82.45).abs() < 0.01, "{hz:?}");
+    assert!(
+        (hz[0] - 23.68).abs() < 0.01 && (hz[1] - 82.45).abs() < 0.01,
+        "{hz:?}"
+    );
 }
 
 #[test]
@@ -97,7 +107,10 @@ fn hybrid_and_linear_agree_under_coupling() {
     let ks = m.sensor.as_ref().unwrap().stiffness_n_per_m;
     let f_static: f64 = m.tip_row().iter().zip(&z).map(|(a, b)| a * b).sum::<f64>() * ks;
     // The rigid limit: torque / length.
-    assert!((f_static - exp.torque_nm / m.length_m).abs() < 1e-9 * f_static, "{f_static}");
+    assert!(
+        (f_static - exp.torque_nm / m.length_m).abs() < 1e-9 * f_static,
+        "{f_static}"
+    );
 }
 
 #[test]
@@ -117,7 +130,10 @@ fn stuck_joint_holds_the_hub_not_theta() {
     exp.duration_s = 1.0;
     let run = run_experiment(&m, &exp, "r", HybridOptions::default()).unwrap();
     let max_theta = run.trace.theta.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-    assert!(max_theta < 1e-12, "hub moved {max_theta} rad under a stuck joint");
+    assert!(
+        max_theta < 1e-12,
+        "hub moved {max_theta} rad under a stuck joint"
+    );
     // Above breakaway it slides.
     exp.torque_nm = 1.0;
     let run = run_experiment(&m, &exp, "r", HybridOptions::default()).unwrap();

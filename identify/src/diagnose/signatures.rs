@@ -766,7 +766,8 @@ fn resonances(model: &ArmModel, views: &[RunView<'_>]) -> Signature {
             free_peaks = Some(hz);
         }
         measured.sort_by(|x, y| y.prominence_db.total_cmp(&x.prominence_db));
-        let bin = a.freq_hz.get(1).copied().unwrap_or(0.0) - a.freq_hz.first().copied().unwrap_or(0.0);
+        let bin =
+            a.freq_hz.get(1).copied().unwrap_or(0.0) - a.freq_hz.first().copied().unwrap_or(0.0);
         for m in measured.iter().take(2) {
             let near = nominal
                 .iter()
