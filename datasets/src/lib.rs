@@ -10,6 +10,14 @@
 //! chunked, zstd, the `flexarm.run` metadata record), with the logger timing of
 //! [`LoggerTiming`]: jittered time stamps and one topic at a different rate.
 //!
+//! Two simulators can write the runs ([`generator`]): the modal hybrid simulator (default:
+//! the model the fitter fits) or the finite-element link of `flexarm_simulate::fe`
+//! (`--generator fe`: every mode of the mesh, the hub on the beam's root slope), with the
+//! same experiments, files and timing per seed; the truth then records what the FE is in
+//! the fitter's terms (Eq. 2's frequencies, `hub_root_coupling`, the third mode where
+//! [`third_mode`] finds it above the noise). [`spread`] draws the rig itself per seed
+//! (`--rig-spread`). `docs/datasets.md` has the measured figures.
+//!
 //! ```
 //! use flexarm_datasets::{generate, CampaignSpec, MemoryWriter};
 //! use flexarm_simulate::Rig;
@@ -27,12 +35,19 @@
 //!   signals are computed at `k T`, the logged times deviate from it.
 //! - No dropped or reordered messages: every instant of every topic is written.
 //! - The slower topic exists only in MCAP (a table has one clock).
+//! - The FE generator's truth names only what the contract can name: the third mode
+//!   (`mode3_hz`), not the fourth and higher ones the FE also has.
 
 #![warn(missing_docs)]
 
+pub mod generator;
 pub mod output;
+pub mod spread;
+pub mod third_mode;
 
+pub use generator::{FeTruth, Generator, ThirdModeTest, DEFAULT_FE_ELEMENTS};
 pub use output::{write_run_file, DirWriter, Format, LoggerTiming, SlowSignal};
+pub use spread::{draw_rig, RigDrawn};
 
 use flexarm_simulate::experiments::{run_experiment, Experiment, ExperimentKind, SimulatedRun};
 use flexarm_simulate::hybrid::HybridOptions;
@@ -189,6 +204,10 @@ pub struct CampaignSpec {
     pub timing: LoggerTiming,
     /// Add the measurement chain (A/D quantisation, sensor noise); default true.
     pub measurement: bool,
+    /// Draw the rig itself from the seed ([`spread`]; `--rig-spread`); default false.
+    pub rig_spread: bool,
+    /// The simulator that writes the runs ([`generator`]; default the modal one).
+    pub generator: Generator,
 }
 
 impl CampaignSpec {
@@ -207,6 +226,8 @@ impl CampaignSpec {
             ],
             timing: LoggerTiming::campaign(),
             measurement: true,
+            rig_spread: false,
+            generator: Generator::Modal,
         }
     }
 
@@ -264,6 +285,11 @@ pub struct Truth {
     pub seed: u64,
     /// Rig name.
     pub rig: String,
+    /// The simulator that wrote the runs: `modal` or `fe`.
+    pub generator: &'static str,
+    /// The finite-element rig (`generator = fe` only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fe: Option<FeTruth>,
     /// Effects that are on (cli.md names).
     pub effects_on: Vec<String>,
     /// Every parameter of the true model (cli.md names), SI units.
@@ -274,6 +300,9 @@ pub struct Truth {
     pub measurement: Measurement,
     /// Logger timing (jitter, latency, the slower signal) as applied.
     pub timing: LoggerTiming,
+    /// The rig drawn by `--rig-spread` (absent without it: the rig is the named one).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rig_drawn: Option<RigDrawn>,
     /// Per run.
     pub runs: Vec<RunTruth>,
 }
@@ -361,21 +390,39 @@ pub fn generate(
             reason: "no runs requested".into(),
         });
     }
+    spec.generator
+        .validate(&spec.rig, &spec.rig.name, spec.effects.as_deref())?;
+    let (rig, rig_drawn) = if spec.rig_spread {
+        let (r, d) = spread::draw_rig(&spec.rig, spec.seed)?;
+        (r, Some(d))
+    } else {
+        (spec.rig.clone(), None)
+    };
+    let fe = match spec.generator {
+        Generator::Modal => None,
+        Generator::Fe { elements, modes } => Some(generator::FeRig::new(&rig, elements, modes)?),
+    };
     let mut rng = Rng::new(spec.seed);
+    // The FE's truth is Eq. 2 solved exactly for its rig (what its free frequencies
+    // converge to), never a table.
     let base = ArmModel::from_rig(
-        &spec.rig,
-        if spec.rig.modal_table.is_some() {
+        &rig,
+        if rig.modal_table.is_some() && fe.is_none() {
             ModeSource::Table
         } else {
             ModeSource::Solve
         },
         None,
     )?;
-    let effects = match &spec.effects {
+    let mut effects = match &spec.effects {
         Some(s) => effects_for(s, &base, &mut rng)?,
         None => Effects::default(),
     };
-    let mut model = base.with_effects(&spec.rig, effects)?;
+    if rig_drawn.as_ref().is_some_and(|d| d.undamped) {
+        // Drawn after the magnitudes, so that the campaign stream is the same either way.
+        effects.modal_damping = None;
+    }
+    let mut model = base.with_effects(&rig, effects)?;
     if spec.measurement {
         model.measurement = Measurement {
             quantize: model.chain.is_some(),
@@ -397,6 +444,8 @@ pub fn generate(
     let campaign_start_ns =
         START_2026_UNIX_NS + (rng.uniform() * 86_400.0).floor() as u64 * 1_000_000_000;
     let mut runs = Vec::new();
+    // What the third-mode test replays: each run's experiment and logged channels.
+    let mut logged: Vec<(String, Experiment, Vec<&'static str>)> = Vec::new();
     for (kind, count) in &spec.runs {
         for i in 0..*count {
             let mut exp = Experiment::new(*kind);
@@ -416,7 +465,10 @@ pub fn generate(
                 ExperimentKind::TorqueRamp => exp.torque_nm = rng.range(0.12, 0.25),
             }
             let run_id = format!("{}-{:02}", kind.as_str(), i + 1);
-            let r: SimulatedRun = run_experiment(&model, &exp, &run_id, HybridOptions::default())?;
+            let r: SimulatedRun = match &fe {
+                None => run_experiment(&model, &exp, &run_id, HybridOptions::default())?,
+                Some(fe) => fe.run(&model, &exp, &run_id)?,
+            };
             let tr = &r.trace;
             let mut signals: Vec<(&str, &[f64])> = vec![
                 ("tau_cmd", &tr.tau_cmd),
@@ -431,6 +483,23 @@ pub fn generate(
             }
             let mut md = r.metadata.clone();
             md.push(("generator".into(), "flexarm datasets generate".into()));
+            if let Some(fe) = &fe {
+                // Beside the simulator's own `generator_model = fe`, `fe_dofs`, `fe_substep_s`.
+                md.push(("fe_elements".into(), fe.elements.to_string()));
+                md.push((
+                    "fe_modes".into(),
+                    fe.modes.map_or("full".into(), |k| k.to_string()),
+                ));
+                logged.push((
+                    run_id.clone(),
+                    exp.clone(),
+                    signals
+                        .iter()
+                        .map(|(n, _)| *n)
+                        .filter(|n| *n != "tau_cmd")
+                        .collect(),
+                ));
+            }
             let start_time_unix_ns = campaign_start_ns + runs.len() as u64 * 600_000_000_000;
             let timing_seed = rng.next_u64();
             let record = RunRecord {
@@ -458,9 +527,33 @@ pub fn generate(
             });
         }
     }
+    let (model, fe_truth) = match &fe {
+        None => (model, None),
+        Some(fe) => {
+            let (free_hz, locked_hz) = fe.frequencies(&model)?;
+            let third_mode = fe.third_mode_test(&model, &logged)?;
+            // The truth in the fitter's terms: the consistent formulation always (the FE
+            // turns the hub with the root slope), Eq. 2's third mode where the data show it.
+            let mut e = model.effects.clone();
+            e.hub_root_coupling = true;
+            e.unmodeled_modes = usize::from(third_mode.shows);
+            let mut truth_model = base.with_effects(&rig, e)?;
+            truth_model.measurement = model.measurement.clone();
+            let t = FeTruth {
+                elements: fe.elements,
+                fe_modes: fe.modes,
+                free_hz,
+                locked_hz,
+                third_mode,
+            };
+            (truth_model, Some(t))
+        }
+    };
     let truth = Truth {
         seed: spec.seed,
         rig: spec.rig.name.clone(),
+        generator: spec.generator.name(),
+        fe: fe_truth,
         effects_on: model
             .effects
             .names()
@@ -471,6 +564,7 @@ pub fn generate(
         effects: model.effects.clone(),
         measurement: model.measurement.clone(),
         timing,
+        rig_drawn,
         runs,
     };
     Ok(Campaign { truth })

@@ -4,7 +4,10 @@
 
 use super::print_json;
 use anyhow::{bail, Context, Result};
-use flexarm_datasets::{write_campaign_dir, write_truth, CampaignSpec, LoggerTiming, SlowSignal};
+use flexarm_datasets::{
+    write_campaign_dir, write_truth, CampaignSpec, Generator, LoggerTiming, SlowSignal,
+    DEFAULT_FE_ELEMENTS,
+};
 use flexarm_simulate::Rig;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -29,8 +32,8 @@ enum Sub {
 /// Arguments of `flexarm datasets regress`.
 #[derive(Debug, clap::Args)]
 pub struct RegressArgs {
-    /// The set file.
-    #[arg(long, default_value = "datasets/regress/v1.toml")]
+    /// The set file (v2: v1's cases on the modal and the finite-element generator).
+    #[arg(long, default_value = "datasets/regress/v2.toml")]
     pub set: PathBuf,
     /// The baseline file (default: `<set>-baseline.json` beside the set).
     #[arg(long)]
@@ -79,14 +82,14 @@ fn regress(a: RegressArgs) -> Result<()> {
         );
     } else {
         println!(
-            "{:<28} {:<28} {:>12} {:>12} {:>12}  result",
+            "{:<34} {:<28} {:>12} {:>12} {:>12}  result",
             "case", "figure", "now", "baseline", "limit"
         );
         for c in report["checks"].as_array().into_iter().flatten() {
             let n =
                 |v: &serde_json::Value| v.as_f64().map_or("–".to_string(), |x| format!("{x:.5}"));
             println!(
-                "{:<28} {:<28} {:>12} {:>12} {:>12}  {}",
+                "{:<34} {:<28} {:>12} {:>12} {:>12}  {}",
                 c["case"].as_str().unwrap_or(""),
                 c["what"].as_str().unwrap_or(""),
                 n(&c["value"]),
@@ -104,6 +107,20 @@ fn regress(a: RegressArgs) -> Result<()> {
                 "{}: error: {}",
                 e["case"].as_str().unwrap_or(""),
                 e["error"].as_str().unwrap_or("")
+            );
+        }
+        for (g, s) in report["generators"].as_object().into_iter().flatten() {
+            println!(
+                "generator {g}: {} cases, {} checks, {} failed, {} errors: {}",
+                s["cases"],
+                s["checks"],
+                s["failed"],
+                s["errors"],
+                if s["pass"].as_bool() == Some(true) {
+                    "ok"
+                } else {
+                    "FAIL"
+                }
             );
         }
     }
@@ -144,6 +161,15 @@ impl From<Format> for flexarm_datasets::Format {
     }
 }
 
+/// `--generator`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum GeneratorArg {
+    /// The modal hybrid simulator (the model the fitter fits).
+    Modal,
+    /// The finite-element link (every mode of the mesh, the hub on the root slope).
+    Fe,
+}
+
 /// Arguments of `flexarm datasets generate`.
 #[derive(Debug, clap::Args)]
 pub struct GenerateArgs {
@@ -181,9 +207,50 @@ pub struct GenerateArgs {
     /// MCAP: the slow signal is published every N-th command instant (1 to 3).
     #[arg(long, default_value_t = 2)]
     pub slow_divisor: usize,
+    /// Which simulator writes the runs.
+    #[arg(long, value_enum, default_value = "modal")]
+    pub generator: GeneratorArg,
+    /// `--generator fe`: number of beam elements, at least 2 [default: 12].
+    #[arg(long)]
+    pub fe_elements: Option<usize>,
+    /// `--generator fe`: keep the hub's rigid rotation and the K lowest flexible modes
+    /// (K >= 1; contact still in physical coordinates) [default: every mode].
+    #[arg(long)]
+    pub fe_modes: Option<usize>,
+    /// Draw the rig itself from the seed: EI ×0.5–2, sensor stiffness ×0.5–2, hub inertia
+    /// ×0.8–1.25 (log-uniform), undamped on half the seeds (a named `modal_damping` is not
+    /// applied); modes solved from the drawn rig (Eq. 2), the truth records it.
+    #[arg(long)]
+    pub rig_spread: bool,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+}
+
+impl GenerateArgs {
+    /// The generator the options ask for; FE options without `--generator fe` contradict it.
+    pub fn generator(&self) -> Result<Generator> {
+        match self.generator {
+            GeneratorArg::Modal => {
+                for (flag, given) in [
+                    ("--fe-elements", self.fe_elements.is_some()),
+                    ("--fe-modes", self.fe_modes.is_some()),
+                ] {
+                    if given {
+                        bail!(
+                            "contradictory options: {flag} applies to the finite-element \
+                             generator only; add --generator fe or leave {flag} out"
+                        );
+                    }
+                }
+                Ok(Generator::Modal)
+            }
+            GeneratorArg::Fe => Ok(Generator::Fe {
+                elements: self.fe_elements.unwrap_or(DEFAULT_FE_ELEMENTS),
+                modes: self.fe_modes,
+            }),
+        }
+    }
 }
 
 /// Runs the command.
@@ -192,8 +259,13 @@ pub fn run(args: Args) -> Result<()> {
         Sub::Generate(a) => a,
         Sub::Regress(a) => return regress(a),
     };
+    let generator = a.generator()?;
     let rig = Rig::load(&a.rig).with_context(|| format!("loading rig `{}`", a.rig))?;
     let mut spec = CampaignSpec::new(rig, a.effects.clone(), a.seed);
+    spec.rig_spread = a.rig_spread;
+    spec.generator = generator;
+    // Checked here too, so that the message names the rig as given (a file's path).
+    generator.validate(&spec.rig, &a.rig, spec.effects.as_deref())?;
     spec.timing = LoggerTiming {
         jitter_s: a.jitter_s,
         latency_s: a.latency_s,
@@ -239,14 +311,18 @@ pub fn run(args: Args) -> Result<()> {
             "runs": truth.runs.len(),
             "effects": truth.effects_on,
             "seed": a.seed,
+            "generator": truth.generator,
+            "rig_spread": a.rig_spread,
             "format": flexarm_datasets::Format::from(a.format),
             "bytes": bytes,
             "elapsed_s": elapsed_s,
         }));
     }
     println!(
-        "wrote {} runs ({bytes} bytes) to {} in {elapsed_s:.2} s (effects: {}); truth in {}",
+        "wrote {} runs ({bytes} bytes, {} generator) to {} in {elapsed_s:.2} s (effects: {}); \
+         truth in {}",
         truth.runs.len(),
+        truth.generator,
         a.out.display(),
         if truth.effects_on.is_empty() {
             "none".to_string()
@@ -256,4 +332,64 @@ pub fn run(args: Args) -> Result<()> {
         truth_path.display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Debug, clap::Parser)]
+    struct Cli {
+        #[command(subcommand)]
+        sub: Sub,
+    }
+
+    fn generate_args(extra: &[&str]) -> GenerateArgs {
+        let mut argv = vec!["flexarm", "generate", "--out", "x"];
+        argv.extend_from_slice(extra);
+        match Cli::try_parse_from(argv).unwrap().sub {
+            Sub::Generate(a) => a,
+            Sub::Regress(_) => unreachable!(),
+        }
+    }
+
+    #[test]
+    fn generator_options() {
+        assert_eq!(generate_args(&[]).generator().unwrap(), Generator::Modal);
+        assert_eq!(
+            generate_args(&["--generator", "fe"]).generator().unwrap(),
+            Generator::Fe {
+                elements: 12,
+                modes: None
+            }
+        );
+        assert_eq!(
+            generate_args(&[
+                "--generator",
+                "fe",
+                "--fe-elements",
+                "40",
+                "--fe-modes",
+                "3"
+            ])
+            .generator()
+            .unwrap(),
+            Generator::Fe {
+                elements: 40,
+                modes: Some(3)
+            }
+        );
+        for (flag, v) in [("--fe-modes", "2"), ("--fe-elements", "8")] {
+            let e = generate_args(&[flag, v])
+                .generator()
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("contradictory") && e.contains(flag), "{e}");
+        }
+        assert!(
+            Cli::try_parse_from(["flexarm", "generate", "--out", "x", "--generator", "x"]).is_err()
+        );
+        assert!(generate_args(&["--rig-spread"]).rig_spread);
+    }
 }

@@ -1,16 +1,24 @@
 //! `flexarm datasets regress`: identification (and, where the set asks for it, diagnosis) over
-//! a fixed, versioned set of synthetic campaigns (`datasets/regress/v1.toml`: seeds, hidden
-//! effects, the fitted model, what is checked), compared with the recorded baseline beside it
-//! (`v1-baseline.json`). Fails when a parameter's recovery error grows or the fit % drops past
-//! the set's tolerances, or when diagnosis names fewer of the hidden effects (recall) or more
-//! effects that were not hidden; `--update-baseline` records the current figures instead.
+//! a fixed, versioned set of synthetic campaigns (`datasets/regress/v2.toml`, the default:
+//! seeds, hidden effects, the fitted model, what is checked, the campaign generators),
+//! compared with the recorded baseline beside it (`v2-baseline.json`). Fails when a
+//! parameter's recovery error grows or the fit % drops past the set's tolerances, or when
+//! diagnosis names fewer of the hidden effects (recall) or more effects that were not hidden;
+//! `--update-baseline` records the current figures instead.
 //!
 //! Recovery is measured against the generator's truth (an independent source: the parameters
 //! the campaign was simulated with), never against an earlier fit.
+//!
+//! A set may run its cases on more than one campaign generator (`generators = ["modal",
+//! "fe"]`, a case may narrow it): each (case, generator) pair is its own entry of the
+//! baseline, keyed `name@generator` (sets that name no generators keep the plain case names
+//! of v1). The finite-element generator writes campaigns the fitter's model does not
+//! contain (every mode, the hub on the root slope), so its entries record how far the
+//! fitter is from FE physics, not a target; the report gives each generator's summary.
 
 use super::stages::{method_of, model_with_effects};
 use anyhow::{bail, Context, Result};
-use flexarm_datasets::{write_campaign_dir, CampaignSpec, Format};
+use flexarm_datasets::{write_campaign_dir, CampaignSpec, Format, Generator};
 use flexarm_identify::campaign::FitData;
 use flexarm_identify::fit::{fit_campaign, FitSettings};
 use flexarm_simulate::{ArmModel, ModeSource, Rig};
@@ -70,7 +78,8 @@ pub struct Case {
     pub free: Option<Vec<String>>,
     /// Parameters whose relative error against the truth is checked.
     pub check: Vec<String>,
-    /// Slices the case belongs to (`fast` runs in CI; every case is in `full`).
+    /// Slices the case belongs to (`fast` runs in CI; every case is in `full`); `S@g` puts
+    /// only its run on generator `g` in slice `S`.
     #[serde(default)]
     pub slices: Vec<String>,
     /// Experiments of this campaign, overriding the set's `fit.runs`.
@@ -80,6 +89,9 @@ pub struct Case {
     /// effects it names against the hidden ones.
     #[serde(default)]
     pub diagnose: bool,
+    /// Generators this case runs on (default: the set's `generators`).
+    #[serde(default)]
+    pub generators: Option<Vec<String>>,
 }
 
 /// A regression set file.
@@ -94,9 +106,50 @@ pub struct RegressSet {
     pub fit: SetFit,
     /// See [`Tolerance`].
     pub tolerance: Tolerance,
+    /// Campaign generators every case runs on, `modal` and/or `fe` (default: `["modal"]`,
+    /// and then the baseline keys are the plain case names).
+    #[serde(default)]
+    pub generators: Option<Vec<String>>,
+    /// Elements of the finite-element generator (default 12, as `datasets generate`).
+    #[serde(default)]
+    pub fe_elements: Option<usize>,
     /// The cases.
     #[serde(rename = "case")]
     pub cases: Vec<Case>,
+}
+
+impl RegressSet {
+    /// The generators of a case (its own list, else the set's, else `modal`).
+    pub fn generators_of<'a>(&'a self, case: &'a Case) -> Vec<&'a str> {
+        match case.generators.as_ref().or(self.generators.as_ref()) {
+            Some(g) => g.iter().map(String::as_str).collect(),
+            None => vec!["modal"],
+        }
+    }
+
+    /// The baseline key of a case on a generator: `name@generator` in sets that name their
+    /// generators, the plain name otherwise (v1).
+    pub fn key(&self, case: &Case, generator: &str) -> String {
+        if self.generators.is_some() || case.generators.is_some() {
+            format!("{}@{generator}", case.name)
+        } else {
+            case.name.clone()
+        }
+    }
+
+    /// The campaign generator of a name (checked by [`load_set`]).
+    pub fn generator(&self, name: &str) -> Result<Generator> {
+        match name {
+            "modal" => Ok(Generator::Modal),
+            "fe" => Ok(Generator::Fe {
+                elements: self
+                    .fe_elements
+                    .unwrap_or(flexarm_datasets::DEFAULT_FE_ELEMENTS),
+                modes: None,
+            }),
+            other => bail!("unknown generator `{other}` (modal, fe)"),
+        }
+    }
 }
 
 /// Reads and checks a set file.
@@ -120,6 +173,33 @@ pub fn load_set(path: &Path) -> Result<RegressSet> {
                 path.display()
             );
         }
+        let gens = s.generators_of(c);
+        if gens.is_empty() {
+            bail!(
+                "{}: key `case[{i}].generators`: names no generator",
+                path.display()
+            );
+        }
+        for g in &gens {
+            s.generator(g).map_err(|e| {
+                anyhow::anyhow!("{}: key `case[{i}].generators`: {e}", path.display())
+            })?;
+        }
+        for slice in &c.slices {
+            if let Some((_, g)) = slice.split_once('@') {
+                if !gens.contains(&g) {
+                    bail!(
+                        "{}: key `case[{i}].slices`: `{slice}`: the case does not run on \
+                         generator `{g}` (it runs on {})",
+                        path.display(),
+                        gens.join(", ")
+                    );
+                }
+            }
+        }
+    }
+    if s.fe_elements.is_some_and(|n| n < 2) {
+        bail!("{}: key `fe_elements`: must be >= 2", path.display());
     }
     if s.fit.lm_iters == 0 {
         bail!("{}: key `fit.lm_iters`: must be > 0", path.display());
@@ -145,6 +225,17 @@ pub struct CaseResult {
     /// Diagnosis: what was named and how it compares with the hidden effects.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub detection: Option<Detection>,
+    /// The campaign generator (`modal` when absent: v1's baselines).
+    #[serde(default = "modal", skip_serializing_if = "is_modal")]
+    pub generator: String,
+}
+
+fn modal() -> String {
+    "modal".into()
+}
+
+fn is_modal(g: &String) -> bool {
+    g == "modal"
 }
 
 /// What `diagnose` named on a case, against the campaign's hidden effects.
@@ -171,14 +262,15 @@ pub struct Baseline {
     pub cases: BTreeMap<String, CaseResult>,
 }
 
-/// Runs one case in a scratch folder under `work`.
-pub fn run_case(set: &RegressSet, case: &Case, work: &Path) -> Result<CaseResult> {
+/// Runs one case on one generator in a scratch folder under `work`.
+pub fn run_case(set: &RegressSet, case: &Case, generator: &str, work: &Path) -> Result<CaseResult> {
     let t0 = std::time::Instant::now();
     let rig = Rig::load(&set.rig).with_context(|| format!("loading rig `{}`", set.rig))?;
     let effects = (!case.effects.trim().is_empty()).then(|| case.effects.clone());
     let mut spec = CampaignSpec::new(rig.clone(), effects, case.seed);
     spec.runs = CampaignSpec::parse_runs(case.runs.as_deref().unwrap_or(&set.fit.runs))?;
-    let dir = work.join(&case.name);
+    spec.generator = set.generator(generator)?;
+    let dir = work.join(set.key(case, generator));
     if dir.exists() {
         std::fs::remove_dir_all(&dir)?;
     }
@@ -249,6 +341,7 @@ pub fn run_case(set: &RegressSet, case: &Case, work: &Path) -> Result<CaseResult
                 .to_string(),
             elapsed_s: t0.elapsed().as_secs_f64(),
             error: None,
+            generator: generator.to_string(),
         })
     })();
     let _ = std::fs::remove_dir_all(&dir);
@@ -260,6 +353,7 @@ pub fn run_case(set: &RegressSet, case: &Case, work: &Path) -> Result<CaseResult
         elapsed_s: t0.elapsed().as_secs_f64(),
         error: Some(format!("{e:#}")),
         detection: None,
+        generator: generator.to_string(),
     }))
 }
 
@@ -379,10 +473,17 @@ pub fn run(opts: &RegressOptions) -> Result<(Value, bool)> {
         let stem = opts.set.file_stem().unwrap_or_default().to_string_lossy();
         opts.set.with_file_name(format!("{stem}-baseline.json"))
     });
-    let mut cases: Vec<&Case> = set
+    // Every (case, generator) pair of the slice, in file order, generators in the set's order.
+    let mut cases: Vec<(&Case, &str)> = set
         .cases
         .iter()
-        .filter(|c| opts.slice == "full" || c.slices.iter().any(|s| s == &opts.slice))
+        .flat_map(|c| set.generators_of(c).into_iter().map(move |g| (c, g)))
+        .filter(|(c, g)| {
+            opts.slice == "full"
+                || c.slices
+                    .iter()
+                    .any(|s| s == &opts.slice || *s == format!("{}@{g}", opts.slice))
+        })
         .collect();
     if let Some(m) = opts.max {
         cases.truncate(m);
@@ -394,7 +495,11 @@ pub fn run(opts: &RegressOptions) -> Result<(Value, bool)> {
         .with_context(|| format!("creating {}", opts.work.display()))?;
     let results: Vec<(String, Result<CaseResult>)> = cases
         .par_iter()
-        .map(|c| (c.name.clone(), run_case(&set, c, &opts.work)))
+        .map(|(c, g)| (set.key(c, g), run_case(&set, c, g, &opts.work)))
+        .collect();
+    let generator_of: BTreeMap<String, String> = cases
+        .iter()
+        .map(|(c, g)| (set.key(c, g), g.to_string()))
         .collect();
     let mut ok = BTreeMap::new();
     let mut errors = Vec::new();
@@ -457,11 +562,98 @@ pub fn run(opts: &RegressOptions) -> Result<(Value, bool)> {
     }
     let checks = compare(&set, &ok, &base);
     let pass = errors.is_empty() && checks.iter().all(|c| c.pass);
+    // Per generator: how many cases, checks and failures.
+    let mut by_generator: BTreeMap<String, Value> = BTreeMap::new();
+    for (key, g) in &generator_of {
+        let e = by_generator
+            .entry(g.clone())
+            .or_insert_with(|| json!({"cases": 0, "checks": 0, "failed": 0, "errors": 0}));
+        e["cases"] = json!(e["cases"].as_u64().unwrap_or(0) + 1);
+        let mine = checks.iter().filter(|c| &c.case == key);
+        let (n, failed) = mine.fold((0u64, 0u64), |(n, f), c| (n + 1, f + u64::from(!c.pass)));
+        e["checks"] = json!(e["checks"].as_u64().unwrap_or(0) + n);
+        e["failed"] = json!(e["failed"].as_u64().unwrap_or(0) + failed);
+        let errored = errors.iter().any(|x| x["case"] == json!(key));
+        e["errors"] = json!(e["errors"].as_u64().unwrap_or(0) + u64::from(errored));
+    }
+    for e in by_generator.values_mut() {
+        e["pass"] = json!(e["failed"] == json!(0) && e["errors"] == json!(0));
+    }
     Ok((
         json!({"set": opts.set.display().to_string(), "version": set.version,
                "baseline": baseline_path.display().to_string(), "slice": opts.slice,
-               "cases": ok.len() + errors.len(), "pass": pass, "checks": checks,
-               "errors": errors, "results": ok}),
+               "cases": ok.len() + errors.len(), "pass": pass, "generators": by_generator,
+               "checks": checks, "errors": errors, "results": ok}),
         pass,
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn set(name: &str) -> RegressSet {
+        load_set(
+            &Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("datasets/regress")
+                .join(name),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn v1_keeps_its_plain_keys_and_v2_runs_each_case_on_both_generators() {
+        let v1 = set("v1.toml");
+        let c = &v1.cases[0];
+        assert_eq!(v1.generators_of(c), ["modal"]);
+        assert_eq!(v1.key(c, "modal"), c.name);
+        let v2 = set("v2.toml");
+        let c = v2.cases.iter().find(|c| c.name == "baseline-s11").unwrap();
+        assert_eq!(v2.generators_of(c), ["modal", "fe"]);
+        assert_eq!(v2.key(c, "fe"), "baseline-s11@fe");
+        assert_eq!(
+            v2.generator("fe").unwrap(),
+            Generator::Fe {
+                elements: 12,
+                modes: None
+            }
+        );
+        // v2 holds v1's cases unchanged but for their generators and slices.
+        for c1 in &v1.cases {
+            let c2 = v2.cases.iter().find(|c| c.name == c1.name).unwrap();
+            assert_eq!(
+                (&c1.effects, &c1.fit_effects, &c1.check, c1.seed, &c1.runs),
+                (&c2.effects, &c2.fit_effects, &c2.check, c2.seed, &c2.runs)
+            );
+        }
+        assert_eq!((&v1.fit, &v1.tolerance), (&v2.fit, &v2.tolerance));
+    }
+
+    #[test]
+    fn a_bad_generator_or_slice_is_refused_with_its_key() {
+        let dir = tempfile::tempdir().unwrap();
+        let v2 = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/regress/v2.toml"),
+        )
+        .unwrap();
+        for (from, to, key) in [
+            (
+                "generators = [\"modal\", \"fe\"]",
+                "generators = [\"modal\", \"beam\"]",
+                "generators",
+            ),
+            (
+                "slices = [\"fast@modal\"]\n",
+                "slices = [\"fast@fem\"]\n",
+                "slices",
+            ),
+            ("fe_elements = 12", "fe_elements = 1", "fe_elements"),
+        ] {
+            assert!(v2.contains(from), "{from}");
+            let p = dir.path().join("bad.toml");
+            std::fs::write(&p, v2.replacen(from, to, 1)).unwrap();
+            let e = format!("{:#}", load_set(&p).unwrap_err());
+            assert!(e.contains(key), "{e}");
+        }
+    }
 }
