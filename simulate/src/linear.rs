@@ -180,7 +180,11 @@ fn run_dyn(d: &Discrete, law: &Law, x0: &[f64], tr: &mut Trace, force: &mut [f64
 /// formulation), so the loops read them without a dot product.
 fn plain_hub(d: &Discrete) -> bool {
     let nq = d.continuous.n_q;
-    let unit = |row: &[f64], at: usize| row.iter().enumerate().all(|(i, &v)| v == (i == at) as u8 as f64);
+    let unit = |row: &[f64], at: usize| {
+        row.iter()
+            .enumerate()
+            .all(|(i, &v)| v == (i == at) as u8 as f64)
+    };
     unit(&d.continuous.h_theta, 0) && unit(&d.continuous.h_theta_dot, nq)
 }
 

@@ -708,28 +708,21 @@ fn missing_mode(model: &ArmModel, views: &[RunView<'_>]) -> Signature {
     )
 }
 
-/// Resonances of the measured joint-rate response (τ → θ̇, Welch H1) away from the model's
-/// natural frequencies: the free-motion runs' peaks against the model's free frequencies,
-/// the force-loop runs' (`closed_loop`, `open_then_closed`: the H1 estimate from the
-/// logged torque is the locked plant's response) against its locked ones. The two most
-/// prominent peaks of each run are matched to the nearest model frequency within 40 % and
-/// the largest relative offset is the value. A model whose modal frequencies are fitted
-/// cannot place the free and the locked resonances both where the data have them when its
-/// hub coupling is wrong: the paper's formulation puts a consistent rig's first free
-/// resonance 36 % high (32.1 against 23.7 Hz from the same ω₁; NOTES.md item 5), so the
-/// signature points to `hub_root_coupling`. Threshold: 3 %, or two frequency bins of the
-/// estimate relative to the peak where that is more.
+/// The fundamental resonance of the free-motion runs' measured joint-rate response
+/// (`free_random`, τ → θ̇, Welch H1) away from the model's lowest free frequency: the
+/// measured peak nearest to it within 40 %, the largest relative offset over the runs is
+/// the value. The paper's formulation puts a consistent rig's free fundamental 36 % high
+/// (32.1 against 23.7 Hz from the same ω₁; NOTES.md item 5), and a model fitted to the
+/// contact runs as well cannot move it there, so the signature points to
+/// `hub_root_coupling`. Only the free runs and only the fundamental: with separation the
+/// force-loop runs' response mixes the free and the locked dynamics (a 23.4 Hz peak on the
+/// demo campaign against the locked model's 18.5 Hz), and with joint friction a free run
+/// also shows the stuck hub's modes (151.9 Hz against the model's 117.7 Hz). Threshold: 3 %,
+/// or two frequency bins of the estimate relative to the peak where that is more.
 fn resonances(model: &ArmModel, views: &[RunView<'_>]) -> Signature {
     let above_1hz = |hz: Vec<f64>| -> Vec<f64> { hz.into_iter().filter(|h| *h > 1.0).collect() };
     let (fm, fk) = model.free_matrices();
     let free = above_1hz(ArmModel::natural_hz(&fm, &fk).unwrap_or_default());
-    let locked = above_1hz(
-        model
-            .locked_matrices()
-            .ok()
-            .and_then(|(m, k)| ArmModel::natural_hz(&m, &k).ok())
-            .unwrap_or_default(),
-    );
     let mut worst: Option<(f64, f64, f64, String, f64)> = None;
     // The free-motion peaks, ascending: with the hub on the root slope the free natural
     // frequencies are the ω_i themselves, so they start the candidate's modal frequencies.
@@ -738,11 +731,10 @@ fn resonances(model: &ArmModel, views: &[RunView<'_>]) -> Signature {
         let Some(thd) = &v.run.theta_dot else {
             continue;
         };
-        let nominal = match v.run.experiment.as_str() {
-            "free_random" => &free,
-            "closed_loop" | "open_then_closed" => &locked,
-            _ => continue,
-        };
+        if v.run.experiment != "free_random" {
+            continue;
+        }
+        let nominal = &free;
         if nominal.is_empty() {
             continue;
         }
@@ -759,29 +751,31 @@ fn resonances(model: &ArmModel, views: &[RunView<'_>]) -> Signature {
             band_hz: (5.0, 0.45 * fs),
             ..PeakConfig::default()
         };
-        let mut measured = find_resonances_frf(&a, &pc);
+        let measured = find_resonances_frf(&a, &pc);
         if v.run.experiment == "free_random" && free_peaks.is_none() && !measured.is_empty() {
             let mut hz: Vec<f64> = measured.iter().map(|r| r.hz).collect();
             hz.sort_by(f64::total_cmp);
             free_peaks = Some(hz);
         }
-        measured.sort_by(|x, y| y.prominence_db.total_cmp(&x.prominence_db));
         let bin =
             a.freq_hz.get(1).copied().unwrap_or(0.0) - a.freq_hz.first().copied().unwrap_or(0.0);
-        for m in measured.iter().take(2) {
-            let near = nominal
-                .iter()
-                .copied()
-                .min_by(|x, y| (x / m.hz - 1.0).abs().total_cmp(&(y / m.hz - 1.0).abs()))
-                .expect("non-empty");
-            let rel = 100.0 * (near / m.hz - 1.0).abs();
-            if rel > 40.0 {
-                continue;
-            }
-            let threshold = (3.0f64).max(100.0 * 2.0 * bin / m.hz);
-            if worst.as_ref().is_none_or(|w| rel / threshold > w.0 / w.1) {
-                worst = Some((rel, threshold, m.hz, v.run.experiment.clone(), near));
-            }
+        // The fundamental: the model's lowest natural frequency against the measured peak
+        // nearest to it.
+        let f1 = nominal[0];
+        let Some(m) = measured
+            .iter()
+            .map(|r| r.hz)
+            .min_by(|x, y| (f1 / x - 1.0).abs().total_cmp(&(f1 / y - 1.0).abs()))
+        else {
+            continue;
+        };
+        let rel = 100.0 * (f1 / m - 1.0).abs();
+        if rel > 40.0 {
+            continue;
+        }
+        let threshold = (3.0f64).max(100.0 * 2.0 * bin / m);
+        if worst.as_ref().is_none_or(|w| rel / threshold > w.0 / w.1) {
+            worst = Some((rel, threshold, m, v.run.experiment.clone(), f1));
         }
     }
     let initial: Vec<(String, f64)> = free_peaks
