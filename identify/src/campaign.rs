@@ -43,6 +43,13 @@ impl FitRun {
             run: format!("{} ({})", run_id, path.display()),
             reason: reason.to_string(),
         };
+        // a table read for its columns only (spectra) lands here with ingest's own message
+        table
+            .require_model_signals(path)
+            .map_err(|e| IdentifyError::Input {
+                path: path.display().to_string(),
+                message: e.to_string(),
+            })?;
         let tau_cmd = table
             .signal(Role::TauCmd)
             .ok_or_else(|| bad("no tau_cmd column"))?
@@ -437,5 +444,30 @@ mod tests {
         .cut_divergent();
         assert_eq!(cut.runs, vec![keep]);
         assert!(notes[0].contains("left out"), "{notes:?}");
+    }
+
+    #[test]
+    fn a_table_without_the_model_signals_is_refused_naming_the_file() {
+        let path = Path::new("accel-only.csv");
+        let n = 64;
+        let t: Vec<f64> = (0..n).map(|k| k as f64 * 1e-3).collect();
+        let u: Vec<f64> = (0..n).map(|k| (k as f64).sin()).collect();
+        let with_tau = vec![("tau_cmd".to_string(), u.clone()), ("accel".to_string(), u)];
+        let table = RunTable::new(t.clone(), with_tau, Default::default(), path).unwrap();
+        let msg = FitRun::from_table(path, &table).unwrap_err().to_string();
+        for needle in [
+            "accel-only.csv",
+            "missing required signal",
+            "theta, force or strain",
+        ] {
+            assert!(msg.contains(needle), "`{needle}` not in: {msg}");
+        }
+        let no_tau = vec![("accel".to_string(), t.clone())];
+        let table = RunTable::new(t, no_tau, Default::default(), path).unwrap();
+        let msg = FitRun::from_table(path, &table).unwrap_err().to_string();
+        assert!(
+            msg.contains("accel-only.csv") && msg.contains("`tau_cmd`"),
+            "{msg}"
+        );
     }
 }

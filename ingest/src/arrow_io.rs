@@ -1,7 +1,7 @@
 //! Run tables as Parquet or Arrow IPC files (`flexarm ingest --out`).
 
 use crate::error::{io_err, IngestError, Result};
-use crate::table::{write_atomic, RunTable};
+use crate::table::{write_atomic, RunTable, SignalRule};
 use arrow_array::RecordBatch;
 use std::path::Path;
 
@@ -128,8 +128,14 @@ fn concat(batches: Vec<RecordBatch>, path: &Path) -> Result<RecordBatch> {
     }
 }
 
-/// Read a run table back from Parquet.
+/// Read a run table back from Parquet (the arm model's required signals:
+/// [`SignalRule::ArmModel`]).
 pub fn read_parquet(path: &Path) -> Result<RunTable> {
+    read_parquet_with(path, SignalRule::ArmModel)
+}
+
+/// [`read_parquet`] under `rule` ([`SignalRule::AnyColumns`]: any numeric columns).
+pub fn read_parquet_with(path: &Path, rule: SignalRule) -> Result<RunTable> {
     use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
     let file = std::fs::File::open(path).map_err(io_err(path, "open"))?;
     let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(parquet_err(path))?;
@@ -141,17 +147,29 @@ pub fn read_parquet(path: &Path) -> Result<RunTable> {
     let batch = concat(batches, path)?;
     // the reader's batches carry the schema with its metadata; make sure it is kept
     let batch = batch.with_schema(schema).map_err(arrow_err(path))?;
-    RunTable::from_batch(batch, path)
+    let table = RunTable::from_batch(batch, path)?;
+    table.require(rule, path)?;
+    Ok(table)
 }
 
-/// Read a run table back from an Arrow IPC file.
+/// Read a run table back from an Arrow IPC file ([`SignalRule::ArmModel`]).
 pub fn read_ipc(path: &Path) -> Result<RunTable> {
-    let bytes = std::fs::read(path).map_err(io_err(path, "read"))?;
-    read_ipc_bytes(&bytes, path)
+    read_ipc_with(path, SignalRule::ArmModel)
 }
 
-/// Read a run table from Arrow IPC file bytes.
+/// [`read_ipc`] under `rule` ([`SignalRule::AnyColumns`]: any numeric columns).
+pub fn read_ipc_with(path: &Path, rule: SignalRule) -> Result<RunTable> {
+    let bytes = std::fs::read(path).map_err(io_err(path, "read"))?;
+    read_ipc_bytes_with(&bytes, path, rule)
+}
+
+/// Read a run table from Arrow IPC file bytes ([`SignalRule::ArmModel`]).
 pub fn read_ipc_bytes(bytes: &[u8], path: &Path) -> Result<RunTable> {
+    read_ipc_bytes_with(bytes, path, SignalRule::ArmModel)
+}
+
+/// [`read_ipc_bytes`] under `rule`.
+pub fn read_ipc_bytes_with(bytes: &[u8], path: &Path, rule: SignalRule) -> Result<RunTable> {
     let reader = arrow_ipc::reader::FileReader::try_new(std::io::Cursor::new(bytes), None)
         .map_err(arrow_err(path))?;
     let schema = reader.schema();
@@ -161,5 +179,7 @@ pub fn read_ipc_bytes(bytes: &[u8], path: &Path) -> Result<RunTable> {
     let batch = concat(batches, path)?
         .with_schema(schema)
         .map_err(arrow_err(path))?;
-    RunTable::from_batch(batch, path)
+    let table = RunTable::from_batch(batch, path)?;
+    table.require(rule, path)?;
+    Ok(table)
 }

@@ -3,7 +3,7 @@
 
 use crate::error::{clip, io_err, IngestError, Place, Result};
 use crate::signal::{Role, SignalChain};
-use crate::table::{check_time, validate_metadata, write_atomic, Metadata, RunTable};
+use crate::table::{check_time, validate_metadata, write_atomic, Metadata, RunTable, SignalRule};
 use std::io::Write;
 use std::path::Path;
 
@@ -407,21 +407,38 @@ fn shift_line(e: IngestError, by: usize) -> IngestError {
     }
 }
 
-/// Read a flexarm CSV run file.
+/// Read a flexarm CSV run file (the arm model's required signals: [`SignalRule::ArmModel`]).
 pub fn read_csv(path: &Path, chain: &SignalChain) -> Result<RunTable> {
-    let bytes = std::fs::read(path).map_err(io_err(path, "read"))?;
-    parse_csv(&bytes, path, chain)
+    read_csv_with(path, chain, SignalRule::ArmModel)
 }
 
-/// Parse flexarm CSV bytes (`path` names the file in errors).
+/// Read a flexarm CSV file under `rule` ([`SignalRule::AnyColumns`]: any numeric columns).
+pub fn read_csv_with(path: &Path, chain: &SignalChain, rule: SignalRule) -> Result<RunTable> {
+    let bytes = std::fs::read(path).map_err(io_err(path, "read"))?;
+    let raw = parse_text(&bytes, path, &TextOptions::default())?;
+    raw_to_table(raw, path, chain, rule)
+}
+
+/// Parse flexarm CSV bytes (`path` names the file in errors; [`SignalRule::ArmModel`]).
 pub fn parse_csv(bytes: &[u8], path: &Path, chain: &SignalChain) -> Result<RunTable> {
     let raw = parse_text(bytes, path, &TextOptions::default())?;
     raw_to_run(raw, path, chain)
 }
 
-/// Assign roles to a flexarm-form raw table: SI columns by name, `*_counts` columns through
-/// the signal chain (constants overridable from the metadata), everything else extra.
+/// [`raw_to_table`] under the arm model's rule ([`SignalRule::ArmModel`]).
 pub fn raw_to_run(raw: RawTable, path: &Path, chain: &SignalChain) -> Result<RunTable> {
+    raw_to_table(raw, path, chain, SignalRule::ArmModel)
+}
+
+/// Assign roles to a flexarm-form raw table: SI columns by name, `*_counts` columns through
+/// the signal chain (constants overridable from the metadata), everything else extra; then
+/// check the signals `rule` requires.
+pub fn raw_to_table(
+    raw: RawTable,
+    path: &Path,
+    chain: &SignalChain,
+    rule: SignalRule,
+) -> Result<RunTable> {
     let RawTable {
         meta: meta_lines,
         columns,
@@ -491,7 +508,8 @@ pub fn raw_to_run(raw: RawTable, path: &Path, chain: &SignalChain) -> Result<Run
         });
     };
     check_time(&t, path, |i| Place::Line(row_lines[i]))?;
-    if !signals.iter().any(|(n, _)| n == Role::TauCmd.column()) {
+    // tau_cmd is looked for here, not only in `require`, to name the header's line
+    if rule == SignalRule::ArmModel && !signals.iter().any(|(n, _)| n == Role::TauCmd.column()) {
         return Err(IngestError::MissingSignal {
             path: path.to_path_buf(),
             signal: "tau_cmd".into(),
@@ -500,7 +518,9 @@ pub fn raw_to_run(raw: RawTable, path: &Path, chain: &SignalChain) -> Result<Run
             ),
         });
     }
-    RunTable::new(t, signals, meta, path)
+    let table = RunTable::new(t, signals, meta, path)?;
+    table.require(rule, path)?;
+    Ok(table)
 }
 
 fn dup(path: &Path, line: usize, column: &str) -> IngestError {

@@ -5,7 +5,10 @@ use crate::csv::parse_text;
 use crate::error::{io_err, Result};
 use crate::mcap_read::{scan, RUN_METADATA_NAME};
 use crate::signal::Role;
-use crate::{detect_format, read_ipc, read_parquet, RunFormat, SourceProfile, TableFormat};
+use crate::{
+    detect_format, read_ipc_with, read_parquet_with, RunFormat, SignalRule, SourceProfile,
+    TableFormat,
+};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -172,9 +175,10 @@ pub fn inspect(path: &Path, profile: Option<&SourceProfile>) -> Result<FileRepor
             })
         }
         RunFormat::Table(f) => {
+            // any columns: what a file holds is worth knowing before it is fitted
             let table = match f {
-                TableFormat::Parquet => read_parquet(path)?,
-                TableFormat::Ipc => read_ipc(path)?,
+                TableFormat::Parquet => read_parquet_with(path, SignalRule::AnyColumns)?,
+                TableFormat::Ipc => read_ipc_with(path, SignalRule::AnyColumns)?,
             };
             let t = table.t();
             let items = table

@@ -12,6 +12,11 @@
 //! # Ok::<(), flexarm_ingest::IngestError>(())
 //! ```
 //!
+//! A run read for fitting the arm model must hold the run format's required signals
+//! (`tau_cmd`, and one of `theta`, `force`, `strain`; [`SignalRule::ArmModel`], the default);
+//! `ReadOptions { signals: SignalRule::AnyColumns, .. }` reads any numeric columns, for a
+//! frequency response or a look at a file, with every other check unchanged.
+//!
 //! The formats are those of `run-format.md`; the only "physics" here is unit conversion of raw
 //! counts through the signal chain of Fig. 4 of the seed paper ([`SignalChain::paper`]).
 //!
@@ -39,10 +44,13 @@ pub mod ros;
 mod signal;
 mod table;
 
-pub use arrow_io::{read_ipc, read_parquet, write_ipc, write_parquet, write_table, TableFormat};
-pub use csv::{read_csv, write_csv, CsvWriteOptions};
+pub use arrow_io::{
+    read_ipc, read_ipc_with, read_parquet, read_parquet_with, write_ipc, write_parquet,
+    write_table, TableFormat,
+};
+pub use csv::{read_csv, read_csv_with, write_csv, CsvWriteOptions};
 pub use error::{ChannelFound, IngestError, Place, Result};
-pub use mcap_read::{read_mcap, McapReadOptions, TopicMap};
+pub use mcap_read::{read_mcap, read_mcap_with, McapReadOptions, TopicMap};
 pub use mcap_write::{
     write_mcap, write_table_mcap, McapCompression, McapRun, McapWriteOptions, TopicData,
     TopicSeries,
@@ -50,7 +58,7 @@ pub use mcap_write::{
 pub use profile::SourceProfile;
 pub use ros::Encoding;
 pub use signal::{Role, SignalChain};
-pub use table::{median_spacing, validate_metadata, write_atomic, Metadata, RunTable};
+pub use table::{median_spacing, validate_metadata, write_atomic, Metadata, RunTable, SignalRule};
 
 use std::path::Path;
 
@@ -63,6 +71,9 @@ pub struct ReadOptions {
     pub chain: SignalChain,
     /// Read text files with this profile instead of the flexarm CSV form.
     pub profile: Option<SourceProfile>,
+    /// Which signals the run must hold: the arm model's (the default, for fitting) or any
+    /// numeric columns (spectra, inspection).
+    pub signals: SignalRule,
 }
 
 /// The forms a run file can take.
@@ -115,14 +126,15 @@ pub fn detect_format(path: &Path) -> Result<RunFormat> {
 /// Read one run file into its run tables: one table, or several when
 /// `opts.mcap.split_gaps` split an MCAP run at alignment gaps.
 pub fn read_run_segments(path: &Path, opts: &ReadOptions) -> Result<Vec<RunTable>> {
+    let rule = opts.signals;
     match detect_format(path)? {
-        RunFormat::Mcap => read_mcap(path, &opts.mcap),
+        RunFormat::Mcap => read_mcap_with(path, &opts.mcap, rule),
         RunFormat::Text => Ok(vec![match &opts.profile {
-            Some(p) => p.read(path, &opts.chain)?,
-            None => read_csv(path, &opts.chain)?,
+            Some(p) => p.read_with(path, &opts.chain, rule)?,
+            None => read_csv_with(path, &opts.chain, rule)?,
         }]),
-        RunFormat::Table(TableFormat::Parquet) => Ok(vec![read_parquet(path)?]),
-        RunFormat::Table(TableFormat::Ipc) => Ok(vec![read_ipc(path)?]),
+        RunFormat::Table(TableFormat::Parquet) => Ok(vec![read_parquet_with(path, rule)?]),
+        RunFormat::Table(TableFormat::Ipc) => Ok(vec![read_ipc_with(path, rule)?]),
     }
 }
 

@@ -11,7 +11,7 @@ use crate::align::{self, Series};
 use crate::error::{io_err, IngestError, Place, Result};
 use crate::ros::{self, Encoding, MsgType};
 use crate::signal::Role;
-use crate::table::{Metadata, RunTable};
+use crate::table::{Metadata, RunTable, SignalRule};
 use mcap::records::{op, Record};
 use mcap::sans_io::indexed_reader::{
     IndexedReadEvent, IndexedReader, IndexedReaderOptions, ReadOrder,
@@ -702,14 +702,35 @@ struct RoleAcc {
     series: Series,
 }
 
-/// Read an MCAP run into one or more run tables (more than one only with `split_gaps`).
+/// Read an MCAP run into one or more run tables (more than one only with `split_gaps`). The
+/// run must hold the arm model's signals ([`SignalRule::ArmModel`]).
 pub fn read_mcap(path: &Path, opts: &McapReadOptions) -> Result<Vec<RunTable>> {
+    read_mcap_with(path, opts, SignalRule::ArmModel)
+}
+
+/// [`read_mcap`] under `rule`. With [`SignalRule::AnyColumns`] the `tau_cmd` topic is still
+/// needed: it is the clock every other topic is aligned onto.
+pub fn read_mcap_with(
+    path: &Path,
+    opts: &McapReadOptions,
+    rule: SignalRule,
+) -> Result<Vec<RunTable>> {
     let bytes = std::fs::read(path).map_err(io_err(path, "read"))?;
-    read_mcap_bytes(&bytes, path, opts)
+    read_mcap_bytes_with(&bytes, path, opts, rule)
 }
 
 /// [`read_mcap`] on bytes in memory.
 pub fn read_mcap_bytes(bytes: &[u8], path: &Path, opts: &McapReadOptions) -> Result<Vec<RunTable>> {
+    read_mcap_bytes_with(bytes, path, opts, SignalRule::ArmModel)
+}
+
+/// [`read_mcap_with`] on bytes in memory.
+pub fn read_mcap_bytes_with(
+    bytes: &[u8],
+    path: &Path,
+    opts: &McapReadOptions,
+    rule: SignalRule,
+) -> Result<Vec<RunTable>> {
     let mut acc: BTreeMap<Role, RoleAcc> = BTreeMap::new();
     let mut decoders: HashMap<u16, Option<(MsgType, Encoding, Vec<Role>)>> = HashMap::new();
     // messages seen per channel (the index named in errors)
@@ -833,9 +854,11 @@ pub fn read_mcap_bytes(bytes: &[u8], path: &Path, opts: &McapReadOptions) -> Res
     if info.integrity.as_ref().is_some_and(|i| i.cut.is_some()) {
         meta.insert("truncated".into(), "true".into());
     }
-    if !acc
-        .keys()
-        .any(|r| matches!(r, Role::Theta | Role::Force | Role::Strain))
+    // checked here rather than by `RunTable::require` to list the file's topics
+    if rule == SignalRule::ArmModel
+        && !acc
+            .keys()
+            .any(|r| matches!(r, Role::Theta | Role::Force | Role::Strain))
     {
         return Err(IngestError::MissingSignal {
             path: path.to_path_buf(),

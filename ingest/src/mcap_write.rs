@@ -154,10 +154,16 @@ impl McapRun {
                 data,
             })
         };
-        push(
-            Role::TauCmd,
-            TopicData::Float64(col(Role::TauCmd).expect("valid table")),
-        );
+        // the reader aligns every topic onto the command clock: no MCAP run without it
+        let tau = col(Role::TauCmd).ok_or_else(|| IngestError::MissingSignal {
+            path: "<memory>".into(),
+            signal: Role::TauCmd.column().into(),
+            detail: format!(
+                "an MCAP run is written on the tau_cmd clock; columns present: {}",
+                table.column_names().join(", ")
+            ),
+        })?;
+        push(Role::TauCmd, TopicData::Float64(tau));
         if col(Role::Theta).is_some() || col(Role::ThetaDot).is_some() {
             push(
                 Role::Theta,
@@ -380,6 +386,15 @@ pub fn write_table_mcap(
     start_time_unix_ns: u64,
     opts: &McapWriteOptions,
 ) -> Result<()> {
-    let run = McapRun::from_table(table, start_time_unix_ns, &TopicMap::default())?;
+    let run = McapRun::from_table(table, start_time_unix_ns, &TopicMap::default()).map_err(
+        |e| match e {
+            IngestError::MissingSignal { signal, detail, .. } => IngestError::MissingSignal {
+                path: path.to_path_buf(),
+                signal,
+                detail,
+            },
+            e => e,
+        },
+    )?;
     write_mcap(&run, path, opts)
 }

@@ -22,7 +22,7 @@
 use crate::csv::{parse_text, HeaderSpec, TextOptions};
 use crate::error::{io_err, IngestError, Place, Result};
 use crate::signal::{Role, SignalChain};
-use crate::table::{check_time, validate_metadata, Metadata, RunTable};
+use crate::table::{check_time, validate_metadata, Metadata, RunTable, SignalRule};
 use serde::Deserialize;
 use std::path::Path;
 
@@ -201,14 +201,36 @@ impl SourceProfile {
         }
     }
 
-    /// Read a file with this profile. `run_id` defaults to the file stem.
+    /// Read a file with this profile. `run_id` defaults to the file stem. The run must hold
+    /// the arm model's signals ([`SignalRule::ArmModel`]).
     pub fn read(&self, path: &Path, chain: &SignalChain) -> Result<RunTable> {
+        self.read_with(path, chain, SignalRule::ArmModel)
+    }
+
+    /// [`SourceProfile::read`] under `rule` ([`SignalRule::AnyColumns`]: any numeric columns).
+    pub fn read_with(
+        &self,
+        path: &Path,
+        chain: &SignalChain,
+        rule: SignalRule,
+    ) -> Result<RunTable> {
         let bytes = std::fs::read(path).map_err(io_err(path, "read"))?;
-        self.read_bytes(&bytes, path, chain)
+        self.read_bytes_with(&bytes, path, chain, rule)
     }
 
     /// [`SourceProfile::read`] on bytes in memory.
     pub fn read_bytes(&self, bytes: &[u8], path: &Path, chain: &SignalChain) -> Result<RunTable> {
+        self.read_bytes_with(bytes, path, chain, SignalRule::ArmModel)
+    }
+
+    /// [`SourceProfile::read_with`] on bytes in memory.
+    pub fn read_bytes_with(
+        &self,
+        bytes: &[u8],
+        path: &Path,
+        chain: &SignalChain,
+        rule: SignalRule,
+    ) -> Result<RunTable> {
         let raw = parse_text(bytes, path, &self.text_options())?;
         let chain = chain
             .with_overrides(&self.signal_chain)
@@ -279,6 +301,8 @@ impl SourceProfile {
                 meta.insert("run_id".into(), stem.to_string());
             }
         }
-        RunTable::new(t, signals, meta, path)
+        let table = RunTable::new(t, signals, meta, path)?;
+        table.require(rule, path)?;
+        Ok(table)
     }
 }

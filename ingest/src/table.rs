@@ -77,11 +77,30 @@ pub fn validate_metadata(
     Ok(())
 }
 
+/// Which signals a run must hold to be read (`ReadOptions::signals`).
+///
+/// The run format's required-signal rule (`tau_cmd`, and one of `theta`, `force`, `strain`) is
+/// what fitting the arm model needs; a frequency response or a look at a file needs only the
+/// columns asked for. Every other check (time strictly increasing, finite numbers, metadata
+/// types, ...) applies under both rules.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SignalRule {
+    /// `tau_cmd` and at least one of `theta`, `force`, `strain` (the run format's rule, for
+    /// fitting the arm model). The default.
+    #[default]
+    ArmModel,
+    /// Only `t`: any numeric columns (`flexarm spectrum`, `flexarm inspect`). An MCAP run still
+    /// needs its `tau_cmd` topic, the clock the other topics are aligned onto.
+    AnyColumns,
+}
+
 /// One run: a validated Arrow `RecordBatch` and its metadata.
 ///
 /// Invariants (checked by [`RunTable::new`] and [`RunTable::from_batch`]): every column is a
-/// non-null `f64` column of finite values, `t` is strictly increasing, `tau_cmd` is present,
-/// and at least one of `theta`, `force`, `strain` is present.
+/// non-null `f64` column of finite values, `t` is present and strictly increasing, and the
+/// known metadata keys have their types. Which signals are present is not an invariant: the
+/// arm model's rule is [`RunTable::require_model_signals`], applied by the readers under
+/// [`SignalRule::ArmModel`] and by whatever fits the model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunTable {
     batch: RecordBatch,
@@ -222,28 +241,42 @@ impl RunTable {
             });
         }
         check_time(t, path, Place::Row)?;
-        if this.signal(Role::TauCmd).is_none() {
+        validate_metadata(&this.meta, path, |k| Place::Key(k.to_string()))?;
+        Ok(this)
+    }
+
+    /// The run format's required-signal rule, which fitting the arm model needs: `tau_cmd`,
+    /// and at least one of `theta`, `force`, `strain`. `path` names the file in the error.
+    pub fn require_model_signals(&self, path: &Path) -> Result<()> {
+        if self.signal(Role::TauCmd).is_none() {
             return Err(IngestError::MissingSignal {
                 path: path.to_path_buf(),
                 signal: "tau_cmd".into(),
-                detail: format!("columns present: {}", this.column_names().join(", ")),
+                detail: format!("columns present: {}", self.column_names().join(", ")),
             });
         }
         if [Role::Theta, Role::Force, Role::Strain]
             .iter()
-            .all(|r| this.signal(*r).is_none())
+            .all(|r| self.signal(*r).is_none())
         {
             return Err(IngestError::MissingSignal {
                 path: path.to_path_buf(),
                 signal: "theta, force or strain".into(),
                 detail: format!(
-                    "at least one is required; columns present: {}",
-                    this.column_names().join(", ")
+                    "at least one is required to fit the arm model; columns present: {}",
+                    self.column_names().join(", ")
                 ),
             });
         }
-        validate_metadata(&this.meta, path, |k| Place::Key(k.to_string()))?;
-        Ok(this)
+        Ok(())
+    }
+
+    /// [`RunTable::require_model_signals`] when `rule` asks for it.
+    pub(crate) fn require(&self, rule: SignalRule, path: &Path) -> Result<()> {
+        match rule {
+            SignalRule::ArmModel => self.require_model_signals(path),
+            SignalRule::AnyColumns => Ok(()),
+        }
     }
 
     /// The Arrow batch.

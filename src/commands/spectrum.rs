@@ -6,7 +6,9 @@
 //! and the resonances in it: frequency, damping ratio and coherence. Any column works, canonical
 //! (`tau_cmd`, `theta`, `force`, ...) or extra (`tip_accel_counts`), from any run the ingest
 //! crate reads: flexarm CSV, MCAP, Parquet or Arrow IPC run tables, or a foreign text log
-//! through `--profile`.
+//! through `--profile`. The run format's required signals (`tau_cmd`, and one of `theta`,
+//! `force`, `strain`) are for fitting the arm model and are not asked for here: a `t, u, y`
+//! CSV is enough (an MCAP run still needs its `tau_cmd` topic, the clock it is aligned on).
 //!
 //! Several run files are one ensemble: the Welch segments of every run are averaged together
 //! (the runs must share the sampling rate). This is how repeated short tests, e.g. ten 4 s
@@ -45,7 +47,7 @@ use flexarm_identify::spectral::{
     spectrum_pooled, DampingMethod, Detrend, Frf, FrfEstimator, PeakConfig, Resonance,
     SpectrumRecord, SpectrumReport, WelchConfig,
 };
-use flexarm_ingest::{read_run, ReadOptions, RunTable, SourceProfile};
+use flexarm_ingest::{read_run, ReadOptions, RunTable, SignalRule, SourceProfile};
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -254,7 +256,11 @@ fn check_excited(path: &Path, name: &str, x: &[f64]) -> Result<()> {
 }
 
 fn load(args: &Args) -> Result<Vec<Loaded>> {
-    let mut opts = ReadOptions::default();
+    // a frequency response needs only its columns, not the arm model's required signals
+    let mut opts = ReadOptions {
+        signals: SignalRule::AnyColumns,
+        ..ReadOptions::default()
+    };
     if let Some(p) = &args.profile {
         opts.profile = Some(SourceProfile::load(p)?);
     }
