@@ -41,7 +41,6 @@ use crate::error::{Result, SimError};
 use crate::law::Law;
 use crate::linalg;
 use crate::model::{ArmModel, Effects};
-use crate::rng::Rng;
 use crate::trace::Trace;
 use nalgebra::{DMatrix, DVector};
 
@@ -1082,21 +1081,10 @@ impl HybridSim {
             && self.gap_m + dot(self.w_contact.as_ref().unwrap().as_slice(), &x[..nq]) <= 1e-12;
         let mut st = State { x, contact, fric };
         let ts = self.model.sample_period_s;
-        let meas = self.model.measurement.clone();
-        let chain = self.model.chain.clone();
-        let quant = |v: f64, step: Option<f64>| match step {
-            Some(s) if meas.quantize && s > 0.0 => (v / s).round() * s,
-            _ => v,
-        };
-        let q_force = chain.as_ref().map(|c| c.force_per_count_n());
-        let q_theta = chain.as_ref().map(|c| c.angle_per_count_rad());
-        let q_vel = chain.as_ref().map(|c| c.velocity_per_count_rad_s());
-        let q_tau = chain.as_ref().map(|c| c.torque_per_count_nm());
-        let mut rng = Rng::new(self.opts.seed);
+        let mut sampler = crate::sampling::Sampler::new(&self.model, self.opts.seed);
         let has_force = self.layout != Layout::Free;
         let mut tr = Trace::with_capacity(n_samples, ts, has_force, self.strain_row.is_some());
         let mut contact_flags = Vec::with_capacity(n_samples);
-        let limit = self.model.effects.torque_saturation_nm;
         let mut applied: Vec<f64> = Vec::with_capacity(n_samples);
         let (d_periods, d_offset) = (
             self.delay_ticks / self.ticks_per_sample,
@@ -1105,15 +1093,10 @@ impl HybridSim {
         for k in 0..n_samples {
             self.bounces_this_sample = 0;
             let t = k as f64 * ts;
-            let mut noise = |sd: f64| if sd > 0.0 { sd * rng.normal() } else { 0.0 };
-            let force = quant(
-                dot(&self.meas_force_row, &st.x) + noise(meas.force_noise_n),
-                q_force,
-            );
-            let theta = quant(self.hub_angle(&st.x) + noise(meas.theta_noise_rad), q_theta);
-            let theta_dot = quant(
-                self.hub_rate(&st.x) + noise(meas.theta_dot_noise_rad_s),
-                q_vel,
+            let (force, theta, theta_dot) = sampler.signals(
+                dot(&self.meas_force_row, &st.x),
+                self.hub_angle(&st.x),
+                self.hub_rate(&st.x),
             );
             let u = law.torque(k, t, force, theta, theta_dot);
             tr.t.push(t);
@@ -1125,14 +1108,10 @@ impl HybridSim {
             }
             tr.tip_m.push(dot(&self.tip_row, &st.x));
             if let (Some(s), Some(r)) = (tr.strain.as_mut(), self.strain_row.as_ref()) {
-                s.push(dot(r, &st.x) + noise(meas.strain_noise));
+                s.push(sampler.strain(dot(r, &st.x)));
             }
             contact_flags.push(self.layout != Layout::Unilateral || st.contact);
-            let mut ua = quant(u, q_tau);
-            if let Some(l) = limit {
-                ua = ua.clamp(-l, l);
-            }
-            applied.push(ua);
+            applied.push(sampler.applied(u));
             let cmd = |i: i64| if i >= 0 { applied[i as usize] } else { 0.0 };
             let k_i = k as i64;
             if d_offset == 0 {
@@ -1186,7 +1165,7 @@ mod tests {
     /// [`by_state_len`] dispatches (odd sizes are the first-order filter's).
     #[test]
     fn fixed_size_steps_equal_the_general_loop_bitwise() {
-        let mut rng = Rng::new(11);
+        let mut rng = crate::rng::Rng::new(11);
         for n in 4..=16usize {
             for _ in 0..20 {
                 let phi: Vec<f64> = (0..n * n).map(|_| rng.normal()).collect();

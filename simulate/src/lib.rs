@@ -56,6 +56,7 @@ pub mod modes;
 pub mod params;
 pub mod rig;
 pub mod rng;
+mod sampling;
 pub mod sim;
 pub mod stability;
 pub mod trace;

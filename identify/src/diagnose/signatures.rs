@@ -8,7 +8,7 @@
 
 use crate::campaign::FitRun;
 use crate::problem::noise_sigma;
-use crate::spectral::{find_resonances_frf, frf_h1, PeakConfig, WelchConfig};
+use crate::spectral::{find_resonances_frf, frf_h1, PeakConfig, Resonance, WelchConfig};
 use flexarm_simulate::{ArmModel, Trace};
 use serde::{Deserialize, Serialize};
 
@@ -644,6 +644,29 @@ fn damping(model: &ArmModel, views: &[RunView<'_>], qf: f64) -> Signature {
     sig
 }
 
+/// The measured joint-rate response (τ → θ̇, Welch H1 of at least 8 segments) of a free
+/// run (`free_random`) and its resonances (coherence ≥ 0.6, 10 dB prominence, 5 Hz to
+/// 0.45 fs); `None` for any other run or one too short.
+fn free_run_peaks(v: &RunView<'_>) -> Option<(crate::spectral::Frf, Vec<Resonance>)> {
+    let thd = v.run.theta_dot.as_ref()?;
+    if v.run.experiment != "free_random" {
+        return None;
+    }
+    let fs = 1.0 / v.run.sample_period_s;
+    let cfg = WelchConfig::for_record(thd.len(), 8).ok()?;
+    let a = frf_h1(&v.run.tau_cmd, thd, fs, &cfg).ok()?;
+    let peaks = find_resonances_frf(
+        &a,
+        &PeakConfig {
+            min_coherence: 0.6,
+            min_prominence_db: 10.0,
+            band_hz: (5.0, 0.45 * fs),
+            ..PeakConfig::default()
+        },
+    );
+    Some((a, peaks))
+}
+
 /// A resonance of the measured free-motion response where the model has none.
 fn missing_mode(model: &ArmModel, views: &[RunView<'_>]) -> Signature {
     let nominal: Vec<f64> = {
@@ -656,28 +679,9 @@ fn missing_mode(model: &ArmModel, views: &[RunView<'_>]) -> Signature {
     };
     let mut extra: Vec<(f64, f64)> = Vec::new();
     for v in views {
-        let Some(thd) = &v.run.theta_dot else {
+        let Some((_, peaks)) = free_run_peaks(v) else {
             continue;
         };
-        if v.run.experiment != "free_random" {
-            continue;
-        }
-        let fs = 1.0 / v.run.sample_period_s;
-        let Ok(cfg) = WelchConfig::for_record(thd.len(), 8) else {
-            continue;
-        };
-        let Ok(a) = frf_h1(&v.run.tau_cmd, thd, fs, &cfg) else {
-            continue;
-        };
-        let peaks = find_resonances_frf(
-            &a,
-            &PeakConfig {
-                min_coherence: 0.6,
-                min_prominence_db: 10.0,
-                band_hz: (5.0, 0.45 * fs),
-                ..PeakConfig::default()
-            },
-        );
         for p in peaks {
             if nominal.iter().all(|h| (p.hz / h - 1.0).abs() > 0.15) {
                 extra.push((p.hz, p.prominence_db));
@@ -728,31 +732,14 @@ fn resonances(model: &ArmModel, views: &[RunView<'_>]) -> Signature {
     // frequencies are the ω_i themselves, so they start the candidate's modal frequencies.
     let mut free_peaks: Option<Vec<f64>> = None;
     for v in views {
-        let Some(thd) = &v.run.theta_dot else {
-            continue;
-        };
-        if v.run.experiment != "free_random" {
-            continue;
-        }
         let nominal = &free;
         if nominal.is_empty() {
             continue;
         }
-        let fs = 1.0 / v.run.sample_period_s;
-        let Ok(cfg) = WelchConfig::for_record(thd.len(), 8) else {
+        let Some((a, measured)) = free_run_peaks(v) else {
             continue;
         };
-        let Ok(a) = frf_h1(&v.run.tau_cmd, thd, fs, &cfg) else {
-            continue;
-        };
-        let pc = PeakConfig {
-            min_coherence: 0.6,
-            min_prominence_db: 10.0,
-            band_hz: (5.0, 0.45 * fs),
-            ..PeakConfig::default()
-        };
-        let measured = find_resonances_frf(&a, &pc);
-        if v.run.experiment == "free_random" && free_peaks.is_none() && !measured.is_empty() {
+        if free_peaks.is_none() && !measured.is_empty() {
             let mut hz: Vec<f64> = measured.iter().map(|r| r.hz).collect();
             hz.sort_by(f64::total_cmp);
             free_peaks = Some(hz);

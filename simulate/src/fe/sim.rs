@@ -77,7 +77,6 @@ use super::LinkStructure;
 use crate::error::{Result, SimError};
 use crate::law::Law;
 use crate::model::ArmModel;
-use crate::rng::Rng;
 use crate::trace::Trace;
 use nalgebra::{DMatrix, DVector};
 
@@ -1230,21 +1229,10 @@ impl FeSim {
     /// from 0; the state after the last sample's interval stays in the simulator.
     pub fn run(&mut self, law: &Law, n_samples: usize) -> Result<Trace> {
         let ts = self.model.sample_period_s;
-        let meas = self.model.measurement.clone();
-        let chain = self.model.chain.clone();
-        let quant = |v: f64, step: Option<f64>| match step {
-            Some(s) if meas.quantize && s > 0.0 => (v / s).round() * s,
-            _ => v,
-        };
-        let q_force = chain.as_ref().map(|c| c.force_per_count_n());
-        let q_theta = chain.as_ref().map(|c| c.angle_per_count_rad());
-        let q_vel = chain.as_ref().map(|c| c.velocity_per_count_rad_s());
-        let q_tau = chain.as_ref().map(|c| c.torque_per_count_nm());
-        let mut rng = Rng::new(self.opts.seed);
+        let mut sampler = crate::sampling::Sampler::new(&self.model, self.opts.seed);
         let has_force = self.layout != Layout::Free;
         let mut tr = Trace::with_capacity(n_samples, ts, has_force, self.strain_row.is_some());
         let mut contact_flags = Vec::with_capacity(n_samples);
-        let limit = self.model.effects.torque_saturation_nm;
         let mut applied: Vec<f64> = Vec::with_capacity(n_samples);
         let n = self.n_q;
         self.impacts = 0;
@@ -1254,18 +1242,10 @@ impl FeSim {
         for k in 0..n_samples {
             let t = k as f64 * ts;
             let x = self.state.x.as_slice();
-            let mut noise = |sd: f64| if sd > 0.0 { sd * rng.normal() } else { 0.0 };
-            let force = quant(
-                dot(&self.meas_force_row, x) + noise(meas.force_noise_n),
-                q_force,
-            );
-            let theta = quant(
-                dot(self.hub.as_slice(), &x[..n]) + noise(meas.theta_noise_rad),
-                q_theta,
-            );
-            let theta_dot = quant(
-                dot(self.hub.as_slice(), &x[n..2 * n]) + noise(meas.theta_dot_noise_rad_s),
-                q_vel,
+            let (force, theta, theta_dot) = sampler.signals(
+                dot(&self.meas_force_row, x),
+                dot(self.hub.as_slice(), &x[..n]),
+                dot(self.hub.as_slice(), &x[n..2 * n]),
             );
             let u = law.torque(k, t, force, theta, theta_dot);
             tr.t.push(t);
@@ -1277,14 +1257,10 @@ impl FeSim {
             }
             tr.tip_m.push(dot(&self.tip_row, x));
             if let (Some(s), Some(r)) = (tr.strain.as_mut(), self.strain_row.as_ref()) {
-                s.push(dot(r, x) + noise(meas.strain_noise));
+                s.push(sampler.strain(dot(r, x)));
             }
             contact_flags.push(self.layout != Layout::Unilateral || self.state.contact);
-            let mut ua = quant(u, q_tau);
-            if let Some(l) = limit {
-                ua = ua.clamp(-l, l);
-            }
-            applied.push(ua);
+            applied.push(sampler.applied(u));
             let cmd = |i: i64| if i >= 0 { applied[i as usize] } else { 0.0 };
             let ki = k as i64;
             if self.intervals.len() == 1 {
