@@ -75,6 +75,7 @@ fn diagnose_prints_cli_keys_writes_params_and_report_and_never_opens_the_truth()
         "sensor_filter",
         "unmodeled_mode",
         "torque_saturation",
+        "hub_root_coupling",
     ];
     let effects = v["effects"].as_array().unwrap();
     let rejected = v["rejected"].as_array().unwrap();

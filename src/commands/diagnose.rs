@@ -29,7 +29,7 @@ pub struct Args {
     /// Modal data: the rig's table or solved from Eq. 2.
     #[arg(long, value_enum)]
     pub modes: Option<Modes>,
-    /// Effects that may be named, comma-separated (default: all seven of cli.md).
+    /// Effects that may be named, comma-separated (default: all eight of cli.md).
     #[arg(long, value_delimiter = ',')]
     pub candidates: Option<Vec<String>>,
     /// Screen every remaining effect each round, not only those a signature points to.

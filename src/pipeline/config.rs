@@ -75,7 +75,7 @@ pub struct DiagnoseConfig {
     pub min_gain_percent: f64,
     /// Screen every remaining effect each round, not only those a signature points to.
     pub screen_all: bool,
-    /// Effects that may be named (default: all seven of cli.md).
+    /// Effects that may be named (default: all eight of cli.md).
     pub candidates: Option<Vec<String>>,
 }
 

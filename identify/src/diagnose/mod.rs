@@ -124,7 +124,7 @@ pub struct DiagnoseSettings {
     pub min_gain_percent: f64,
     /// At most this many effects are accepted (default 7).
     pub max_effects: usize,
-    /// The effects that may be named (default: all seven of cli.md).
+    /// The effects that may be named (default: all eight of cli.md).
     pub candidates: Vec<String>,
     /// Screen every remaining candidate each round, not only those a signature points to.
     pub screen_all: bool,

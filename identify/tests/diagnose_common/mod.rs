@@ -12,7 +12,8 @@ use flexarm_simulate::rng::Rng;
 use flexarm_simulate::Rig;
 use std::path::PathBuf;
 
-/// The seven effects of cli.md.
+/// The seven effects of cli.md that a random campaign hides: not `hub_root_coupling`, a
+/// formulation of the modal model that only the FE generator writes.
 pub const EFFECTS: [&str; 7] = [
     "contact_separation",
     "joint_friction",
