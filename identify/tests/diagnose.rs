@@ -7,6 +7,7 @@ use diagnose_common as common;
 use flexarm_datasets::Truth;
 use flexarm_identify::campaign::FitData;
 use flexarm_identify::diagnose::{diagnose, list_campaign_dir, DiagnoseSettings, Diagnosis};
+use flexarm_simulate::effects::EFFECT_NAMES;
 use flexarm_simulate::{ArmModel, ModeSource, Rig};
 
 fn run(spec: Option<String>, seed: u64) -> Diagnosis {
@@ -63,8 +64,8 @@ fn clean_campaign_accepts_nothing() {
     let d = run(spec, 3);
     assert!(named(&d).is_empty(), "named {:?}", named(&d));
     assert!(d.baseline.fit_percent > 80.0, "{}", d.baseline.fit_percent);
-    // Every effect is reported as rejected, with why.
-    assert_eq!(d.rejected.len(), 7);
+    // Every effect of cli.md (hub_root_coupling too) is reported as rejected, with why.
+    assert_eq!(d.rejected.len(), EFFECT_NAMES.len());
     assert!(d.finding.contains("nothing is added"), "{}", d.finding);
 }
 
