@@ -7,7 +7,7 @@
 //! also exports its data to `target/reference_fit/` for `benches/reference_fit.py`
 //! (scipy.optimize.least_squares on the same model written in numpy), which prints the ratio.
 //!
-//! Re-measured with the static-level hold (2026-12-24, third session, a machine about twice
+//! Re-measured with the static-level hold (2026-12-24, on a machine about twice
 //! as fast as the last): 1.25 s in release, 1.43 s in the dev profile, 2994 run simulations
 //! (`README.md`, performance table); 0.99 s in release for the code before it. Before, on
 //! the last machine, with the friction ridge search, the run order of `cost_below` and the

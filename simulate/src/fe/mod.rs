@@ -27,6 +27,7 @@ pub mod eigen;
 pub mod experiment;
 pub mod friction;
 pub mod newmark;
+pub mod options;
 pub mod reduce;
 pub mod response;
 pub mod sim;
