@@ -285,6 +285,25 @@ pub struct Discrete {
 }
 
 impl Discrete {
+    /// Zero-order hold (Eq. 8) of a continuous state space at `sample_period_s` (> 0).
+    pub fn of(continuous: StateSpace, sample_period_s: f64) -> Result<Discrete> {
+        if !(sample_period_s.is_finite() && sample_period_s > 0.0) {
+            return Err(SimError::InvalidInput {
+                what: "sample_period_s",
+                value: sample_period_s,
+                reason: "must be > 0",
+            });
+        }
+        let nx = 2 * continuous.n_q;
+        let (phi, gamma) = linalg::zoh(&continuous.a, &continuous.b, nx, 1, sample_period_s);
+        Ok(Discrete {
+            sample_period_s,
+            continuous,
+            phi,
+            gamma,
+        })
+    }
+
     /// State dimension.
     pub fn n_x(&self) -> usize {
         2 * self.continuous.n_q
@@ -580,22 +599,7 @@ impl ArmModel {
 
     /// Zero-order-hold discretisation (Eq. 8) at `sample_period_s`.
     pub fn discretize(&self, config: Configuration, sample_period_s: f64) -> Result<Discrete> {
-        if !(sample_period_s.is_finite() && sample_period_s > 0.0) {
-            return Err(SimError::InvalidInput {
-                what: "sample_period_s",
-                value: sample_period_s,
-                reason: "must be > 0",
-            });
-        }
-        let ss = self.state_space(config)?;
-        let nx = 2 * ss.n_q;
-        let (phi, gamma) = linalg::zoh(&ss.a, &ss.b, nx, 1, sample_period_s);
-        Ok(Discrete {
-            sample_period_s,
-            continuous: ss,
-            phi,
-            gamma,
-        })
+        Discrete::of(self.state_space(config)?, sample_period_s)
     }
 
     /// Static response of the locked model to a joint torque: `z = K⁻¹ F`, `F = g τ`

@@ -12,7 +12,6 @@
 
 use super::LinkStructure;
 use crate::error::{Result, SimError};
-use crate::linalg;
 use crate::model::{Discrete, StateSpace};
 
 fn project(row: &[f64], psi: &nalgebra::DMatrix<f64>, k: usize) -> Vec<f64> {
@@ -91,20 +90,6 @@ pub fn locked_discrete(
     locked_modes: usize,
     sample_period_s: f64,
 ) -> Result<Discrete> {
-    if !(sample_period_s.is_finite() && sample_period_s > 0.0) {
-        return Err(SimError::InvalidInput {
-            what: "sample_period_s",
-            value: sample_period_s,
-            reason: "must be > 0",
-        });
-    }
     let ss = locked_state_space(link, sensor_mass_kg, sensor_stiffness_n_per_m, locked_modes)?;
-    let nx = 2 * ss.n_q;
-    let (phi, gamma) = linalg::zoh(&ss.a, &ss.b, nx, 1, sample_period_s);
-    Ok(Discrete {
-        sample_period_s,
-        continuous: ss,
-        phi,
-        gamma,
-    })
+    Discrete::of(ss, sample_period_s)
 }
