@@ -632,56 +632,22 @@ impl ReportDir {
                 });
             }
         }
-        let parent = match dir.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
+        // A temporary sibling folder, filled and renamed into place (an earlier report is
+        // moved aside and removed); files and folder get the modes the umask asks for.
+        let fail = |e: flexarm_ingest::IngestError| ReportError {
+            path: dir.to_path_buf(),
+            message: e.to_string(),
         };
-        let base = dir
-            .file_name()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "report".into());
-        let unique = format!(
-            "{}-{}",
-            std::process::id(),
-            std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map(|d| d.as_nanos())
-                .unwrap_or(0)
-        );
-        let tmp = parent.join(format!(".{base}.tmp-{unique}"));
-        let io = |p: &Path, what: &str, e: std::io::Error| ReportError {
-            path: p.to_path_buf(),
-            message: format!("{what}: {e}"),
-        };
-        let result = (|| {
-            std::fs::create_dir(&tmp).map_err(|e| io(&tmp, "creating the temporary folder", e))?;
-            for (name, content) in &self.files {
-                let p = tmp.join(name);
-                std::fs::write(&p, content).map_err(|e| io(&p, "writing", e))?;
-            }
-            std::fs::write(tmp.join(REPORT_MARKER), b"written by flexarm\n")
-                .map_err(|e| io(&tmp, "writing the marker", e))?;
-            if dir.exists() {
-                // An empty folder or an earlier report: move it aside, put the new one in
-                // place, then delete the old one.
-                let old = parent.join(format!(".{base}.old-{unique}"));
-                std::fs::rename(dir, &old)
-                    .map_err(|e| io(dir, "moving the old report aside", e))?;
-                if let Err(e) = std::fs::rename(&tmp, dir) {
-                    let _ = std::fs::rename(&old, dir);
-                    return Err(io(dir, "renaming the new report into place", e));
-                }
-                let _ = std::fs::remove_dir_all(&old);
-            } else {
-                std::fs::rename(&tmp, dir)
-                    .map_err(|e| io(dir, "renaming the new report into place", e))?;
-            }
-            Ok(())
-        })();
-        if result.is_err() {
-            let _ = std::fs::remove_dir_all(&tmp);
+        let staged = flexarm_ingest::StagedDir::new(dir).map_err(fail)?;
+        for (name, content) in &self.files {
+            flexarm_ingest::write_bytes_atomic(&staged.path().join(name), content).map_err(fail)?;
         }
-        result
+        flexarm_ingest::write_bytes_atomic(
+            &staged.path().join(REPORT_MARKER),
+            b"written by flexarm\n",
+        )
+        .map_err(fail)?;
+        staged.commit().map_err(fail)
     }
 }
 

@@ -596,42 +596,15 @@ pub fn write_campaign_dir(
             });
         }
     }
-    let parent = out
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = out
-        .file_name()
-        .ok_or_else(|| DatasetsError::BadSpec {
-            what: out.display().to_string(),
-            reason: "has no folder name".into(),
-        })?
-        .to_string_lossy()
-        .to_string();
-    std::fs::create_dir_all(parent).map_err(io(parent, "create folder"))?;
-    let tmp = parent.join(format!(".{name}.tmp{}", std::process::id()));
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp).map_err(io(&tmp, "remove stale folder"))?;
-    }
-    std::fs::create_dir(&tmp).map_err(io(&tmp, "create folder"))?;
+    // The runs go to a temporary sibling folder (mode 0o777 masked by the umask), which is
+    // removed on any error and renamed onto `out` when complete.
+    let staged = flexarm_ingest::StagedDir::new(out)?;
     let mut w = DirWriter {
-        dir: tmp.clone(),
+        dir: staged.path().to_path_buf(),
         format,
     };
-    let result = generate(spec, &mut w).and_then(|c| {
-        if out.exists() {
-            std::fs::remove_dir(out).map_err(io(out, "replace empty folder"))?;
-        }
-        std::fs::rename(&tmp, out).map_err(io(out, "rename temporary folder"))?;
-        Ok(c)
-    });
-    let mut campaign = match result {
-        Ok(c) => c,
-        Err(e) => {
-            let _ = std::fs::remove_dir_all(&tmp);
-            return Err(e);
-        }
-    };
+    let mut campaign = generate(spec, &mut w)?;
+    staged.commit()?;
     for r in campaign.truth.runs.iter_mut() {
         if let Some(f) = Path::new(&r.file).file_name() {
             r.file = out.join(f).display().to_string();
@@ -646,16 +619,8 @@ pub fn write_truth(truth: &Truth, path: &Path) -> Result<(), DatasetsError> {
         run_id: "truth".into(),
         message: format!("{}: {e}", path.display()),
     })?;
-    flexarm_ingest::write_atomic(path, |w| {
-        std::io::Write::write_all(w, text.as_bytes()).map_err(|cause| {
-            flexarm_ingest::IngestError::Io {
-                path: path.to_path_buf(),
-                action: "write",
-                cause,
-            }
-        })
-    })?;
-    output::make_readable(path)
+    flexarm_ingest::write_bytes_atomic(path, text.as_bytes())?;
+    Ok(())
 }
 
 #[cfg(test)]

@@ -327,8 +327,8 @@ pub fn mcap_run(run: &RunRecord<'_>, path: &Path) -> Result<McapRun, DatasetsErr
     })
 }
 
-/// Writes one run file in `format` (whole or not at all: ingest's writers go through a
-/// temporary file and a rename).
+/// Writes one run file in `format` (whole or not at all, with the mode the umask asks for:
+/// ingest's writers go through [`flexarm_ingest::write_atomic`]).
 pub fn write_run_file(
     path: &Path,
     format: Format,
@@ -358,25 +358,6 @@ pub fn write_run_file(
             write_mcap(&mcap_run(run, path)?, path, &opts)?
         }
     }
-    make_readable(path)
-}
-
-/// ingest's atomic writer persists a `tempfile`, which is created with mode 0600: a run file
-/// would be readable by its owner only. Give it the usual 0644 (workaround, reported).
-pub(crate) fn make_readable(path: &Path) -> Result<(), DatasetsError> {
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o644)).map_err(
-            |source| DatasetsError::Io {
-                path: path.to_path_buf(),
-                action: "set permissions",
-                source,
-            },
-        )?;
-    }
-    #[cfg(not(unix))]
-    let _ = path;
     Ok(())
 }
 

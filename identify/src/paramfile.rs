@@ -120,23 +120,12 @@ impl ParamFile {
             key: "".into(),
             reason: e.to_string(),
         })?;
-        let dir = path.parent().filter(|d| !d.as_os_str().is_empty());
-        let tmp = match dir {
-            Some(d) => d.join(format!(
-                ".{}.tmp",
-                path.file_name().unwrap_or_default().to_string_lossy()
-            )),
-            None => std::path::PathBuf::from(format!(
-                ".{}.tmp",
-                path.file_name().unwrap_or_default().to_string_lossy()
-            )),
-        };
-        let io = |e: std::io::Error| IdentifyError::Input {
-            path: path.display().to_string(),
-            message: format!("write: {e}"),
-        };
-        std::fs::write(&tmp, text + "\n").map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(io)
+        flexarm_ingest::write_bytes_atomic(path, (text + "\n").as_bytes()).map_err(|e| {
+            IdentifyError::Input {
+                path: path.display().to_string(),
+                message: e.to_string(),
+            }
+        })
     }
 
     /// Reads and checks a parameter file.

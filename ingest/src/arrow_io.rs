@@ -1,7 +1,8 @@
 //! Run tables as Parquet or Arrow IPC files (`flexarm ingest --out`).
 
+use crate::atomic::write_atomic;
 use crate::error::{io_err, IngestError, Result};
-use crate::table::{write_atomic, RunTable, SignalRule};
+use crate::table::{RunTable, SignalRule};
 use arrow_array::RecordBatch;
 use std::path::Path;
 

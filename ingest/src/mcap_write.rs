@@ -2,11 +2,12 @@
 //! selectable compression, the `flexarm.run` metadata record, and per-topic time stamps given by
 //! the caller (so jitter, drops and different rates can be produced).
 
+use crate::atomic::write_atomic;
 use crate::error::{io_err, IngestError, Place, Result};
 use crate::mcap_read::{TopicMap, RUN_METADATA_NAME};
 use crate::ros::{self, Encoding, MsgType};
 use crate::signal::Role;
-use crate::table::{write_atomic, Metadata, RunTable};
+use crate::table::{Metadata, RunTable};
 use std::collections::BTreeMap;
 use std::path::Path;
 

@@ -1,12 +1,11 @@
 //! The run table: an Arrow `RecordBatch` with `t`, the canonical signals and extra signals,
 //! all `f64`, with the run metadata in the schema metadata.
 
-use crate::error::{io_err, IngestError, Place, Result};
+use crate::error::{IngestError, Place, Result};
 use crate::signal::Role;
 use arrow_array::{Array, ArrayRef, Float64Array, RecordBatch};
 use arrow_schema::{DataType, Field, Schema};
 use std::collections::{BTreeMap, HashMap};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -411,32 +410,4 @@ pub fn median_spacing(t: &[f64]) -> Option<f64> {
     let mid = d.len() / 2;
     let (_, m, _) = d.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
     Some(*m)
-}
-
-/// Write through a temporary file in the same folder, then rename onto `path`: the output is
-/// whole or absent.
-pub fn write_atomic(
-    path: &Path,
-    write: impl FnOnce(&mut std::io::BufWriter<&mut std::fs::File>) -> Result<()>,
-) -> Result<()> {
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".flexarm-tmp-")
-        .tempfile_in(dir)
-        .map_err(io_err(path, "create temporary file"))?;
-    {
-        let mut w = std::io::BufWriter::with_capacity(1 << 16, tmp.as_file_mut());
-        write(&mut w)?;
-        w.flush().map_err(io_err(path, "write"))?;
-    }
-    tmp.as_file().sync_all().map_err(io_err(path, "sync"))?;
-    tmp.persist(path).map_err(|e| IngestError::Io {
-        path: path.to_path_buf(),
-        action: "rename",
-        cause: e.error,
-    })?;
-    Ok(())
 }

@@ -141,11 +141,9 @@ fn step_delay(run: &RunTable, threshold_n: f64) -> Option<(f64, f64)> {
     Some((t[i] - t0, theta[i] - theta[0]))
 }
 
+/// One output file, whole or not at all, with the mode the umask asks for.
 fn write_text_atomic(path: &Path, text: &str) -> Result<()> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
-    Ok(())
+    Ok(flexarm_ingest::write_bytes_atomic(path, text.as_bytes())?)
 }
 
 /// Run the demo.

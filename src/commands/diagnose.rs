@@ -194,11 +194,9 @@ pub fn to_json(d: &Diagnosis, files: &CampaignFiles) -> Value {
     })
 }
 
+/// One output file, whole or not at all, with the mode the umask asks for.
 fn write_atomic(path: &Path, text: &str) -> Result<()> {
-    let name = path.file_name().unwrap_or_default().to_string_lossy();
-    let tmp = path.with_file_name(format!(".{name}.tmp{}", std::process::id()));
-    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))
+    Ok(flexarm_ingest::write_bytes_atomic(path, text.as_bytes())?)
 }
 
 fn pts(t: &[f64], y: &[f64], n: usize) -> Vec<(f64, f64)> {

@@ -465,16 +465,8 @@ impl FeReport {
 /// Writes `text` to `path` through a temporary file beside it and a rename, so that a reader
 /// never sees a partial figure.
 fn write_text_atomic(path: &Path, text: &str) -> Result<()> {
-    let name = path
-        .file_name()
-        .with_context(|| format!("--figure {}: not a file path", path.display()))?;
-    let mut tmp_name = std::ffi::OsString::from(".");
-    tmp_name.push(name);
-    tmp_name.push(format!(".{}.tmp", std::process::id()));
-    let tmp = path.with_file_name(tmp_name);
-    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("renaming {} to {}", tmp.display(), path.display())
-    })
+    if path.file_name().is_none() {
+        anyhow::bail!("--figure {}: not a file path", path.display());
+    }
+    Ok(flexarm_ingest::write_bytes_atomic(path, text.as_bytes())?)
 }

@@ -263,21 +263,9 @@ fn write_table(path: &Path, cells: &[MapCell]) -> Result<()> {
     write_atomic(path, &bytes)
 }
 
+/// One output file, whole or not at all, with the mode the umask asks for.
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}",
-        path.file_name().unwrap_or_default().to_string_lossy(),
-        std::process::id()
-    ));
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("moving the output into place at {}", path.display())
-    })
+    Ok(flexarm_ingest::write_bytes_atomic(path, bytes)?)
 }
 
 fn parquet_bytes(cells: &[MapCell]) -> Result<Vec<u8>> {

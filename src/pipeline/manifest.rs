@@ -14,7 +14,7 @@ use flexarm_identify::paramfile::fnv1a64;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Format tag of the manifest.
 pub const FORMAT: &str = "flexarm-pipeline-manifest/1";
@@ -113,16 +113,11 @@ impl Manifest {
     }
 }
 
-/// Writes bytes whole or not at all (temporary file in the same folder + rename).
+/// Writes bytes whole or not at all, with the mode the umask asks for
+/// ([`flexarm_ingest::write_bytes_atomic`]).
 pub fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
-    flexarm_ingest::write_atomic(path, |w| {
-        std::io::Write::write_all(w, bytes).map_err(|cause| flexarm_ingest::IngestError::Io {
-            path: path.to_path_buf(),
-            action: "write",
-            cause,
-        })
-    })
-    .with_context(|| format!("writing {}", path.display()))
+    flexarm_ingest::write_bytes_atomic(path, bytes)
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 /// Hashes an input file.
@@ -177,25 +172,15 @@ pub fn outputs_intact(dir: &Path, outputs: &[Output]) -> bool {
 }
 
 /// Replaces `dest` by the complete folder `staging` (rename; the old folder is moved aside
-/// first and removed after).
+/// first and removed after; see [`flexarm_ingest::replace_dir`]).
 pub fn commit_dir(staging: &Path, dest: &Path) -> Result<()> {
-    let old: Option<PathBuf> = if dest.exists() {
-        let name = dest.file_name().unwrap_or_default().to_string_lossy();
-        let old = dest.with_file_name(format!(".old-{name}"));
-        if old.exists() {
-            std::fs::remove_dir_all(&old).with_context(|| format!("removing {}", old.display()))?;
-        }
-        std::fs::rename(dest, &old).with_context(|| format!("moving {} aside", dest.display()))?;
-        Some(old)
-    } else {
-        None
-    };
-    std::fs::rename(staging, dest)
-        .with_context(|| format!("renaming {} to {}", staging.display(), dest.display()))?;
-    if let Some(old) = old {
-        std::fs::remove_dir_all(&old).with_context(|| format!("removing {}", old.display()))?;
-    }
-    Ok(())
+    flexarm_ingest::replace_dir(staging, dest).with_context(|| {
+        format!(
+            "putting {} in place of {}",
+            staging.display(),
+            dest.display()
+        )
+    })
 }
 
 /// Removes staging and set-aside folders a killed run left in a campaign folder.
