@@ -1,9 +1,10 @@
 //! Delimited text: the flexarm CSV form (`run-format.md`, "CSV"), the tokenizer the source
 //! profiles share, and the CSV writer.
 
+use crate::atomic::write_atomic;
 use crate::error::{clip, io_err, IngestError, Place, Result};
 use crate::signal::{Role, SignalChain};
-use crate::table::{check_time, validate_metadata, write_atomic, Metadata, RunTable, SignalRule};
+use crate::table::{check_time, validate_metadata, Metadata, RunTable, SignalRule};
 use std::io::Write;
 use std::path::Path;
 

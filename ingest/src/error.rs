@@ -35,6 +35,26 @@ pub enum Place {
     Row(usize),
     /// A key of a metadata map or a TOML file.
     Key(String),
+    /// A variable of a MAT-file: its 1-based position among the file's data elements, its
+    /// name once known, and the byte offset of its element.
+    MatElement {
+        /// 1-based position among the file's top-level data elements.
+        index: usize,
+        /// The variable's name (unknown until its name was read; boxed: it keeps the error
+        /// small).
+        name: Option<Box<str>>,
+        /// Byte offset of the element's tag in the file.
+        offset: u64,
+    },
+    /// A variable of a MAT-file by name, with a MATLAB index expression (`t(17)`,
+    /// `data(17,2)`) when one value is meant.
+    MatVariable {
+        /// Variable name (boxed, as `at`).
+        name: Box<str>,
+        /// MATLAB expression of the value (1-based), if one is meant (boxed: it keeps the
+        /// error small).
+        at: Option<Box<str>>,
+    },
     /// The whole file.
     File,
 }
@@ -55,6 +75,21 @@ impl fmt::Display for Place {
             Place::Record { index, offset } => write!(f, "record {index} at byte {offset}"),
             Place::Row(r) => write!(f, "row {r}"),
             Place::Key(k) => write!(f, "key `{k}`"),
+            Place::MatElement {
+                index,
+                name: Some(name),
+                offset,
+            } => write!(
+                f,
+                "variable `{name}` (data element {index} at byte {offset})"
+            ),
+            Place::MatElement {
+                index,
+                name: None,
+                offset,
+            } => write!(f, "data element {index} at byte {offset}"),
+            Place::MatVariable { name, at: None } => write!(f, "variable `{name}`"),
+            Place::MatVariable { name, at: Some(at) } => write!(f, "variable `{name}` at {at}"),
             Place::File => write!(f, "whole file"),
         }
     }
@@ -83,6 +118,26 @@ pub enum IngestError {
         action: &'static str,
         /// The underlying error.
         cause: std::io::Error,
+    },
+    /// A MAT-file (or a variable of one) that this reader cannot use.
+    #[error("{path}: {place}: {reason}")]
+    Mat {
+        /// File concerned.
+        path: PathBuf,
+        /// Which data element or variable.
+        place: Place,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A MAT-file of a version this reader does not read (v7.3 is HDF5; v4 is pre-level-5).
+    #[error("{path}: {version} MAT-file: not supported (this reader reads the level-5 format of MATLAB v5 to v7); re-save it from MATLAB as v7: `save('{file}', '-v7')` (or `save -v7 {file}`)")]
+    MatVersion {
+        /// File concerned.
+        path: PathBuf,
+        /// What was found (`MATLAB v7.3 (HDF5)`, `MATLAB v4`).
+        version: String,
+        /// The file's name, for the hint.
+        file: String,
     },
     /// The file holds no data at all.
     #[error("{path}: empty file: {what}")]

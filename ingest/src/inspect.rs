@@ -3,6 +3,7 @@
 
 use crate::csv::parse_text;
 use crate::error::{io_err, Result};
+use crate::mat::{MatData, MatFacts, VariableKind};
 use crate::mcap_read::{scan, RUN_METADATA_NAME};
 use crate::signal::Role;
 use crate::{
@@ -38,6 +39,16 @@ pub struct ItemReport {
     pub max_gap_s: Option<f64>,
     /// Spacings above `GAP_FACTOR` × median.
     pub gaps: usize,
+    /// MAT-files: the variable's MATLAB class (`double`, `int32`, `char`, `struct`, ...).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub class: Option<String>,
+    /// MAT-files: the variable's dimensions.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dims: Option<Vec<usize>>,
+    /// MAT-files: how the variable enters a run (`columns data_1..data_3`, `metadata`,
+    /// `not read: struct`, ...).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
 }
 
 /// MCAP facts.
@@ -64,7 +75,7 @@ pub struct McapFacts {
 pub struct FileReport {
     /// The file.
     pub file: String,
-    /// `csv`, `text` (read with a profile), `mcap`, `parquet` or `arrow`.
+    /// `csv`, `text` (read with a profile), `mcap`, `mat`, `parquet` or `arrow`.
     pub format: String,
     /// File size.
     pub bytes: u64,
@@ -80,6 +91,9 @@ pub struct FileReport {
     pub truncated: bool,
     /// MCAP details.
     pub mcap: Option<McapFacts>,
+    /// MAT-file details.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mat: Option<MatFacts>,
 }
 
 fn stats(name: String, type_name: String, role: Option<String>, times_s: &[f64]) -> ItemReport {
@@ -113,6 +127,9 @@ fn stats(name: String, type_name: String, role: Option<String>, times_s: &[f64])
         end_s: times_s.last().copied(),
         max_gap_s: max_gap,
         gaps,
+        class: None,
+        dims: None,
+        note: None,
     }
 }
 
@@ -138,14 +155,21 @@ pub fn inspect(path: &Path, profile: Option<&SourceProfile>) -> Result<FileRepor
             let bytes = std::fs::read(path).map_err(io_err(path, "read"))?;
             let opts = profile.map(|p| p.text_options()).unwrap_or_default();
             let raw = parse_text(&bytes, path, &opts)?;
-            let tname = profile.map(|p| p.time_column.as_str()).unwrap_or("t");
+            let tname = match profile {
+                Some(p) => p.time_column.as_deref().unwrap_or(""),
+                None => "t",
+            };
             let scale = profile.map(|p| p.time_scale).unwrap_or(1.0);
-            let t: Vec<f64> = raw
-                .columns
-                .iter()
-                .position(|c| c == tname)
-                .map(|j| raw.data[j].iter().map(|x| x * scale).collect())
-                .unwrap_or_default();
+            let rows = raw.data.first().map_or(0, |c| c.len());
+            let t: Vec<f64> = match profile.and_then(|p| p.sample_rate_hz) {
+                Some(rate) => (0..rows).map(|i| i as f64 / rate).collect(),
+                None => raw
+                    .columns
+                    .iter()
+                    .position(|c| c == tname)
+                    .map(|j| raw.data[j].iter().map(|x| x * scale).collect())
+                    .unwrap_or_default(),
+            };
             let items = raw
                 .columns
                 .iter()
@@ -172,8 +196,10 @@ pub fn inspect(path: &Path, profile: Option<&SourceProfile>) -> Result<FileRepor
                 start_time_unix_ns: None,
                 truncated: false,
                 mcap: None,
+                mat: None,
             })
         }
+        RunFormat::Mat => inspect_mat(path, profile, file, bytes_len),
         RunFormat::Table(f) => {
             // any columns: what a file holds is worth knowing before it is fitted
             let table = match f {
@@ -203,6 +229,7 @@ pub fn inspect(path: &Path, profile: Option<&SourceProfile>) -> Result<FileRepor
                 start_time_unix_ns: None,
                 truncated: false,
                 mcap: None,
+                mat: None,
             })
         }
         RunFormat::Mcap => {
@@ -271,9 +298,142 @@ pub fn inspect(path: &Path, profile: Option<&SourceProfile>) -> Result<FileRepor
                     notes: info.notes,
                     other_metadata: metadata_records,
                 }),
+                mat: None,
             })
         }
     }
+}
+
+/// A MAT-file: every variable (name, class, dimensions, how it enters a run), then the
+/// columns it gives with their roles and sample statistics.
+fn inspect_mat(
+    path: &Path,
+    profile: Option<&SourceProfile>,
+    file: String,
+    bytes_len: u64,
+) -> Result<FileReport> {
+    let mat = crate::mat::read_mat_file(path)?;
+    let src = mat.source(path)?;
+    // the time as the read would take it; none when it cannot be told (inspect does not fail
+    // over what reading would refuse)
+    let n_of = |name: &str| {
+        src.columns
+            .iter()
+            .find(|c| c.name == name)
+            .map(|c| c.values.len())
+    };
+    let rate_t = |rate: f64, n: usize| (0..n).map(|i| i as f64 / rate).collect::<Vec<f64>>();
+    let t: Vec<f64> = match profile {
+        Some(p) => match (&p.time_column, p.clock(&src, path)) {
+            (Some(c), _) => src
+                .columns
+                .iter()
+                .find(|x| &x.name == c)
+                .map(|x| x.values.iter().map(|v| v * p.time_scale).collect())
+                .unwrap_or_default(),
+            (None, Ok(crate::profile::Clock::RateHz(r))) => p
+                .map
+                .first()
+                .and_then(|m| n_of(&m.column))
+                .map(|n| rate_t(r, n))
+                .unwrap_or_default(),
+            _ => Vec::new(),
+        },
+        None => match src.columns.iter().find(|c| c.name == "t") {
+            Some(c) => c.values.clone(),
+            None => match (
+                mat.get("sample_period_s").and_then(|v| v.scalar()),
+                n_of("tau_cmd"),
+            ) {
+                (Some(dt), Some(n)) if dt > 0.0 && dt.is_finite() => {
+                    (0..n).map(|i| i as f64 * dt).collect()
+                }
+                _ => Vec::new(),
+            },
+        },
+    };
+    let role_of = |column: &str| -> Option<String> {
+        match profile {
+            Some(p) => p
+                .map
+                .iter()
+                .find(|m| m.column == column)
+                .and_then(|m| m.role.map(|r| r.column().to_string()))
+                .or_else(|| (p.time_column.as_deref() == Some(column)).then(|| "t".into())),
+            None => role_of_column(column),
+        }
+    };
+    let sample_stats = |name: String, type_name: String, n: usize, role: Option<String>| {
+        let times: &[f64] = if t.len() == n { &t } else { &[] };
+        let mut item = stats(name, type_name, role, times);
+        item.count = n;
+        item
+    };
+    let mut items = Vec::new();
+    for v in &mat.variables {
+        let kind = v.kind();
+        let (role, note, count) = match &kind {
+            VariableKind::Vector => (role_of(&v.name), "column".to_string(), v.numel()),
+            VariableKind::Matrix { rows, cols } => {
+                (None, format!("columns {0}_1..{0}_{cols}", v.name), *rows)
+            }
+            VariableKind::Scalar => (None, "metadata (scalar)".into(), 1),
+            VariableKind::Text => (None, "metadata (text)".into(), v.numel()),
+            VariableKind::Skipped(why) => (None, format!("not read: {why}"), v.numel()),
+        };
+        let role = role.or_else(|| match profile {
+            Some(p) if p.sample_rate_variable.as_deref() == Some(v.name.as_str()) => {
+                Some("sample_rate_hz".into())
+            }
+            None if v.name == "sample_period_s" && matches!(kind, VariableKind::Scalar) => {
+                Some("sample_period_s".into())
+            }
+            _ => None,
+        });
+        let type_name = format!(
+            "{} {}{}",
+            v.class,
+            v.size_text(),
+            if v.compressed { " (compressed)" } else { "" }
+        );
+        let mut item = if matches!(kind, VariableKind::Vector) {
+            sample_stats(v.name.clone(), type_name, count, role)
+        } else {
+            let mut i = stats(v.name.clone(), type_name, role, &[]);
+            i.count = count;
+            i
+        };
+        item.class = Some(v.class.clone());
+        item.dims = Some(v.dims.clone());
+        item.note = Some(note);
+        items.push(item);
+        if let (VariableKind::Matrix { rows, .. }, MatData::Numeric(_)) = (&kind, &v.data) {
+            for c in src.columns.iter().filter(|c| {
+                matches!(&c.origin, crate::profile::Origin::MatColumn(var, _) if *var == v.name)
+            }) {
+                let mut item = sample_stats(
+                    c.name.clone(),
+                    format!("{} column", v.class),
+                    *rows,
+                    role_of(&c.name),
+                );
+                item.note = Some(format!("column of `{}`", v.name));
+                items.push(item);
+            }
+        }
+    }
+    Ok(FileReport {
+        file,
+        format: "mat".into(),
+        bytes: bytes_len,
+        metadata: src.meta.iter().cloned().collect(),
+        time_span_s: (t.len() > 1).then(|| t[t.len() - 1] - t[0]),
+        items,
+        start_time_unix_ns: None,
+        truncated: false,
+        mcap: None,
+        mat: Some(mat.facts()),
+    })
 }
 
 impl FileReport {
@@ -307,6 +467,13 @@ impl FileReport {
                 let _ = writeln!(s, "  note: {n}");
             }
         }
+        if let Some(m) = &self.mat {
+            let _ = writeln!(
+                s,
+                "  header: {}\n  byte order: {}, compressed variables: {}",
+                m.header, m.byte_order, m.compressed_variables
+            );
+        }
         if let Some(span) = self.time_span_s {
             let _ = writeln!(s, "  time span: {span:.6} s");
         }
@@ -335,7 +502,12 @@ impl FileReport {
                     .map(|r| format!("{r:.6}"))
                     .unwrap_or_else(|| "-".into()),
                 i.gaps,
-                i.role.as_deref().unwrap_or("-")
+                match (&i.role, &i.note) {
+                    (Some(r), Some(n)) => format!("{r} ({n})"),
+                    (Some(r), None) => r.clone(),
+                    (None, Some(n)) => format!("- ({n})"),
+                    (None, None) => "-".into(),
+                }
             );
         }
         s

@@ -1,5 +1,5 @@
-//! flexarm-ingest: logged runs (CSV, MCAP with ROS 2 CDR or JSON messages, foreign logs through
-//! source profiles) into the canonical run table, an Arrow `RecordBatch`, and back out as
+//! flexarm-ingest: logged runs (CSV, MCAP with ROS 2 CDR or JSON messages, MATLAB MAT-files,
+//! foreign logs through source profiles) into the canonical run table, an Arrow `RecordBatch`, and back out as
 //! Parquet, Arrow IPC, CSV or MCAP.
 //!
 //! ```no_run
@@ -29,14 +29,18 @@
 //! - Only the ROS 2 types of the run format are decoded; CDR is plain CDR (not XCDR2).
 //! - MCAP topics are checked for increasing stamps per topic; out-of-order recordings are refused,
 //!   not re-sorted.
+//! - MAT-files of MATLAB v7.3 (HDF5) and v4 are refused with a `save -v7` hint; struct fields
+//!   are not descended into ([`mat`]).
 #![warn(missing_docs)]
 
 pub mod align;
 pub mod arrow_io;
+pub mod atomic;
 pub mod campaign;
 pub mod csv;
 mod error;
 pub mod inspect;
+pub mod mat;
 pub mod mcap_read;
 pub mod mcap_write;
 pub mod profile;
@@ -48,6 +52,7 @@ pub use arrow_io::{
     read_ipc, read_ipc_with, read_parquet, read_parquet_with, write_ipc, write_parquet,
     write_table, TableFormat,
 };
+pub use atomic::{replace_dir, write_atomic, write_bytes_atomic, StagedDir};
 pub use csv::{read_csv, read_csv_with, write_csv, CsvWriteOptions};
 pub use error::{ChannelFound, IngestError, Place, Result};
 pub use mcap_read::{read_mcap, read_mcap_with, McapReadOptions, TopicMap};
@@ -58,7 +63,7 @@ pub use mcap_write::{
 pub use profile::SourceProfile;
 pub use ros::Encoding;
 pub use signal::{Role, SignalChain};
-pub use table::{median_spacing, validate_metadata, write_atomic, Metadata, RunTable, SignalRule};
+pub use table::{median_spacing, validate_metadata, Metadata, RunTable, SignalRule};
 
 use std::path::Path;
 
@@ -69,7 +74,8 @@ pub struct ReadOptions {
     pub mcap: McapReadOptions,
     /// Signal chain for raw-count columns (default: the paper's).
     pub chain: SignalChain,
-    /// Read text files with this profile instead of the flexarm CSV form.
+    /// Read text files with this profile instead of the flexarm CSV form, and MAT-files'
+    /// variables by its mapping instead of by their names.
     pub profile: Option<SourceProfile>,
     /// Which signals the run must hold: the arm model's (the default, for fitting) or any
     /// numeric columns (spectra, inspection).
@@ -85,6 +91,8 @@ pub enum RunFormat {
     Mcap,
     /// A run table written by `flexarm ingest`.
     Table(TableFormat),
+    /// A MATLAB MAT-file (level 5: v5 to v7; v7.3 is refused when read).
+    Mat,
 }
 
 /// Tell the form of a file from its first bytes, then its extension.
@@ -103,6 +111,9 @@ pub fn detect_format(path: &Path) -> Result<RunFormat> {
     if n >= 6 && &head[..6] == b"ARROW1" {
         return Ok(RunFormat::Table(TableFormat::Ipc));
     }
+    if n >= 7 && &head[..7] == b"MATLAB " {
+        return Ok(RunFormat::Mat);
+    }
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
@@ -111,12 +122,13 @@ pub fn detect_format(path: &Path) -> Result<RunFormat> {
     match ext.as_str() {
         "csv" | "txt" | "tsv" | "dat" => Ok(RunFormat::Text),
         "mcap" => Ok(RunFormat::Mcap),
+        "mat" => Ok(RunFormat::Mat),
         _ => match TableFormat::from_path(path) {
             Some(f) => Ok(RunFormat::Table(f)),
             None => Err(IngestError::UnknownFormat {
                 path: path.to_path_buf(),
                 reason: format!(
-                    "extension `.{ext}` is none of .csv, .txt, .mcap, .parquet, .arrow"
+                    "extension `.{ext}` is none of .csv, .txt, .mcap, .mat, .parquet, .arrow"
                 ),
             }),
         },
@@ -135,6 +147,12 @@ pub fn read_run_segments(path: &Path, opts: &ReadOptions) -> Result<Vec<RunTable
         }]),
         RunFormat::Table(TableFormat::Parquet) => Ok(vec![read_parquet_with(path, rule)?]),
         RunFormat::Table(TableFormat::Ipc) => Ok(vec![read_ipc_with(path, rule)?]),
+        RunFormat::Mat => Ok(vec![mat::read_mat_with(
+            path,
+            opts.profile.as_ref(),
+            &opts.chain,
+            rule,
+        )?]),
     }
 }
 

@@ -1,14 +1,17 @@
 //! Source profiles: a small TOML file that says how to read a log that is not in flexarm's own
 //! form (delimiter, comment prefix, where the column names are, the time column, and which
 //! column feeds which role with what scale and offset, or through a signal-chain constant).
+//! The same profile reads a MATLAB MAT-file ([`crate::mat`]): its columns are the variables
+//! (`NAME_k` for column `k` of a matrix), and the delimiter and header keys do not apply.
 //!
 //! ```toml
 //! name = "krauss-slfr"
 //! delimiter = "\t"
 //! comment_prefix = "#"
 //! header_comment_line = 2      # names on the 2nd comment line (or: columns = [...], or neither: first row)
-//! time_column = "t"
-//! time_scale = 1.0             # file unit -> s
+//! time_column = "t"            # or: sample_rate_hz = 1000.0, or (MAT-files)
+//!                              #     sample_rate_variable = "fs" (a scalar variable, Hz)
+//! time_scale = 1.0             # file unit -> s (of time_column)
 //! keep_unmapped = true         # other numeric columns become extra signals
 //! [metadata]
 //! rig = "krauss-slfr"
@@ -71,9 +74,14 @@ pub struct SourceProfile {
     pub header_comment_line: Option<usize>,
     /// The column names, by position, when the file has no header.
     pub columns: Option<Vec<String>>,
-    /// Name of the time column.
-    pub time_column: String,
-    /// Multiplier from the file's time unit to seconds (default 1).
+    /// Name of the time column (or MAT-file variable). Exactly one of `time_column`,
+    /// `sample_rate_hz` and `sample_rate_variable` is given.
+    pub time_column: Option<String>,
+    /// A constant sample rate, Hz: sample `i` is at `t = i / rate` (no time column).
+    pub sample_rate_hz: Option<f64>,
+    /// A scalar variable of a MAT-file that holds the sample rate, Hz.
+    pub sample_rate_variable: Option<String>,
+    /// Multiplier from the time column's unit to seconds (default 1).
     #[serde(default = "one")]
     pub time_scale: f64,
     /// Keep unmapped columns as extra signals under their own names (default true).
@@ -101,6 +109,27 @@ fn yes() -> bool {
 }
 
 impl SourceProfile {
+    /// The profile of no file: `map` as given, other columns kept, nothing else (the time
+    /// comes with the [`Clock`] given to [`SourceProfile::map_source`]).
+    pub(crate) fn implicit(map: Vec<Mapping>) -> SourceProfile {
+        SourceProfile {
+            name: String::new(),
+            description: String::new(),
+            delimiter: comma(),
+            comment_prefix: hash(),
+            header_comment_line: None,
+            columns: None,
+            time_column: None,
+            sample_rate_hz: None,
+            sample_rate_variable: None,
+            time_scale: 1.0,
+            keep_unmapped: true,
+            metadata: Metadata::new(),
+            signal_chain: Metadata::new(),
+            map,
+        }
+    }
+
     /// Load and validate a profile file.
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(io_err(path, "read"))?;
@@ -138,6 +167,22 @@ impl SourceProfile {
                 "columns",
                 "give header_comment_line or columns, not both".into(),
             ));
+        }
+        let clocks = [
+            self.time_column.is_some(),
+            self.sample_rate_hz.is_some(),
+            self.sample_rate_variable.is_some(),
+        ];
+        if clocks.iter().filter(|c| **c).count() != 1 {
+            return Err(bad(
+                "time_column",
+                "give exactly one of time_column, sample_rate_hz and sample_rate_variable".into(),
+            ));
+        }
+        if let Some(r) = self.sample_rate_hz {
+            if !(r.is_finite() && r > 0.0) {
+                return Err(bad("sample_rate_hz", format!("{r} must be positive")));
+            }
         }
         if !(self.time_scale.is_finite() && self.time_scale > 0.0) {
             return Err(bad(
@@ -235,26 +280,146 @@ impl SourceProfile {
         let chain = chain
             .with_overrides(&self.signal_chain)
             .expect("validated at load");
-        let find = |name: &str| raw.columns.iter().position(|c| c == name);
-        let missing = |name: &str, what: &str| IngestError::MissingSignal {
-            path: path.to_path_buf(),
-            signal: name.to_string(),
-            detail: format!(
-                "profile `{}` maps {what} `{name}`, but the file's columns are {}",
-                self.name,
-                raw.columns.join(", ")
-            ),
+        let src = Source::from_text(raw);
+        let clock = self.clock(&src, path)?;
+        self.map_source(&src, clock, path, &chain, rule)
+    }
+
+    /// The time base this profile names, looked up in `src`.
+    pub(crate) fn clock(&self, src: &Source, path: &Path) -> Result<Clock> {
+        if let Some(c) = &self.time_column {
+            return Ok(Clock::Column(c.clone(), self.time_scale));
+        }
+        if let Some(r) = self.sample_rate_hz {
+            return Ok(Clock::RateHz(r));
+        }
+        let name = self
+            .sample_rate_variable
+            .clone()
+            .expect("validated: one clock");
+        let place = Place::MatVariable {
+            name: name.as_str().into(),
+            at: None,
         };
-        let tcol =
-            find(&self.time_column).ok_or_else(|| missing(&self.time_column, "the time column"))?;
-        let t: Vec<f64> = raw.data[tcol].iter().map(|x| x * self.time_scale).collect();
-        check_time(&t, path, |i| Place::Line(raw.row_lines[i]))?;
-        let mut used = vec![false; raw.columns.len()];
-        used[tcol] = true;
+        let rate = src
+            .scalars
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, v)| *v)
+            .ok_or_else(|| IngestError::MissingSignal {
+                path: path.to_path_buf(),
+                signal: name.clone(),
+                detail: format!(
+                    "profile `{}` takes the sample rate from the scalar variable `{name}`, \
+                     which the file lacks (its scalars: {})",
+                    self.name,
+                    list(src.scalars.iter().map(|(n, _)| n.as_str()))
+                ),
+            })?;
+        if !(rate.is_finite() && rate > 0.0) {
+            return Err(IngestError::BadMetadata {
+                path: path.to_path_buf(),
+                place,
+                value: rate.to_string(),
+                expected: "positive sample rate in Hz".into(),
+            });
+        }
+        Ok(Clock::RateHz(rate))
+    }
+
+    /// Give the columns of `src` their roles: the time from `clock`, each `[[map]]` entry, the
+    /// other columns of the same length as extra signals (`keep_unmapped`), the metadata; then
+    /// check the signals `rule` requires. `chain` already holds the profile's overrides.
+    pub(crate) fn map_source(
+        &self,
+        src: &Source,
+        clock: Clock,
+        path: &Path,
+        chain: &SignalChain,
+        rule: SignalRule,
+    ) -> Result<RunTable> {
+        let find = |name: &str| src.columns.iter().position(|c| c.name == name);
+        let who = if self.name.is_empty() {
+            "the default mapping".to_string()
+        } else {
+            format!("profile `{}`", self.name)
+        };
+        let missing = |name: &str, what: &str| {
+            let unusable = src
+                .skipped
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, why)| why.clone())
+                .or_else(|| {
+                    src.scalars
+                        .iter()
+                        .any(|(n, _)| n == name)
+                        .then(|| "a scalar (one value)".to_string())
+                });
+            match unusable {
+                Some(why) => IngestError::Mat {
+                    path: path.to_path_buf(),
+                    place: Place::MatVariable {
+                        name: name.into(),
+                        at: None,
+                    },
+                    reason: format!(
+                        "{who} maps it as {what}, but it is {why}: only real numeric vectors \
+                         and the columns of matrices (NAME_k) are signals"
+                    ),
+                },
+                None => IngestError::MissingSignal {
+                    path: path.to_path_buf(),
+                    signal: name.to_string(),
+                    detail: format!(
+                        "{who} maps {what} `{name}`, but the file's {}s are {}",
+                        src.noun,
+                        list(src.columns.iter().map(|c| c.name.as_str()))
+                    ),
+                },
+            }
+        };
+        // without a time column, the length of the first mapped column is the run's
+        let first_len = || -> Result<usize> {
+            let first = self.map.first().ok_or_else(|| IngestError::MissingSignal {
+                path: path.to_path_buf(),
+                signal: "tau_cmd".into(),
+                detail: format!(
+                    "no {} is mapped; the file's {}s are {}",
+                    src.noun,
+                    src.noun,
+                    list(src.columns.iter().map(|c| c.name.as_str()))
+                ),
+            })?;
+            let j = find(&first.column).ok_or_else(|| missing(&first.column, src.noun))?;
+            Ok(src.columns[j].values.len())
+        };
+        let mut used = vec![false; src.columns.len()];
+        let t: Vec<f64> = match &clock {
+            Clock::Column(name, scale) => {
+                let j = find(name).ok_or_else(|| missing(name, "the time"))?;
+                used[j] = true;
+                let t: Vec<f64> = src.columns[j].values.iter().map(|x| x * scale).collect();
+                src.check_finite(j, &t, path)?;
+                check_time(&t, path, |i| src.place(j, i))?;
+                t
+            }
+            Clock::RateHz(r) => (0..first_len()?).map(|i| i as f64 / r).collect(),
+            Clock::PeriodS(p) => (0..first_len()?).map(|i| i as f64 * p).collect(),
+        };
+        let n = t.len();
         let mut signals: Vec<(String, Vec<f64>)> = Vec::new();
         for m in &self.map {
-            let j = find(&m.column).ok_or_else(|| missing(&m.column, "column"))?;
+            let j = find(&m.column).ok_or_else(|| missing(&m.column, src.noun))?;
             used[j] = true;
+            let col = &src.columns[j];
+            if col.values.len() != n {
+                return Err(IngestError::InvalidTable {
+                    path: path.to_path_buf(),
+                    place: src.place_of_column(j),
+                    reason: format!("has {} samples, the time has {n}", col.values.len()),
+                });
+            }
             let scale = if m.chain {
                 let role = m.role.expect("validated");
                 chain
@@ -279,30 +444,182 @@ impl SourceProfile {
                     column: name,
                 });
             }
-            signals.push((
-                name,
-                raw.data[j].iter().map(|x| scale * x + m.offset).collect(),
-            ));
+            let values: Vec<f64> = col.values.iter().map(|x| scale * x + m.offset).collect();
+            src.check_finite(j, &values, path)?;
+            signals.push((name, values));
         }
         if self.keep_unmapped {
-            for (j, c) in raw.columns.iter().enumerate() {
-                if !used[j] && !signals.iter().any(|(n, _)| n == c) && c != "t" {
-                    signals.push((c.clone(), raw.data[j].clone()));
+            for (j, c) in src.columns.iter().enumerate() {
+                // a MAT-file's variables of another length are not samples of this run
+                if !used[j]
+                    && c.values.len() == n
+                    && !signals.iter().any(|(n, _)| *n == c.name)
+                    && c.name != "t"
+                {
+                    src.check_finite(j, &c.values, path)?;
+                    signals.push((c.name.clone(), c.values.clone()));
                 }
             }
         }
         let mut meta = self.metadata.clone();
-        for (_, k, v) in &raw.meta {
+        for (k, v) in &src.meta {
             meta.entry(k.clone()).or_insert_with(|| v.clone());
         }
-        meta.insert("source_profile".into(), self.name.clone());
+        if !self.name.is_empty() {
+            meta.insert("source_profile".into(), self.name.clone());
+        }
         if !meta.contains_key("run_id") {
             if let Some(stem) = path.file_stem().and_then(|s| s.to_str()) {
                 meta.insert("run_id".into(), stem.to_string());
             }
         }
+        validate_metadata(&meta, path, |k| src.place_of_meta(k))?;
         let table = RunTable::new(t, signals, meta, path)?;
         table.require(rule, path)?;
         Ok(table)
+    }
+}
+
+/// Names for a message, or `(none)`.
+pub(crate) fn list<'a>(names: impl Iterator<Item = &'a str>) -> String {
+    let v: Vec<&str> = names.collect();
+    if v.is_empty() {
+        "(none)".into()
+    } else {
+        v.join(", ")
+    }
+}
+
+/// Where a run's times come from.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum Clock {
+    /// A column, and its unit in seconds.
+    Column(String, f64),
+    /// Sample `i` at `i / rate`.
+    RateHz(f64),
+    /// Sample `i` at `i · period`.
+    PeriodS(f64),
+}
+
+/// Where a column of a [`Source`] came from, to name it in errors.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum Origin {
+    /// A column of a text log (rows are its data lines).
+    Text,
+    /// A MAT-file vector variable.
+    MatVector,
+    /// Column `k` (1-based) of a MAT-file matrix variable.
+    MatColumn(String, usize),
+}
+
+/// One column of a foreign log before it has a role.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct SourceColumn {
+    pub name: String,
+    pub values: Vec<f64>,
+    pub origin: Origin,
+}
+
+/// A foreign log's columns before roles are given: what a text log or a MAT-file holds.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub(crate) struct Source {
+    /// `column` for text logs, `variable` for MAT-files (for messages).
+    pub noun: &'static str,
+    pub columns: Vec<SourceColumn>,
+    /// One-value variables (MAT-files).
+    pub scalars: Vec<(String, f64)>,
+    /// Variables that are no columns, with what they are (`a struct`, `complex`, ...).
+    pub skipped: Vec<(String, String)>,
+    /// Metadata the file carries (comment lines, `char` and scalar variables).
+    pub meta: Vec<(String, String)>,
+    /// 1-based line of each data row (text logs) and of each metadata key.
+    pub row_lines: Vec<usize>,
+    pub meta_lines: Vec<usize>,
+}
+
+impl Source {
+    /// The columns of a parsed text log.
+    pub(crate) fn from_text(raw: crate::csv::RawTable) -> Source {
+        Source {
+            noun: "column",
+            columns: raw
+                .columns
+                .into_iter()
+                .zip(raw.data)
+                .map(|(name, values)| SourceColumn {
+                    name,
+                    values,
+                    origin: Origin::Text,
+                })
+                .collect(),
+            scalars: Vec::new(),
+            skipped: Vec::new(),
+            meta_lines: raw.meta.iter().map(|(l, _, _)| *l).collect(),
+            meta: raw.meta.into_iter().map(|(_, k, v)| (k, v)).collect(),
+            row_lines: raw.row_lines,
+        }
+    }
+
+    /// Where row `i` of column `j` is.
+    pub(crate) fn place(&self, j: usize, i: usize) -> Place {
+        let c = &self.columns[j];
+        match &c.origin {
+            Origin::Text => Place::Cell {
+                line: self.row_lines.get(i).copied().unwrap_or(0),
+                column: c.name.clone(),
+            },
+            Origin::MatVector => Place::MatVariable {
+                name: c.name.as_str().into(),
+                at: Some(format!("{}({})", c.name, i + 1).into()),
+            },
+            Origin::MatColumn(var, k) => Place::MatVariable {
+                name: var.as_str().into(),
+                at: Some(format!("{var}({},{k})", i + 1).into()),
+            },
+        }
+    }
+
+    /// Where column `j` is, as a whole.
+    pub(crate) fn place_of_column(&self, j: usize) -> Place {
+        let c = &self.columns[j];
+        match &c.origin {
+            Origin::Text => Place::Key(c.name.clone()),
+            Origin::MatVector => Place::MatVariable {
+                name: c.name.as_str().into(),
+                at: None,
+            },
+            Origin::MatColumn(var, k) => Place::MatVariable {
+                name: var.as_str().into(),
+                at: Some(format!("{var}(:,{k})").into()),
+            },
+        }
+    }
+
+    /// Where a metadata key came from.
+    pub(crate) fn place_of_meta(&self, key: &str) -> Place {
+        match self.meta.iter().position(|(k, _)| k == key) {
+            Some(i) if self.noun == "column" => self
+                .meta_lines
+                .get(i)
+                .map(|l| Place::Line(*l))
+                .unwrap_or(Place::Key(key.into())),
+            Some(_) => Place::MatVariable {
+                name: key.into(),
+                at: None,
+            },
+            None => Place::Key(key.into()),
+        }
+    }
+
+    /// Refuse a non-finite value of column `j` (after scaling: `values`).
+    pub(crate) fn check_finite(&self, j: usize, values: &[f64], path: &Path) -> Result<()> {
+        match values.iter().position(|x| !x.is_finite()) {
+            Some(i) => Err(IngestError::NonFinite {
+                path: path.to_path_buf(),
+                place: self.place(j, i),
+                value: values[i],
+            }),
+            None => Ok(()),
+        }
     }
 }

@@ -6,9 +6,10 @@ use std::path::PathBuf;
 /// Arguments of `flexarm inspect`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The file to describe (CSV, text log, MCAP, Parquet, Arrow IPC).
+    /// The file to describe (CSV, text log, MCAP, MATLAB MAT-file, Parquet, Arrow IPC).
     pub file: PathBuf,
-    /// Source profile (TOML) for text logs not in flexarm's CSV form.
+    /// Source profile (TOML) for text logs not in flexarm's CSV form, or for the variables of
+    /// a MAT-file.
     #[arg(long)]
     pub profile: Option<PathBuf>,
     /// Print one JSON object on stdout.

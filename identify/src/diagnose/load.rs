@@ -12,8 +12,8 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 
 /// Extensions of run files (lower case, without the dot).
-pub const RUN_EXTENSIONS: [&str; 9] = [
-    "csv", "txt", "tsv", "dat", "mcap", "parquet", "arrow", "ipc", "feather",
+pub const RUN_EXTENSIONS: [&str; 10] = [
+    "csv", "txt", "tsv", "dat", "mcap", "parquet", "arrow", "ipc", "feather", "mat",
 ];
 
 /// What was read and what was left alone.

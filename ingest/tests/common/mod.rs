@@ -46,3 +46,4 @@ pub fn random_run(seed: u64, n: usize) -> RunTable {
     meta.insert("lab_note".into(), "unknown keys pass through".into());
     RunTable::new(t, signals, meta, Path::new("<test>")).unwrap()
 }
+pub mod mat5;
