@@ -105,6 +105,27 @@ pub enum IdentifyError {
         /// Why.
         reason: String,
     },
+    /// A fit's start lies outside a parameter's bounds: input that cannot be fitted until the
+    /// start or the bound moves.
+    #[error(
+        "parameter `{name}`: the start {start} ({start_from}) lies {} its {side} bound {bound} \
+         ({bound_from}); state a start within the bounds or move the bound",
+        side.beyond()
+    )]
+    StartOutOfBounds {
+        /// Parameter name.
+        name: String,
+        /// The start.
+        start: f64,
+        /// Where the start came from (a rig file's key, `--effects`, a data-driven estimate).
+        start_from: String,
+        /// The bound the start is beyond.
+        bound: f64,
+        /// Which bound.
+        side: BoundSide,
+        /// Where that bound came from (a rig file's `[params.NAME]` table, or the rule).
+        bound_from: String,
+    },
     /// A parameter file is malformed.
     #[error("parameter file `{path}`: key `{key}`: {reason}")]
     ParamFile {
@@ -115,6 +136,34 @@ pub enum IdentifyError {
         /// Why.
         reason: String,
     },
+}
+
+/// Which side of a parameter's range.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BoundSide {
+    /// The lower bound.
+    Lower,
+    /// The upper bound.
+    Upper,
+}
+
+impl BoundSide {
+    /// `below` or `above`: where a value beyond this bound lies.
+    pub fn beyond(&self) -> &'static str {
+        match self {
+            BoundSide::Lower => "below",
+            BoundSide::Upper => "above",
+        }
+    }
+}
+
+impl std::fmt::Display for BoundSide {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            BoundSide::Lower => "lower",
+            BoundSide::Upper => "upper",
+        })
+    }
 }
 
 impl From<flexarm_simulate::SimError> for IdentifyError {

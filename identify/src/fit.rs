@@ -34,6 +34,10 @@ pub struct FitSettings {
     /// third-difference estimates of [`crate::problem::noise_sigma`].
     #[serde(default = "default_reweight")]
     pub reweight_passes: u64,
+    /// With `initial_estimates`: place the modal frequencies and the sensor stiffness from
+    /// the resonances measured in the runs ([`crate::start`]) before anything else.
+    #[serde(default = "default_data_start")]
+    pub data_start: bool,
     /// With `initial_estimates`: the staged grid searches before LM (delay, friction,
     /// modes ×0.5–1.6, damping on the free runs; sensor stiffness, filter × delay on the
     /// contact runs). Off: LM starts from the spectral/breakaway estimates directly (much
@@ -217,6 +221,10 @@ fn default_staged() -> bool {
     true
 }
 
+fn default_data_start() -> bool {
+    true
+}
+
 fn default_reweight() -> u64 {
     1
 }
@@ -230,6 +238,7 @@ impl Default for FitSettings {
             lm_iters: 40,
             initial_estimates: true,
             reweight_passes: default_reweight(),
+            data_start: default_data_start(),
             staged_start: default_staged(),
             secant_updates: default_secant(),
             static_scan: default_static_scan(),
@@ -383,6 +392,10 @@ pub struct FitResult {
     pub elapsed_s: f64,
     /// Notes on the initial estimates.
     pub notes: Vec<String>,
+    /// How the start of the frequency-setting parameters was found from the measured
+    /// resonances ([`crate::start`]); `None` when none was tried.
+    #[serde(default)]
+    pub start: Option<crate::start::DataStart>,
 }
 
 /// [`block_fits`] of `problem` at `p`, with their mean fit % and mean NRMSE.
@@ -438,6 +451,18 @@ pub fn initial_estimates(
     data: &FitData,
     p: &mut ParamSet,
     free: &[String],
+) -> Vec<String> {
+    initial_estimates_placed(model, data, p, free, false)
+}
+
+/// [`initial_estimates`]; with `modes_placed` the modal frequencies were placed by
+/// [`crate::start::data_start`] and the free-motion peak's move of mode 1 is not applied.
+fn initial_estimates_placed(
+    model: &ArmModel,
+    data: &FitData,
+    p: &mut ParamSet,
+    free: &[String],
+    modes_placed: bool,
 ) -> Vec<String> {
     let mut notes = Vec::new();
     let is_free = |n: &str| free.iter().any(|f| f == n);
@@ -530,7 +555,10 @@ pub fn initial_estimates(
             .zip(nominal.first())
             .map(|(&hz, &f0)| (hz, hz / f0))
             .filter(|&(_, ratio)| {
-                is_free("mode1_hz") && (ratio - 1.0).abs() > 0.15 && (0.55..=2.0).contains(&ratio)
+                !modes_placed
+                    && is_free("mode1_hz")
+                    && (ratio - 1.0).abs() > 0.15
+                    && (0.55..=2.0).contains(&ratio)
             })
             .map(|(hz, _)| hz);
         if let Some(target) = target {
@@ -590,6 +618,10 @@ pub fn initial_estimates(
     // an angle, stacked; the output-error fit refines it. When the stacked rows cannot
     // separate Coulomb friction from the offset (every run moves one way), the runs' own
     // estimates are pooled by rows instead, from the runs that move both ways if any.
+    // The regression has no scale of its own: its estimates may lie decades from the rig's
+    // values (a 100 kg axis on the built-in rig), and the bounds are placed around them
+    // ([`ParamSet::set_start`]); the offset's around the rms command.
+    let mut viscous_ref: Option<f64> = None;
     if is_rigid(model) {
         let runs: Vec<_> = data
             .runs
@@ -603,18 +635,32 @@ pub fn initial_estimates(
         let joint = crate::rigid::fit_rigid_joint_runs(&runs)
             .ok()
             .filter(|f| f.uncertainty.identifiable.iter().all(|&b| b));
-        let (acc, rows) = match joint {
-            Some(f) => (f.params().map(|(_, v)| v), f.rows),
+        let est = match joint {
+            Some(f) => RigidEstimates {
+                values: f.params().map(|(_, v)| v),
+                rows: f.rows,
+                speed_rms: f.speed_rms,
+                torque_rms: f.torque_rms,
+            },
             None => pooled_rigid_estimates(data),
         };
-        if rows > 0 {
-            for (name, v) in crate::rigid::PARAM_NAMES.iter().zip(acc) {
-                if is_free(name) && p.set(name, v).is_ok() {
-                    notes.push(format!(
-                        "{name}: {v:.5e} from inverse-dynamics least squares ({rows} rows)"
-                    ));
+        if est.rows > 0 {
+            if is_free("torque_offset_nm") && est.torque_rms > 0.0 {
+                let _ = p.set_scale("torque_offset_nm", est.torque_rms);
+            }
+            let what = format!("from inverse-dynamics least squares ({} rows)", est.rows);
+            for (name, v) in crate::rigid::PARAM_NAMES.iter().zip(est.values) {
+                // The regression's τ₀ is what the command supplies against the bias; the
+                // model's torque_offset_nm is the bias added at the joint: its negative.
+                let v = if *name == "torque_offset_nm" { -v } else { v };
+                if is_free(name) {
+                    notes.extend(place_start(p, name, v, &what).map(|(_, n)| n));
                 }
             }
+            viscous_ref = p
+                .get("friction_coulomb_nm")
+                .map(|c| c / est.speed_rms)
+                .filter(|b| b.is_finite() && *b > 0.0);
         }
     }
     // Static friction: breakaway torque of the torque ramps; Coulomb at 80 % of it.
@@ -626,35 +672,39 @@ pub fn initial_estimates(
             .unwrap_or(1e-4)
             .max(1e-5);
         let mut bs = Vec::new();
+        let mut ramp_rms = Vec::new();
         for r in data.runs.iter().filter(|r| r.experiment == "torque_ramp") {
             let Some(th) = &r.theta else { continue };
             if let Ok(Some(b)) = initial::breakaway_torque(th, &r.tau_cmd, thr) {
                 bs.push(b.torque_nm.abs());
+                let n = r.tau_cmd.len().max(1) as f64;
+                ramp_rms.push((r.tau_cmd.iter().map(|t| t * t).sum::<f64>() / n).sqrt());
             }
         }
         if !bs.is_empty() {
             let s = bs.iter().sum::<f64>() / bs.len() as f64;
-            let lim = p
-                .params
-                .iter()
-                .find(|q| q.name == "friction_static_nm")
-                .map(|q| q.upper)
-                .unwrap_or(5.0);
-            if s > 1e-4 && s < lim {
+            // A breakaway below 10⁻³ of the ramp's rms torque is a count of noise, not
+            // stiction (1e-4 N·m on the paper's ramps).
+            let floor = 1e-3 * ramp_rms.iter().sum::<f64>() / ramp_rms.len() as f64;
+            if s > floor {
+                let what = "breakaway of the torque ramps";
                 if model.n_modes() > 0 || model.sensor.is_some() {
-                    let _ = p.set("friction_coulomb_nm", 0.8 * s);
+                    let _ = p.set_start("friction_coulomb_nm", 0.8 * s);
                 }
-                let _ = p.set("friction_static_nm", s);
-                notes.push(format!(
-                    "friction_static_nm: breakaway at {s:.4} N·m (torque ramp)"
-                ));
+                match place_start(p, "friction_static_nm", s, what) {
+                    Some((true, _)) => notes.push(format!(
+                        "friction_static_nm: breakaway at {s:.4} N·m (torque ramp)"
+                    )),
+                    Some((false, n)) => notes.push(n),
+                    None => {}
+                }
             }
         }
     }
     // Keep static above Coulomb for the transform.
     if let (Some(s), Some(c)) = (p.get("friction_static_nm"), p.get("friction_coulomb_nm")) {
         if s <= c * 1.001 {
-            let _ = p.set("friction_static_nm", c * 1.05);
+            let _ = p.set_start("friction_static_nm", c * 1.05);
         }
     }
     if let (Some(s), Some(c)) = (
@@ -662,16 +712,60 @@ pub fn initial_estimates(
         p.get("friction_coulomb_neg_nm"),
     ) {
         if s <= c * 1.001 {
-            let _ = p.set("friction_static_neg_nm", c * 1.05);
+            let _ = p.set_start("friction_static_neg_nm", c * 1.05);
         }
     }
-    // A zero viscous level cannot start a log parameter.
+    // A zero viscous level cannot start a log parameter: 10⁻³ of the data's viscous scale
+    // (`F_c / θ̇_rms`, the level whose torque at the rms speed equals Coulomb's), or 10⁻³
+    // N·m·s/rad without one.
     if let Some(v) = p.get("friction_viscous_nms") {
-        if v <= 1e-6 {
-            let _ = p.set("friction_viscous_nms", 1e-3);
+        let b = viscous_ref.unwrap_or(1.0);
+        if v <= 1e-6 * b {
+            let _ = p.set_start("friction_viscous_nms", 1e-3 * b);
         }
     }
     notes
+}
+
+/// Moves the start of `name` to the data-driven estimate `v` (`what`: where it came from)
+/// and places its bounds around it; whether the start is `v`, and the note to keep. An
+/// estimate beyond a bound the rig file states starts on that bound, and the note says so
+/// (the fit's end on it is reported again); one the rule cannot take (a negative level, not
+/// finite) leaves the start where it was. `None`: no such parameter.
+fn place_start(p: &mut ParamSet, name: &str, v: f64, what: &str) -> Option<(bool, String)> {
+    let q = p.param(name)?.clone();
+    if p.set_start(name, v).is_ok() {
+        return Some((true, format!("{name}: {v:.5e} {what}")));
+    }
+    let stated = q.stated.as_ref();
+    let beyond = match (
+        stated.and_then(|s| s.upper).filter(|hi| v > *hi),
+        stated
+            .and_then(|s| s.lower)
+            .filter(|lo| v < *lo && *lo > 0.0),
+    ) {
+        (Some(hi), _) => Some((hi, "above its upper")),
+        (None, Some(lo)) => Some((lo, "below its lower")),
+        (None, None) => None,
+    };
+    let note = match beyond {
+        Some((b, side)) if v.is_finite() && p.set_start(name, b).is_ok() => format!(
+            "{name}: the estimate {v:.5e} {what} lies {side} bound {b:.5e} {} ({}); the fit \
+             starts on the bound",
+            q.unit,
+            q.bound_origin(side.ends_with("lower"))
+        ),
+        _ => format!(
+            "{name}: the estimate {v:.5e} {what} is not a usable start (bounds [{:.4e}, {:.4e}], \
+             {}); the start stays {:.5e} {}",
+            q.lower,
+            q.upper,
+            q.rule.describe(),
+            q.value,
+            q.unit
+        ),
+    };
+    Some((false, note))
 }
 
 /// Fits `model` (its effects are those fitted; its values the fallback start) to `data`.
@@ -1199,11 +1293,41 @@ fn fit_once(
         q.free = free.contains(&q.name);
     }
     let start_p = p.clone();
+    let data_start = if settings.initial_estimates
+        && settings.data_start
+        && crate::start::resonances_are_linear(model)
+    {
+        crate::start::data_start(model, data, &mut p, &free)
+    } else {
+        None
+    };
+    let placed = data_start.as_ref().is_some_and(|s| s.source == "data");
     let mut notes = if settings.initial_estimates {
-        initial_estimates(model, data, &mut p, &free)
+        initial_estimates_placed(model, data, &mut p, &free, placed)
     } else {
         Vec::new()
     };
+    if let Some(s) = &data_start {
+        notes.insert(
+            0,
+            format!(
+                "start from the {}: {}{}",
+                if placed { "data" } else { "rig file" },
+                s.reason,
+                if placed {
+                    format!(
+                        " ({})",
+                        summary(
+                            &p,
+                            &s.moved.iter().map(|m| m.name.clone()).collect::<Vec<_>>()
+                        )
+                    )
+                } else {
+                    String::new()
+                }
+            ),
+        );
+    }
     if let Some(factor) = perturb {
         perturb_params(&mut p, &free, factor);
         notes.push(format!(
@@ -1221,7 +1345,20 @@ fn fit_once(
         ..LmSettings::default()
     };
     if settings.initial_estimates && settings.staged_start {
-        p = staged_start(model, data, p, &free, settings, &lm_settings, &mut notes)?;
+        let placed: Vec<String> = match &data_start {
+            Some(s) if placed => s.moved.iter().map(|m| m.name.clone()).collect(),
+            _ => Vec::new(),
+        };
+        p = staged_start(
+            model,
+            data,
+            p,
+            &free,
+            &placed,
+            settings,
+            &lm_settings,
+            &mut notes,
+        )?;
     }
     let mut prof = Profile::start();
     let mut problem = OeProblem::new(model, &p, &free, &data.runs, settings.method)?;
@@ -1511,6 +1648,7 @@ fn fit_once(
         simulate_s,
         elapsed_s: t0.elapsed().as_secs_f64(),
         notes,
+        start: data_start,
     })
 }
 
@@ -1525,15 +1663,19 @@ fn loose_estimate_notes(estimates: &[Estimate], fitted: &ParamSet) -> Vec<String
         let Some(q) = fitted.params.iter().find(|q| q.name == e.name) else {
             continue;
         };
-        let near = |b: f64| (e.value - b).abs() <= 1e-6 * b.abs().max(f64::MIN_POSITIVE);
+        // LM never steps past a bound (the set refuses it): it stalls just short of it.
+        let near = |b: f64| (e.value - b).abs() <= 1e-4 * b.abs().max(f64::MIN_POSITIVE);
         if near(q.upper) || near(q.lower) {
+            let upper = near(q.upper);
             notes.push(format!(
-                "{} ended on its {} bound ({:.4e} {}): the data do not tell it from the \
-                 limit; not identified in practice",
+                "{} ended on its {} bound {:.4e} {} ({}), from the start {:.4e}: the data do \
+                 not tell it from the limit; not identified in practice",
                 e.name,
-                if near(q.upper) { "upper" } else { "lower" },
-                e.value,
-                e.unit
+                if upper { "upper" } else { "lower" },
+                if upper { q.upper } else { q.lower },
+                e.unit,
+                q.bound_origin(!upper),
+                e.initial
             ));
             continue;
         }
@@ -2085,9 +2227,49 @@ fn static_held_lm(
     }))
 }
 
+/// Whether a note of [`fit_campaign`] is a warning about a bound: an estimate that ended on
+/// its bound, or a data-driven start beyond a bound the rig file states (placed on it).
+pub fn is_bound_warning(note: &str) -> bool {
+    note.contains(" ended on its ") || note.contains("the fit starts on the bound")
+}
+
+/// Checks that every parameter of `p` starts within its bounds, before a fit: a start beyond
+/// a bound is input that cannot be fitted (the fit could only fail on it). `start_from`
+/// says where a parameter's start came from (a rig file's key, `--effects`), for the error.
+pub fn check_start_bounds(p: &ParamSet, start_from: &dyn Fn(&str) -> String) -> Result<()> {
+    let Some(q) = p.first_out_of_bounds() else {
+        return Ok(());
+    };
+    let below = q.value < q.lower;
+    Err(IdentifyError::StartOutOfBounds {
+        name: q.name.clone(),
+        start: q.value,
+        start_from: start_from(&q.name),
+        bound: if below { q.lower } else { q.upper },
+        side: if below {
+            crate::error::BoundSide::Lower
+        } else {
+            crate::error::BoundSide::Upper
+        },
+        bound_from: q.bound_origin(below),
+    })
+}
+
+/// Inverse-dynamics estimates of a rigid joint, in [`crate::rigid::PARAM_NAMES`] order, with
+/// the regression rows behind them and the data's scales.
+#[derive(Debug, Clone, Copy)]
+struct RigidEstimates {
+    values: [f64; 4],
+    rows: usize,
+    /// RMS speed of the rows (rad/s or m/s).
+    speed_rms: f64,
+    /// RMS torque of the rows (N·m or N).
+    torque_rms: f64,
+}
+
 /// The rigid-joint estimates of each run that moves both ways (every run if none does),
-/// averaged with the runs' regression rows as weights; `(estimates, rows)`.
-fn pooled_rigid_estimates(data: &FitData) -> ([f64; 4], usize) {
+/// averaged with the runs' regression rows as weights (the scales too).
+fn pooled_rigid_estimates(data: &FitData) -> RigidEstimates {
     let both_ways = |r: &&crate::campaign::FitRun| {
         r.theta_dot.as_ref().is_some_and(|v| {
             let rms = (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt();
@@ -2099,7 +2281,7 @@ fn pooled_rigid_estimates(data: &FitData) -> ([f64; 4], usize) {
     } else {
         data.runs.iter().collect()
     };
-    let mut acc = [0.0f64; 4];
+    let mut acc = [0.0f64; 6];
     let mut rows = 0usize;
     for r in use_runs {
         let Some(th) = &r.theta else { continue };
@@ -2107,7 +2289,8 @@ fn pooled_rigid_estimates(data: &FitData) -> ([f64; 4], usize) {
             continue;
         };
         if let Ok(f) = crate::rigid::fit_rigid_joint(th, &r.tau_cmd, &cfg) {
-            for (a, (_, v)) in acc.iter_mut().zip(f.params()) {
+            let [j, b, c, o] = f.params().map(|(_, v)| v);
+            for (a, v) in acc.iter_mut().zip([j, b, c, o, f.speed_rms, f.torque_rms]) {
                 *a += v * f.rows as f64;
             }
             rows += f.rows;
@@ -2118,13 +2301,36 @@ fn pooled_rigid_estimates(data: &FitData) -> ([f64; 4], usize) {
             *a /= rows as f64;
         }
     }
-    (acc, rows)
+    RigidEstimates {
+        values: [acc[0], acc[1], acc[2], acc[3]],
+        rows,
+        speed_rms: acc[4],
+        torque_rms: acc[5],
+    }
+}
+
+/// RMS speed of the campaign's runs (rad/s or m/s), from their angles as the inverse-dynamics
+/// regression differentiates them, pooled by samples; `None` without an angle.
+fn data_speed_rms(data: &FitData) -> Option<f64> {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for r in &data.runs {
+        let Some(th) = &r.theta else { continue };
+        let Ok(cfg) = crate::rigid::RigidConfig::new(r.sample_period_s) else {
+            continue;
+        };
+        if let Ok(v) = crate::rigid::speed_rms(th, &cfg) {
+            sum += v * v * th.len() as f64;
+            n += th.len();
+        }
+    }
+    (n > 0 && sum > 0.0).then(|| (sum / n as f64).sqrt())
 }
 
 /// Rigid joint: from the inverse-dynamics start, coordinate grids on the inertia (×0.5–2),
-/// the Coulomb share of the breakaway and the viscous level (the output-error cost of a
-/// stick-slip joint is rough: a one-sided regression start can sit in the wrong basin),
-/// then LM on every run.
+/// the Coulomb share of the breakaway and the viscous level (×10⁻²–10 of the data's viscous
+/// scale `F_c / θ̇_rms`) (the output-error cost of a stick-slip joint is rough: a one-sided
+/// regression start can sit in the wrong basin), then LM on every run. Every grid is
+/// relative to the start or the data, so a joint of any size is searched alike.
 fn rigid_start(
     model: &ArmModel,
     data: &FitData,
@@ -2135,6 +2341,13 @@ fn rigid_start(
     notes: &mut Vec<String>,
 ) -> Result<ParamSet> {
     let runs = &data.runs;
+    // The data's viscous scale `F_c / θ̇_rms` (the level whose torque at the rms speed
+    // equals Coulomb's): the viscous grid spans it, whatever the joint's size.
+    let viscous_ref = p
+        .get("friction_coulomb_nm")
+        .zip(data_speed_rms(data))
+        .map(|(c, v)| c / v)
+        .filter(|b| b.is_finite() && *b > 0.0);
     let best = std::cell::Cell::new(cost_on(model, &p, free, runs, method, f64::INFINITY));
     let try_value = |p: &mut ParamSet, name: &str, v: f64| {
         if !free.iter().any(|f| f == name) {
@@ -2166,8 +2379,15 @@ fn rigid_start(
                 try_value(&mut p, "friction_coulomb_nm", st * ratio);
             }
         }
-        for b in [1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2, 0.1] {
-            try_value(&mut p, "friction_viscous_nms", b);
+        // Half decades from ×10⁻² to ×10 of the viscous scale (without one, the grid of
+        // before, 10⁻⁴–0.1 N·m·s/rad, which the paper's rig's scale, ~10⁻² N·m·s/rad, spans
+        // the same way).
+        for f in [1e-2, 3e-2, 0.1, 0.3, 1.0, 3.0, 10.0] {
+            try_value(
+                &mut p,
+                "friction_viscous_nms",
+                f * viscous_ref.unwrap_or(1e-2),
+            );
         }
         try_value(&mut p, "torque_offset_nm", 0.0);
     }
@@ -2581,11 +2801,20 @@ fn cost_on(
 /// multimodal in both: a delay off by a sample aliases a modal phase), then LM on the
 /// contact runs for the sensor parameters and the delay; the joint fit over all runs follows
 /// in [`fit_campaign`].
+/// `placed`: the parameters the data start placed from the measured resonances
+/// ([`crate::start`]). The stages leave them where the start put them, for the final LM
+/// on every run to refine: each stage sees a part of the data (the first seconds, the
+/// free runs, the contact runs), whose optimum is not the whole campaign's. On the foreign
+/// `clean-1` the wide mode grid moved mode 2 from 0.5 % to 4.3 % off, and with the narrow
+/// grids alone the free runs' LM still moved it to 0.7 % off and the sensor stiffness
+/// followed to −4 %.
+#[allow(clippy::too_many_arguments)]
 fn staged_start(
     model: &ArmModel,
     data: &FitData,
     mut p: ParamSet,
     free: &[String],
+    placed: &[String],
     settings: &FitSettings,
     lm_settings: &LmSettings,
     notes: &mut Vec<String>,
@@ -2593,6 +2822,12 @@ fn staged_start(
     if is_rigid(model) {
         return rigid_start(model, data, p, free, settings.method, lm_settings, notes);
     }
+    let staged: Vec<String> = free
+        .iter()
+        .filter(|n| !placed.contains(n))
+        .cloned()
+        .collect();
+    let free: &[String] = &staged;
     let (free_runs, contact_runs): (Vec<_>, Vec<_>) = data
         .runs
         .iter()

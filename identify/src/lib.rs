@@ -92,6 +92,7 @@ pub mod problem;
 pub mod rigid;
 pub mod rng;
 pub mod spectral;
+pub mod start;
 pub mod stats;
 
 pub use error::{IdentifyError, Result};

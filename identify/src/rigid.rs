@@ -6,7 +6,10 @@
 //! `τ = J θ̈ + b θ̇ + F_c sign(θ̇) + τ₀`
 //!
 //! with `J = joint_inertia_kg_m2`, `b = friction_viscous_nms`, `F_c = friction_coulomb_nm`
-//! and `τ₀ = torque_offset_nm` (the names of `flexarm identify --rig rigid`). The regression
+//! and `τ₀ = torque_offset_nm` (the names of `flexarm identify --rig rigid`). `τ₀` is the
+//! torque the command supplies against a constant bias; the simulator's `torque_offset_nm`
+//! is the bias added at the joint (`J θ̈ = τ + τ_offset − …`), `−τ₀`, and the fit's start
+//! takes it so. The regression
 //! is linear in the parameters (Atkeson, An & Hollerbach 1986; Swevers, Verdonck & De
 //! Schutter, "Dynamic model identification for industrial robots", IEEE CSM 2007):
 //!
@@ -26,6 +29,11 @@
 //!
 //! Closed-loop logs (a position loop around the joint) work as they are: the regression uses
 //! the torque actually commanded, whatever produced it.
+//!
+//! The regression is linear in the parameters, so it has no scale of its own: a 1 g·cm²
+//! joint and a 100 kg linear axis are solved alike, and its estimates (with the data's speed
+//! and torque scales, [`RigidFit::speed_rms`], [`RigidFit::torque_rms`]) are what the
+//! output-error fit starts from and places its bounds around (`docs/rig-params.md`).
 
 use serde::{Deserialize, Serialize};
 
@@ -149,7 +157,8 @@ pub struct RigidFit {
     pub friction_viscous_nms: f64,
     /// `F_c` in N m (N).
     pub friction_coulomb_nm: f64,
-    /// `τ₀` in N m (N).
+    /// `τ₀` in N m (N): the command's share against a constant bias (the model's
+    /// `torque_offset_nm`, a bias added at the joint, is `−τ₀`).
     pub torque_offset_nm: f64,
     /// Covariance, intervals and identifiability in [`PARAM_NAMES`] order.
     pub uncertainty: ParameterUncertainty,
@@ -159,6 +168,14 @@ pub struct RigidFit {
     pub rows: usize,
     /// Speed threshold applied.
     pub min_speed: f64,
+    /// RMS of `θ̇` over the regression rows (rad/s or m/s): with the Coulomb level, the
+    /// data's scale of the viscous coefficient (`F_c / θ̇_rms`).
+    #[serde(default)]
+    pub speed_rms: f64,
+    /// RMS of the filtered torque over the regression rows (N m or N): the data's scale of
+    /// the torque offset.
+    #[serde(default)]
+    pub torque_rms: f64,
 }
 
 impl RigidFit {
@@ -356,6 +373,10 @@ fn solve_rows(
         .iter()
         .map(|row| row.iter().zip(&beta).map(|(a, b)| a * b).sum())
         .collect();
+    let rms = |v: &mut dyn Iterator<Item = f64>| {
+        let (sum, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x * x, n + 1));
+        (sum / n.max(1) as f64).sqrt()
+    };
     Ok(RigidFit {
         joint_inertia_kg_m2: beta[0],
         friction_viscous_nms: beta[1],
@@ -364,6 +385,26 @@ fn solve_rows(
         torque_fit_percent: fit_percent(y, &y_hat)?,
         rows: y.len(),
         min_speed,
+        speed_rms: rms(&mut x.iter().map(|row| row[1])),
+        torque_rms: rms(&mut y.iter().copied()),
         uncertainty,
     })
+}
+
+/// RMS of the velocity [`fit_rigid_joint`] differentiates from `theta` (the filter's edges
+/// left out), in rad/s or m/s: the scale of a run's motion, whatever the joint's units.
+pub fn speed_rms(theta: &[f64], cfg: &RigidConfig) -> Result<f64> {
+    if theta.len() < 50 {
+        return Err(IdentifyError::TooShort {
+            name: "theta",
+            len: theta.len(),
+            min: 50,
+        });
+    }
+    let zeros = vec![0.0; theta.len()];
+    let sig = filtered_signals(theta, &zeros, cfg)?;
+    let n = theta.len();
+    let edge = cfg.edge_samples.min(n / 4);
+    let v = &sig.velocity[edge..n - edge];
+    Ok((v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt())
 }

@@ -109,12 +109,10 @@ fn rigid_rig_further_starts_scale_the_inverse_dynamics_start() {
     assert!(rel("joint_inertia_kg_m2").abs() < 0.02, "{msg}");
     assert!(rel("friction_coulomb_nm").abs() < 0.1, "{msg}");
     assert!(rel("friction_static_nm").abs() < 0.1, "{msg}");
-    // A perturbed start won (the first is the single-start fit that misses), and its notes
-    // are the kept fit's own.
-    assert!(
-        !multi.is_empty() && !multi.contains("kept: start 0;"),
-        "{:#?}",
-        fit.notes
-    );
-    assert_eq!(perturbed, 1, "{:#?}", fit.notes);
+    // The further starts ran, and the notes are the kept fit's own: a perturbed start's
+    // carry its perturbation. (Until the torque offset's start took the model's sign, the
+    // single start missed on this seed and a perturbed one won; now either may.)
+    assert!(!multi.is_empty(), "{:#?}", fit.notes);
+    let kept_first = multi.contains("kept: start 0;");
+    assert_eq!(perturbed, usize::from(!kept_first), "{:#?}", fit.notes);
 }

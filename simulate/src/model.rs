@@ -238,6 +238,10 @@ pub struct ArmModel {
     pub rig_filter_hz: Option<f64>,
     /// Rig's torque limit (used when `torque_saturation` is switched on without a value).
     pub rig_torque_limit_nm: Option<f64>,
+    /// The rig file's parameter starts and bounds (`[params.NAME]`), which
+    /// [`crate::ParamSet::from_model`] puts in place of the relative bounds.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub param_specs: std::collections::BTreeMap<String, crate::rig::ParamSpec>,
 }
 
 /// Which mechanical configuration the linear matrices describe.
@@ -367,6 +371,7 @@ impl ArmModel {
             chain: rig.signal_chain.clone(),
             rig_filter_hz: rig.sensor.as_ref().and_then(|s| s.filter_hz),
             rig_torque_limit_nm: rig.torque_limit_nm,
+            param_specs: rig.params.clone(),
         };
         // Curvature at the gauge needs shapes; for tabulated data borrow the solver's shapes.
         if let (Some(x), Some(beam)) = (rig.strain_x_m, &rig.beam) {

@@ -3,6 +3,16 @@
 //! A rig is what does not change between runs: the beam, the hub, the force sensor, the
 //! controller's sample period and the Fig. 4 signal chain, plus optional tabulated modal data
 //! (Table 2 for `paper`). Loading validates every number and names the key that is wrong.
+//!
+//! A rig file may also state the start and either bound of any parameter, one table per
+//! parameter (`docs/rig-params.md`):
+//!
+//! ```toml
+//! [params.friction_coulomb_nm]
+//! start = 20.0
+//! lower = 0.0
+//! upper = 200.0
+//! ```
 
 use crate::error::{Result, SimError};
 use serde::{Deserialize, Serialize};
@@ -46,6 +56,32 @@ pub struct Rig {
     /// torque and the measured hub angle on the beam's root slope).
     #[serde(default, skip_serializing_if = "Formulation::is_paper")]
     pub formulation: Formulation,
+    /// Starts and bounds of parameters by name (`[params.NAME]`, the names of cli.md and
+    /// [`crate::params::PARAM_NAMES`]); what is not stated follows the relative rules of
+    /// [`crate::params::BoundRule`].
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub params: std::collections::BTreeMap<String, ParamSpec>,
+}
+
+/// One parameter's start and bounds in a rig file (`[params.NAME]`), in the parameter's SI
+/// unit (the unit its name ends in). Every key is optional, at least one is given.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParamSpec {
+    /// Where the fit starts when the data give no estimate of the parameter (a rigid joint's
+    /// inverse-dynamics regression replaces it, within the stated bounds). Default: the rig's
+    /// or the effect's value.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<f64>,
+    /// Lower bound; never moved by the fit. Default: relative to the start.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lower: Option<f64>,
+    /// Upper bound; never moved by the fit. Default: relative to the start.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub upper: Option<f64>,
+    /// Where the table was read (`FILE [params.NAME]`), for messages; not part of the TOML.
+    #[serde(skip)]
+    pub origin: String,
 }
 
 /// The modal model's formulation of the hub (`formulation` in a rig file).
@@ -207,10 +243,13 @@ impl Rig {
     }
     /// Parses and validates a rig from TOML text; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Rig> {
-        let rig: Rig = toml::from_str(text).map_err(|e| SimError::RigParse {
+        let mut rig: Rig = toml::from_str(text).map_err(|e| SimError::RigParse {
             path: origin.to_string(),
             message: e.to_string().trim_end().to_string(),
         })?;
+        for (name, spec) in rig.params.iter_mut() {
+            spec.origin = format!("{origin} [params.{name}]");
+        }
         rig.validate(origin)?;
         Ok(rig)
     }
@@ -347,6 +386,127 @@ impl Rig {
                 }
             }
         }
+        self.validate_params(origin)
+    }
+
+    /// The rig's own value of parameter `name` (the start of a fit from this rig), where the
+    /// rig holds it.
+    fn own_value(&self, name: &str) -> Option<(&'static str, f64)> {
+        match name {
+            "joint_inertia_kg_m2" | "hub_inertia_kg_m2" => {
+                Some(("hub_inertia_kg_m2", self.hub_inertia_kg_m2))
+            }
+            "torque_limit_nm" => self.torque_limit_nm.map(|v| ("torque_limit_nm", v)),
+            "sensor_stiffness_n_per_m" => self
+                .sensor
+                .as_ref()
+                .map(|s| ("sensor.stiffness_n_per_m", s.stiffness_n_per_m)),
+            "sensor_mass_kg" => self.sensor.as_ref().map(|s| ("sensor.mass_kg", s.mass_kg)),
+            "sensor_filter_hz" => self
+                .sensor
+                .as_ref()
+                .and_then(|s| s.filter_hz)
+                .map(|v| ("sensor.filter_hz", v)),
+            _ => None,
+        }
+    }
+
+    /// Checks the `[params.NAME]` tables: known names that this kind of rig can have, finite
+    /// numbers, `lower < upper`, a start within the stated bounds, and the rig's own value
+    /// within them where no start is given.
+    fn validate_params(&self, origin: &str) -> Result<()> {
+        let bad = |key: String, value: f64, reason: &'static str| SimError::InvalidRigValue {
+            rig: origin.to_string(),
+            key,
+            value,
+            reason,
+        };
+        let refuse = |name: &str, message: String| SimError::RigParse {
+            path: origin.to_string(),
+            message: format!("[params.{name}]: {message}"),
+        };
+        for (name, spec) in &self.params {
+            if !crate::params::is_param_name(name) {
+                return Err(refuse(
+                    name,
+                    format!(
+                        "not a parameter name (known: {}, mode<i>_hz, mode<i>_zeta)",
+                        crate::params::PARAM_NAMES.join(", ")
+                    ),
+                ));
+            }
+            let flexible = name == "hub_inertia_kg_m2" || name.starts_with("mode");
+            if self.beam.is_none() && flexible {
+                return Err(refuse(
+                    name,
+                    "a rig without a [beam] has no link modes or hub (its inertia is \
+                     joint_inertia_kg_m2)"
+                        .into(),
+                ));
+            }
+            if self.beam.is_some() && (name == "joint_inertia_kg_m2" || name == "torque_offset_nm")
+            {
+                return Err(refuse(
+                    name,
+                    "only a rig without a [beam] has it (with a beam the inertia is \
+                     hub_inertia_kg_m2)"
+                        .into(),
+                ));
+            }
+            let needs_sensor = name.starts_with("sensor_") && name != "sensor_filter_hz"
+                || name.starts_with("contact_");
+            if self.sensor.is_none() && needs_sensor {
+                return Err(refuse(name, "the rig has no [sensor]".into()));
+            }
+            if spec.start.is_none() && spec.lower.is_none() && spec.upper.is_none() {
+                return Err(refuse(
+                    name,
+                    "states nothing (give start, lower or upper)".into(),
+                ));
+            }
+            for (k, v) in [
+                ("start", spec.start),
+                ("lower", spec.lower),
+                ("upper", spec.upper),
+            ] {
+                if let Some(v) = v {
+                    if !v.is_finite() {
+                        return Err(bad(format!("params.{name}.{k}"), v, "must be finite"));
+                    }
+                }
+            }
+            if let (Some(lo), Some(hi)) = (spec.lower, spec.upper) {
+                if lo >= hi {
+                    return Err(bad(
+                        format!("params.{name}.lower"),
+                        lo,
+                        "must be below params.<name>.upper",
+                    ));
+                }
+            }
+            // The start the fit would take: the stated one, else the rig's own value.
+            let (start_key, start) = match (spec.start, self.own_value(name)) {
+                (Some(v), _) => (format!("params.{name}.start"), Some(v)),
+                (None, Some((key, v))) => (key.to_string(), Some(v)),
+                (None, None) => (String::new(), None),
+            };
+            if let Some(v) = start {
+                if spec.lower.is_some_and(|lo| v < lo) {
+                    return Err(bad(
+                        start_key,
+                        v,
+                        "the start lies below the lower bound of its [params] table",
+                    ));
+                }
+                if spec.upper.is_some_and(|hi| v > hi) {
+                    return Err(bad(
+                        start_key,
+                        v,
+                        "the start lies above the upper bound of its [params] table",
+                    ));
+                }
+            }
+        }
         Ok(())
     }
 }
@@ -372,6 +532,74 @@ mod tests {
         let text = PAPER_TOML.replace("mass_kg = 8.29e-4", "mass_kg = nan");
         let err = Rig::from_toml_str(&text, "x.toml").unwrap_err().to_string();
         assert!(err.contains("sensor.mass_kg"), "{err}");
+    }
+
+    #[test]
+    fn params_tables_parse_and_round_trip() {
+        let text = format!(
+            "{RIGID_TOML}\n[params.friction_coulomb_nm]\nstart = 20.0\nlower = 0.0\nupper = 200.0\n\n\
+             [params.joint_inertia_kg_m2]\nupper = 1.0\n"
+        );
+        let r = Rig::from_toml_str(&text, "emps.toml").unwrap();
+        let s = &r.params["friction_coulomb_nm"];
+        assert_eq!(
+            (s.start, s.lower, s.upper),
+            (Some(20.0), Some(0.0), Some(200.0))
+        );
+        assert_eq!(s.origin, "emps.toml [params.friction_coulomb_nm]");
+        let back = Rig::from_toml_str(&r.to_toml_string(), "emps.toml").unwrap();
+        assert_eq!(back, r);
+    }
+
+    #[test]
+    fn bad_params_tables_name_file_and_key() {
+        let cases = [
+            ("[params.friction]\nupper = 1.0\n", "params.friction"),
+            (
+                "[params.friction_coulomb_nm]\nupper = 1.0\nmax = 2.0\n",
+                "max",
+            ),
+            ("[params.friction_coulomb_nm]\n", "states nothing"),
+            (
+                "[params.friction_coulomb_nm]\nlower = 2.0\nupper = 1.0\n",
+                "params.friction_coulomb_nm.lower",
+            ),
+            (
+                "[params.friction_coulomb_nm]\nstart = 300.0\nupper = 200.0\n",
+                "params.friction_coulomb_nm.start",
+            ),
+            (
+                "[params.friction_coulomb_nm]\nupper = inf\n",
+                "must be finite",
+            ),
+            // The rig's own inertia is the start: it must lie within stated bounds.
+            (
+                "[params.joint_inertia_kg_m2]\nlower = 1.0\n",
+                "hub_inertia_kg_m2",
+            ),
+            ("[params.mode1_hz]\nupper = 30.0\n", "[beam]"),
+            (
+                "[params.sensor_stiffness_n_per_m]\nupper = 3.0\n",
+                "[sensor]",
+            ),
+        ];
+        for (extra, want) in cases {
+            let text = format!("{RIGID_TOML}\n{extra}");
+            let err = Rig::from_toml_str(&text, "axis.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains("axis.toml") && err.contains(want),
+                "{extra}: {err}"
+            );
+        }
+        let text = format!("{PAPER_TOML}\n[params.joint_inertia_kg_m2]\nupper = 1.0\n");
+        let err = Rig::from_toml_str(&text, "arm.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("hub_inertia_kg_m2"), "{err}");
+        let text = format!("{PAPER_TOML}\n[params.mode1_hz]\nlower = 10.0\nupper = 40.0\n");
+        assert!(Rig::from_toml_str(&text, "arm.toml").is_ok());
     }
 
     #[test]

@@ -11,10 +11,12 @@
 use super::{load_model, print_json, Modes};
 use anyhow::{bail, Context, Result};
 use flexarm_identify::campaign::FitData;
-use flexarm_identify::fit::{fit_campaign, FitSettings, FrictionGrid};
+use flexarm_identify::fit::{
+    check_start_bounds, fit_campaign, is_bound_warning, FitSettings, FrictionGrid,
+};
 use flexarm_identify::paramfile::ParamFile;
 use flexarm_identify::problem::Method;
-use flexarm_simulate::Effects;
+use flexarm_simulate::{Effects, Rig};
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -151,6 +153,15 @@ pub fn run(args: Args) -> Result<()> {
         }
         None => model,
     };
+    // The rig file's `[params.NAME] start`s (effects are on by now), then every start within
+    // its bounds: a start beyond a stated bound is refused here, naming both.
+    let model = model
+        .with_stated_starts()
+        .with_context(|| format!("applying the [params] starts of rig `{}`", args.rig))?;
+    check_start_bounds(&model.params(), &|name| {
+        start_origin(&rig, &args.rig, args.effects.as_deref(), name)
+    })
+    .with_context(|| format!("rig `{}`", args.rig))?;
     if let Some(dir) = &args.report {
         // Fail before the fit, not after it.
         ReportDir::check_target(dir).context("--report")?;
@@ -215,6 +226,24 @@ pub fn run(args: Args) -> Result<()> {
         }
         None => None,
     };
+    let warnings: Vec<&String> = fit.notes.iter().filter(|n| is_bound_warning(n)).collect();
+    // The bounds each free parameter was fitted within, and where they came from.
+    let bounds: std::collections::BTreeMap<&str, serde_json::Value> = fit
+        .estimates
+        .iter()
+        .filter_map(|e| {
+            let q = fit.params.param(&e.name)?;
+            Some((
+                e.name.as_str(),
+                json!({
+                    "lower": q.lower,
+                    "upper": q.upper,
+                    "lower_from": q.bound_origin(true),
+                    "upper_from": q.bound_origin(false),
+                }),
+            ))
+        })
+        .collect();
     if args.json {
         return print_json(&json!({
             "status": status,
@@ -233,6 +262,8 @@ pub fn run(args: Args) -> Result<()> {
             "runs": fit.blocks,
             "initial": fit.estimates.iter().map(|e| (e.name.clone(), e.initial)).collect::<std::collections::BTreeMap<_, _>>(),
             "notes": fit.notes.iter().chain(&data.notes).collect::<Vec<_>>(),
+            "warnings": warnings,
+            "bounds": bounds,
             "simulations": fit.simulations,
             "elapsed_s": fit.elapsed_s,
             "report": args.report.as_ref().map(|d| json!({
@@ -252,6 +283,9 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(d) = &args.report {
         println!("  report: {}", d.join("index.html").display());
     }
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
     for e in &fit.estimates {
         match e.interval_95 {
             Some((a, b)) => println!(
@@ -265,6 +299,28 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// Where the start of parameter `name` came from, for the error of a start beyond a bound:
+/// the rig file's `[params]` table, the rig's own key, or `--effects`.
+fn start_origin(rig: &Rig, rig_arg: &str, effects: Option<&str>, name: &str) -> String {
+    if let Some(s) = rig.params.get(name).filter(|s| s.start.is_some()) {
+        return format!("stated in {}", s.origin);
+    }
+    match name {
+        "joint_inertia_kg_m2" | "hub_inertia_kg_m2" => {
+            format!("hub_inertia_kg_m2 of rig `{rig_arg}`")
+        }
+        "torque_limit_nm" | "sensor_stiffness_n_per_m" | "sensor_mass_kg" => {
+            format!("rig `{rig_arg}`")
+        }
+        n if n.starts_with("mode") && n.ends_with("_hz") => format!("rig `{rig_arg}`"),
+        "torque_offset_nm" => "zero, the model's default".into(),
+        _ => match effects {
+            Some(e) => format!("--effects {e}, or the effect's default value"),
+            None => "the model's default".into(),
+        },
+    }
 }
 
 /// The `--report` folder: figures and index built from the fit result.

@@ -605,6 +605,8 @@ fn fixed_weight_settings(
         direct_intervals: false,
         // Nor the joint friction grid: diagnose keeps the staged start its sweeps measured.
         friction_grid: FrictionGrid::Coordinate,
+        // Nor the start from the data: diagnose's screening compares effects from one start.
+        data_start: false,
         // Nor the searches after the final LM.
         ..FitSettings::default().without_final_searches()
     }
@@ -801,6 +803,8 @@ impl Scoring<'_> {
             direct_intervals: false,
             // Nor the joint friction grid (the staged start its sweeps measured).
             friction_grid: FrictionGrid::Coordinate,
+            // Nor the start from the data (`docs/start.md`): not yet measured on them.
+            data_start: false,
             // Nor the searches after the final LM (the breakaway-level search and range, the
             // ridge search, the static-level hold): diagnose's sweeps did not measure them.
             ..FitSettings::default().without_final_searches()
