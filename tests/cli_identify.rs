@@ -30,6 +30,14 @@ fn identify_writes_cli_keys_and_a_usable_param_file() {
     for k in ["status", "fit_percent", "params", "intervals_95"] {
         assert!(v.get(k).is_some(), "missing {k}: {v}");
     }
+    // How the start was found: from the free run's and the step's resonances, or the rig
+    // file kept, with the measured frequencies either way.
+    let start = &v["start"];
+    assert!(
+        ["data", "rig"].contains(&start["source"].as_str().unwrap_or("")),
+        "{start}"
+    );
+    assert!(!start["features"].as_array().unwrap().is_empty(), "{start}");
     // The truth (read only here): no hidden effects, so the rig's table frequencies.
     let t: serde_json::Value = serde_json::from_slice(&std::fs::read(&truth).unwrap()).unwrap();
     for k in ["mode1_hz", "mode2_hz"] {

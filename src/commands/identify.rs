@@ -264,6 +264,7 @@ pub fn run(args: Args) -> Result<()> {
             "notes": fit.notes.iter().chain(&data.notes).collect::<Vec<_>>(),
             "warnings": warnings,
             "bounds": bounds,
+            "start": fit.start,
             "simulations": fit.simulations,
             "elapsed_s": fit.elapsed_s,
             "report": args.report.as_ref().map(|d| json!({
