@@ -433,6 +433,16 @@ impl ParamSet {
         }
     }
 
+    /// The parameter `name`, to change; an error naming it when the set has none.
+    fn param_mut(&mut self, name: &str) -> Result<&mut Param> {
+        self.params
+            .iter_mut()
+            .find(|q| q.name == name)
+            .ok_or_else(|| SimError::UnknownParam {
+                name: name.to_string(),
+            })
+    }
+
     /// Moves the start of `name` to `value` and places its bounds around it by its
     /// [`BoundRule`]: for a data-driven estimate that may lie decades from the rig's value.
     /// The bounds are stretched to keep the previous start inside (the fit still evaluates
@@ -440,13 +450,7 @@ impl ParamSet {
     /// lies beyond a side the rig file states, or beyond fixed bounds, or when a relative
     /// rule's level would be negative.
     pub fn set_start(&mut self, name: &str, value: f64) -> Result<()> {
-        let q = self
-            .params
-            .iter_mut()
-            .find(|q| q.name == name)
-            .ok_or_else(|| SimError::UnknownParam {
-                name: name.to_string(),
-            })?;
+        let q = self.param_mut(name)?;
         let mut moved = q.clone();
         moved.value = value;
         moved.place_bounds();
@@ -477,13 +481,7 @@ impl ParamSet {
     /// the rms command for the torque offset) and places its bounds again around its value
     /// (stretched to keep the previous bounds' start inside). No-op for other rules.
     pub fn set_scale(&mut self, name: &str, scale: f64) -> Result<()> {
-        let q = self
-            .params
-            .iter_mut()
-            .find(|q| q.name == name)
-            .ok_or_else(|| SimError::UnknownParam {
-                name: name.to_string(),
-            })?;
+        let q = self.param_mut(name)?;
         if let BoundRule::Signed { factor, .. } = q.rule {
             if !(scale.is_finite() && scale > 0.0) {
                 return Err(SimError::InvalidInput {
