@@ -210,8 +210,13 @@ fn campaign_folder_is_deterministic_per_seed_and_holds_only_runs() {
             #[cfg(unix)]
             {
                 use std::os::unix::fs::PermissionsExt;
+                // The mode the umask gives any new file (0o644 under umask 022).
+                let probe = base.join("umask-probe");
+                std::fs::write(&probe, b"").unwrap();
+                let want = std::fs::metadata(&probe).unwrap().permissions().mode() & 0o777;
+                std::fs::remove_file(&probe).unwrap();
                 let mode = std::fs::metadata(a.join(n)).unwrap().permissions().mode();
-                assert_eq!(mode & 0o777, 0o644, "{n}");
+                assert_eq!(mode & 0o777, want, "{n}");
             }
             let x = std::fs::read(a.join(n)).unwrap();
             assert!(

@@ -167,8 +167,11 @@ impl ParamFile {
             .with_effects(&rig, self.effect_values.clone())
             .map_err(|e| bad("effect_values", e.to_string()))?;
         let mut p: ParamSet = m.params();
+        // The fitted values are starts in their own right: bounds are placed around each
+        // (a fit of a rig far from the rig file's scale reads back), and stated bounds of
+        // the rig file still hold.
         for (k, v) in &self.params {
-            p.set(k, *v)
+            p.set_start(k, *v)
                 .map_err(|e| bad(&format!("params.{k}"), e.to_string()))?;
         }
         m.with_params(&p).map_err(|e| bad("params", e.to_string()))

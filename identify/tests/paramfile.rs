@@ -53,6 +53,30 @@ fn round_trip_rebuilds_the_model() {
     assert_eq!(hz(&back), hz(&m));
 }
 
+/// A fit far from the rig file's scale (a joint 10⁴ times the paper's friction, beyond the
+/// bounds placed around the rig file's start) reads back: bounds follow the fitted value.
+#[test]
+fn a_fit_beyond_the_rig_files_bounds_reads_back() {
+    let rig = Rig::paper();
+    let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
+    let e = Effects::parse("joint_friction", 2, None, None).unwrap();
+    let m = base.with_effects(&rig, e).unwrap();
+    let stock = m.params();
+    let coulomb = stock.get("friction_coulomb_nm").unwrap();
+    let upper = stock.param("friction_coulomb_nm").unwrap().upper;
+    let far = 1e4 * coulomb;
+    assert!(far > upper, "{far} within the rig's bounds (upper {upper})");
+    let mut f = file_for(&m);
+    f.params.insert("friction_coulomb_nm".into(), far);
+    f.params.insert("friction_static_nm".into(), 1.5 * far);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("fit.json");
+    f.write(&path).unwrap();
+    let back = ParamFile::read(&path).unwrap().model(&path).unwrap();
+    assert_eq!(back.params().get("friction_coulomb_nm"), Some(far));
+    assert_eq!(back.params().get("friction_static_nm"), Some(1.5 * far));
+}
+
 #[test]
 fn bad_files_name_the_key() {
     let rig = Rig::paper();
