@@ -34,6 +34,8 @@ enum Command {
     Datasets(commands::datasets::Args),
     /// Frequency response (H1, or instrumental variable in closed loop) and resonances between two columns of runs.
     Spectrum(commands::spectrum::Args),
+    /// Identifies a closed-loop run's discrete controller u = C(z)(r - y) from its logs.
+    Controller(commands::controller::Args),
     /// Fits the model to a campaign (output error, all runs at once).
     Identify(commands::identify::Args),
     /// Finds what the locked-contact model gets wrong, names the causes, extends the model, measures the gain.
@@ -54,6 +56,7 @@ fn main() {
         Command::Inspect(args) => commands::inspect::run(args),
         Command::Datasets(a) => commands::datasets::run(a),
         Command::Spectrum(args) => commands::spectrum::run(args),
+        Command::Controller(a) => commands::controller::run(a),
         Command::Identify(a) => commands::identify::run(a),
         Command::Diagnose(a) => commands::diagnose::run(a),
         Command::Pipeline(a) => commands::pipeline::run(a),

@@ -29,6 +29,10 @@ pub struct FitRun {
     pub force: Option<Vec<f64>>,
     /// Whether the sensor was in front of the tip (metadata `contact`).
     pub contact: bool,
+    /// Further named columns the run's replay needs, `(name, samples)`: today the reference
+    /// column of a `controller = discrete` run (`controller_reference`, docs/controllers.md).
+    /// Other extra columns of the file are not kept.
+    pub columns: Vec<(String, Vec<f64>)>,
 }
 
 impl FitRun {
@@ -81,7 +85,28 @@ impl FitRun {
         if theta.is_none() && force.is_none() {
             return Err(bad("neither theta nor force logged: nothing to fit"));
         }
-        Ok(FitRun {
+        // A discrete controller's reference column travels with the run.
+        let mut columns = Vec::new();
+        if table.metadata().get("controller").map(|v| v.trim())
+            == Some(flexarm_simulate::controller::DISCRETE)
+        {
+            if let Some(name) = table.metadata().get("controller_reference") {
+                let name = name.trim();
+                if name.parse::<f64>().is_err() {
+                    if let Some(v) = table.column(name) {
+                        if v.len() != tau_cmd.len() {
+                            return Err(bad(&format!(
+                                "controller_reference column `{name}` has {} samples, tau_cmd {}",
+                                v.len(),
+                                tau_cmd.len()
+                            )));
+                        }
+                        columns.push((name.to_string(), v.to_vec()));
+                    }
+                }
+            }
+        }
+        let run = FitRun {
             run_id,
             path: path.to_path_buf(),
             experiment,
@@ -92,7 +117,56 @@ impl FitRun {
             theta_dot: table.signal(Role::ThetaDot).map(<[f64]>::to_vec),
             force,
             contact,
-        })
+            columns,
+        };
+        // Check the controller metadata when the run is made: a bad `controller_*` key
+        // fails here, naming the file and the key, not as a failed simulation mid-fit.
+        run.check_controller()?;
+        Ok(run)
+    }
+
+    /// Checks a `controller = discrete` run's controller metadata (and that no `controller_*`
+    /// key sits on a run with another controller): the error names the run's file and the
+    /// key. Other runs pass without work (a position loop's regenerated excitation costs
+    /// about a simulation, and its metadata cannot be wrong in this way).
+    pub fn check_controller(&self) -> Result<()> {
+        let discrete = self.meta("controller").map(str::trim)
+            == Some(flexarm_simulate::controller::DISCRETE)
+            || self
+                .metadata
+                .iter()
+                .any(|(k, _)| k.starts_with("controller_"));
+        if discrete {
+            self.replay_law(1.0).map_err(|e| IdentifyError::Run {
+                run: format!("{} ({})", self.run_id, self.path.display()),
+                reason: e.to_string(),
+            })?;
+        }
+        Ok(())
+    }
+
+    /// The run's signals as the replay law is built from them
+    /// ([`flexarm_simulate::experiments::replay_law_for`]).
+    pub fn signals(&self) -> flexarm_simulate::experiments::RunSignals<'_> {
+        flexarm_simulate::experiments::RunSignals {
+            metadata: &self.metadata,
+            tau_cmd: &self.tau_cmd,
+            theta: self.theta.as_deref(),
+            theta_dot: self.theta_dot.as_deref(),
+            force: self.force.as_deref(),
+            columns: &self.columns,
+        }
+    }
+
+    /// The law that replays this run with its own controller (Eq. 9, the position loop, a
+    /// discrete controller, or the logged command open loop) and whether the sensor was in
+    /// front of the tip; `length_m` is the link length Eq. 9's feed-forward needs. An error
+    /// names the metadata key that cannot be used.
+    pub fn replay_law(
+        &self,
+        length_m: f64,
+    ) -> std::result::Result<(flexarm_simulate::Law, bool), flexarm_simulate::SimError> {
+        flexarm_simulate::experiments::replay_law_for(length_m, &self.signals())
     }
 
     /// Number of samples.
@@ -117,6 +191,15 @@ impl FitRun {
     /// control), i.e. the logged `tau_cmd` is correlated with the measurement noise.
     pub fn closed_loop(&self) -> bool {
         self.meta("controller") == Some("explicit_force")
+    }
+
+    /// Whether the closed-loop method replays the run with its own loop (Eq. 9, a
+    /// `controller = discrete` law, or the position loop of `position_kp`/`position_kd`)
+    /// rather than driving the plant with the logged `tau_cmd`.
+    pub fn replays_own_loop(&self) -> bool {
+        self.closed_loop()
+            || self.meta("controller") == Some("discrete")
+            || (self.meta("position_kp").is_some() && self.meta("position_kd").is_some())
     }
 
     /// The class of the run's measured force loop by the cli.md classifier
@@ -313,6 +396,11 @@ impl FitRun {
             theta: cut(&self.theta),
             theta_dot: cut(&self.theta_dot),
             force: cut(&self.force),
+            columns: self
+                .columns
+                .iter()
+                .map(|(name, v)| (name.clone(), v[..n.min(v.len())].to_vec()))
+                .collect(),
             ..self.clone()
         }
     }
@@ -372,6 +460,7 @@ mod tests {
             theta_dot: None,
             force: Some(force),
             contact: true,
+            columns: Vec::new(),
         }
     }
 
@@ -469,5 +558,50 @@ mod tests {
             msg.contains("accel-only.csv") && msg.contains("`tau_cmd`"),
             "{msg}"
         );
+    }
+
+    #[test]
+    fn a_discrete_controller_run_keeps_its_reference_and_bad_keys_name_file_and_key() {
+        let path = Path::new("loop.csv");
+        let n = 64;
+        let t: Vec<f64> = (0..n).map(|k| k as f64 * 1e-3).collect();
+        let x: Vec<f64> = (0..n).map(|k| (k as f64 * 0.1).sin()).collect();
+        let cols = vec![
+            ("tau_cmd".to_string(), x.clone()),
+            ("theta".to_string(), x.clone()),
+            ("setpoint".to_string(), x.clone()),
+            ("accel".to_string(), x),
+        ];
+        let meta = |fb: &str, reference: &str| -> flexarm_ingest::Metadata {
+            [
+                ("controller", "discrete"),
+                ("controller_num", "1 -0.5"),
+                ("controller_den", "1 -0.9"),
+                ("controller_reference", reference),
+                ("controller_feedback", fb),
+            ]
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect()
+        };
+        let table =
+            RunTable::new(t.clone(), cols.clone(), meta("theta", "setpoint"), path).unwrap();
+        let run = FitRun::from_table(path, &table).unwrap();
+        // only the reference column travels, not every extra column
+        assert_eq!(run.columns.len(), 1);
+        assert_eq!(run.columns[0].0, "setpoint");
+        assert_eq!(run.head(10).columns[0].1.len(), 10);
+        assert!(matches!(
+            run.replay_law(1.0).unwrap().0,
+            flexarm_simulate::Law::Discrete { .. }
+        ));
+        for (m, key) in [
+            (meta("tip", "setpoint"), "controller_feedback"),
+            (meta("theta", "missing_column"), "controller_reference"),
+        ] {
+            let table = RunTable::new(t.clone(), cols.clone(), m, path).unwrap();
+            let msg = FitRun::from_table(path, &table).unwrap_err().to_string();
+            assert!(msg.contains("loop.csv") && msg.contains(key), "{msg}");
+        }
     }
 }

@@ -1926,8 +1926,8 @@ fn open_loop_runs(m: &ArmModel, problem: &OeProblem<'_>) -> Vec<crate::campaign:
     (0..all.len())
         .filter(|&k| {
             matches!(
-                problem.law_for(m, k).0,
-                flexarm_simulate::law::Law::OpenLoop { .. }
+                problem.law_for(m, k),
+                Ok((flexarm_simulate::law::Law::OpenLoop { .. }, _))
             )
         })
         .map(|k| all[k].clone())

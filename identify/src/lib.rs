@@ -38,6 +38,9 @@
 //! - [`filter`]: Savitzky–Golay and zero-phase Butterworth filters, finite differences.
 //! - [`campaign`]: a campaign (folder or files, any form ingest reads) as fit data: per run
 //!   the signals by role, the experiment and the controller metadata.
+//! - [`controller_fit`]: a run's discrete controller `C(z)` identified from its logged
+//!   command, reference and feedback (equation-error least squares, orders by held-out runs
+//!   or BIC), as the `controller = discrete` law the closed-loop replay runs.
 //! - [`problem`]: the output-error problem over all runs at once on the hybrid model of the
 //!   simulate crate — log / static-over-Coulomb parameterisation, noise-level weights,
 //!   direct or closed-loop (controller replayed from the metadata) simulation.
@@ -79,6 +82,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod campaign;
+pub mod controller_fit;
 pub mod diagnose;
 pub mod dist;
 pub mod error;

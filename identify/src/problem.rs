@@ -13,7 +13,8 @@
 //! - [`Method::Direct`]: the plant alone, driven by the logged `tau_cmd`. Biased when the
 //!   command was computed from noisy measurements (the noise enters the input).
 //! - [`Method::ClosedLoop`]: the run's controller (from its metadata, through
-//!   [`replay_law_with`]) replayed with the simulated plant, from the reference (`f_d`), so
+//!   [`replay_law_for`]: Eq. 9, the position loop, or a discrete controller stated as data)
+//!   replayed with the simulated plant, from the reference (`f_d`, a reference column), so
 //!   measurement noise never enters the simulation.
 //!
 //! Runs without a known controller (open loop, or the position loop of `free_random` whose
@@ -23,7 +24,7 @@ use crate::campaign::FitRun;
 use crate::error::{IdentifyError, Result};
 use crate::linalg::Matrix;
 use crate::lm::LeastSquaresProblem;
-use flexarm_simulate::experiments::replay_law_with;
+use flexarm_simulate::experiments::replay_law_for;
 use flexarm_simulate::hybrid::{HybridOptions, HybridSim};
 use flexarm_simulate::law::{Law, TorqueProfile};
 use flexarm_simulate::{ArmModel, Measurement, ParamSet, Trace};
@@ -216,6 +217,11 @@ impl<'a> OeProblem<'a> {
         runs: &'a [FitRun],
         method: Method,
     ) -> Result<OeProblem<'a>> {
+        if method == Method::ClosedLoop {
+            for r in runs {
+                r.check_controller()?;
+            }
+        }
         let mut model = model.clone();
         // The simulation is the noise-free, unquantised model output.
         model.measurement = Measurement::default();
@@ -510,8 +516,15 @@ impl<'a> OeProblem<'a> {
     /// `τ_cmd`: over a slow ramp the difference integrates into a velocity error of several
     /// noise levels); the simulated *measurements* stay unquantised (smooth in the
     /// parameters, for the Jacobian).
-    pub fn law_for(&self, model: &ArmModel, k: usize) -> (Law, bool) {
-        let (mut law, contact) = self.law_unquantised(model, k);
+    ///
+    /// An error when the run's controller metadata cannot be used (never for a problem's own
+    /// runs: [`OeProblem::new`] checks them, [`FitRun::check_controller`]).
+    pub fn law_for(&self, model: &ArmModel, k: usize) -> Result<(Law, bool)> {
+        let (law, contact) = self.law_unquantised(model, k)?;
+        Ok(self.quantised(model, law, contact))
+    }
+
+    fn quantised(&self, model: &ArmModel, mut law: Law, contact: bool) -> (Law, bool) {
         let q = model
             .chain
             .as_ref()
@@ -531,27 +544,26 @@ impl<'a> OeProblem<'a> {
         (law, contact)
     }
 
-    fn law_unquantised(&self, model: &ArmModel, k: usize) -> (Law, bool) {
+    fn law_unquantised(&self, model: &ArmModel, k: usize) -> Result<(Law, bool)> {
         let r = &self.runs[k];
         let contact = r.contact && model.sensor.is_some();
         match self.method {
-            Method::Direct => (
+            Method::Direct => Ok((
                 Law::OpenLoop {
                     profile: TorqueProfile::Samples {
                         torque_nm: r.tau_cmd.clone(),
                     },
                 },
                 contact,
-            ),
+            )),
             Method::ClosedLoop => {
-                let (law, c) = replay_law_with(
-                    &r.metadata,
-                    model.length_m,
-                    &r.tau_cmd,
-                    r.theta.as_deref(),
-                    r.theta_dot.as_deref(),
-                );
-                (law, c && model.sensor.is_some())
+                let (law, c) = replay_law_for(model.length_m, &r.signals()).map_err(|e| {
+                    IdentifyError::Run {
+                        run: format!("{} ({})", r.run_id, r.path.display()),
+                        reason: e.to_string(),
+                    }
+                })?;
+                Ok((law, c && model.sensor.is_some()))
             }
         }
     }
@@ -580,7 +592,7 @@ impl<'a> OeProblem<'a> {
         let (key, law, contact) = match cached {
             Some(e) if e.0 == key => e,
             _ => {
-                let (law, c) = self.law_for(m, k);
+                let (law, c) = self.law_for(m, k)?;
                 (key, law, c)
             }
         };

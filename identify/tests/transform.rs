@@ -31,6 +31,7 @@ fn static_over_coulomb_per_direction_for_any_coordinates() {
         theta_dot: None,
         force: None,
         contact: false,
+        columns: Vec::new(),
     };
     let runs = [run];
     let free: Vec<String> = [

@@ -22,8 +22,9 @@ pub const EXPERIMENTS: [&str; 6] = [
     "open_then_closed",
     "other",
 ];
-/// Allowed values of `controller`.
-pub const CONTROLLERS: [&str; 2] = ["open_loop", "explicit_force"];
+/// Allowed values of `controller` (`discrete`: a controller stated by `controller_*` keys,
+/// docs/controllers.md).
+pub const CONTROLLERS: [&str; 3] = ["open_loop", "explicit_force", "discrete"];
 const FLOAT_KEYS: [&str; 8] = [
     "sample_period_s",
     "kf",

@@ -89,6 +89,16 @@ pub enum SimError {
         /// What is wrong.
         reason: String,
     },
+    /// A discrete controller's metadata (`controller_*` keys) cannot describe a controller.
+    #[error("controller metadata `{key}` = \"{value}\": {reason}")]
+    BadController {
+        /// The key, e.g. `controller_den`.
+        key: String,
+        /// Its value as given (empty when missing).
+        value: String,
+        /// What is wrong.
+        reason: String,
+    },
     /// An invalid simulation request (duration, gains, ...).
     #[error("invalid {what} = {value}: {reason}")]
     InvalidInput {

@@ -2,7 +2,8 @@
 //! `closed_loop`, `open_then_closed`) simulated on a model, as in-memory sampled signals plus
 //! run metadata. Writing them to files is the caller's business (binary / datasets crate).
 
-use crate::error::Result;
+use crate::controller::DiscreteController;
+use crate::error::{Result, SimError};
 use crate::hybrid::{HybridOptions, HybridSim};
 use crate::law::{ExplicitForce, Law, TorqueProfile};
 use crate::model::ArmModel;
@@ -252,6 +253,10 @@ pub(crate) fn run_metadata(
         md.push(("switch_time_s".into(), format!("{}", exp.switch_time_s)));
         md.push(("preload_nm".into(), format!("{}", exp.preload_nm)));
     }
+    if let Law::Discrete { controller } = law {
+        // `controller` itself is pushed above
+        md.extend(controller.metadata().into_iter().skip(1));
+    }
     if let Some((x, _)) = &model.strain_gain {
         md.push(("strain_x_m".into(), format!("{x}")));
     }
@@ -261,10 +266,110 @@ pub(crate) fn run_metadata(
 /// What a run's metadata says about how to replay it: the law (Eq. 9 with the logged gains,
 /// hold-then-close, or the logged torque as an open-loop profile) and whether the sensor was
 /// in front of the tip. Keys of run-format.md: `controller`, `kf`, `kv`, `f_d`,
-/// `switch_time_s`, `preload_nm`, `contact`. Unknown or missing values fall back to the
-/// open-loop replay of `tau_cmd`.
-pub fn replay_law(metadata: &[(String, String)], length_m: f64, tau_cmd: &[f64]) -> (Law, bool) {
+/// `switch_time_s`, `preload_nm`, `contact`. Unknown or missing Eq. 9 values fall back to the
+/// open-loop replay of `tau_cmd`. A `controller = discrete` run is replayed with its own loop
+/// when its reference is a constant; one whose reference is a logged column needs that
+/// column ([`replay_law_for`]) and is an error here, as is any invalid `controller_*` key.
+pub fn replay_law(
+    metadata: &[(String, String)],
+    length_m: f64,
+    tau_cmd: &[f64],
+) -> Result<(Law, bool)> {
     replay_law_with(metadata, length_m, tau_cmd, None, None)
+}
+
+/// A logged run's signals that its replay law may be built from ([`replay_law_for`]).
+#[derive(Debug, Clone, Copy)]
+pub struct RunSignals<'a> {
+    /// Run metadata, `(key, value)`.
+    pub metadata: &'a [(String, String)],
+    /// Logged command, N·m (or the rig's unit).
+    pub tau_cmd: &'a [f64],
+    /// Logged joint angle, if any.
+    pub theta: Option<&'a [f64]>,
+    /// Logged joint velocity, if any.
+    pub theta_dot: Option<&'a [f64]>,
+    /// Logged force, if any.
+    pub force: Option<&'a [f64]>,
+    /// Further named columns (e.g. a discrete controller's reference column).
+    pub columns: &'a [(String, Vec<f64>)],
+}
+
+impl<'a> RunSignals<'a> {
+    /// Just metadata and command.
+    pub fn new(metadata: &'a [(String, String)], tau_cmd: &'a [f64]) -> Self {
+        RunSignals {
+            metadata,
+            tau_cmd,
+            theta: None,
+            theta_dot: None,
+            force: None,
+            columns: &[],
+        }
+    }
+
+    /// A column by name: the further columns, then the canonical roles (`tau_cmd`, `theta`,
+    /// `theta_dot`, `force`).
+    pub fn column(&self, name: &str) -> Option<&'a [f64]> {
+        if let Some((_, v)) = self.columns.iter().find(|(n, _)| n == name) {
+            return Some(v.as_slice());
+        }
+        match name {
+            "tau_cmd" => Some(self.tau_cmd),
+            "theta" => self.theta,
+            "theta_dot" => self.theta_dot,
+            "force" => self.force,
+            _ => None,
+        }
+    }
+}
+
+/// As [`replay_law_with`], from a run's signals including further named columns: a run with
+/// `controller = discrete` ([`crate::controller`]: `controller_num`/`controller_den` or
+/// `controller_a`..`controller_d`, `controller_reference`, `controller_feedback`,
+/// `controller_output_min/max`) is replayed as [`Law::Discrete`] around the simulated plant,
+/// its reference read from the named column. Invalid `controller_*` metadata is an error
+/// naming the key (never a silent open-loop replay); so is a `controller_*` key on a run whose
+/// `controller` is not `discrete` (a misspelt controller would otherwise replay open loop).
+pub fn replay_law_for(length_m: f64, s: &RunSignals<'_>) -> Result<(Law, bool)> {
+    let get = |k: &str| {
+        s.metadata
+            .iter()
+            .find(|(key, _)| key == k)
+            .map(|(_, v)| v.trim())
+    };
+    let controller = get("controller");
+    if controller == Some(crate::controller::DISCRETE) {
+        let c = DiscreteController::from_metadata(s.metadata, &|name: &str| {
+            s.column(name).map(<[f64]>::to_vec)
+        })?;
+        let contact = get("contact")
+            .map(|v| v.eq_ignore_ascii_case("true"))
+            .unwrap_or(false);
+        return Ok((Law::Discrete { controller: c }, contact));
+    }
+    if let Some((k, v)) = s
+        .metadata
+        .iter()
+        .find(|(k, _)| k.starts_with("controller_"))
+    {
+        return Err(SimError::BadController {
+            key: k.clone(),
+            value: v.clone(),
+            reason: format!(
+                "given, but `controller` is `{}`, not `{}`",
+                controller.unwrap_or(""),
+                crate::controller::DISCRETE
+            ),
+        });
+    }
+    Ok(replay_law_with_inner(
+        s.metadata,
+        length_m,
+        s.tau_cmd,
+        s.theta,
+        s.theta_dot,
+    ))
 }
 
 /// As [`replay_law`], and also the position loop of the free tests: with metadata
@@ -274,8 +379,26 @@ pub fn replay_law(metadata: &[(String, String)], length_m: f64, tau_cmd: &[f64])
 /// `excitation_duration_s`, `excitation_seed` and `sample_period_s` when those are logged,
 /// else reconstructed from the log itself as `r = τ_cmd + k_p θ + k_d θ̇` (the controller's
 /// own measured inputs; needs `theta` and, when `k_d ≠ 0`, `theta_dot`). Without either the
-/// run falls back to the open-loop replay of `tau_cmd`.
+/// run falls back to the open-loop replay of `tau_cmd`. Discrete controllers as in
+/// [`replay_law_for`] (their reference may be `theta`, or a constant, here).
 pub fn replay_law_with(
+    metadata: &[(String, String)],
+    length_m: f64,
+    tau_cmd: &[f64],
+    theta: Option<&[f64]>,
+    theta_dot: Option<&[f64]>,
+) -> Result<(Law, bool)> {
+    replay_law_for(
+        length_m,
+        &RunSignals {
+            theta,
+            theta_dot,
+            ..RunSignals::new(metadata, tau_cmd)
+        },
+    )
+}
+
+fn replay_law_with_inner(
     metadata: &[(String, String)],
     length_m: f64,
     tau_cmd: &[f64],
@@ -389,7 +512,7 @@ mod tests {
         ] {
             let e = Experiment::new(kind);
             let r = run_experiment(&m, &e, "x", HybridOptions::default()).unwrap();
-            let (law, contact) = replay_law(&r.metadata, m.length_m, &r.trace.tau_cmd);
+            let (law, contact) = replay_law(&r.metadata, m.length_m, &r.trace.tau_cmd).unwrap();
             assert_eq!(contact, kind.contact());
             let mut sim = HybridSim::new(
                 &m,
@@ -429,7 +552,8 @@ mod tests {
             &r.trace.tau_cmd,
             Some(&r.trace.theta),
             Some(&r.trace.theta_dot),
-        );
+        )
+        .unwrap();
         assert!(!contact);
         assert!(matches!(law, Law::PositionLoop { .. }), "{law:?}");
         let mut sim = HybridSim::new(
@@ -454,7 +578,98 @@ mod tests {
             .into_iter()
             .filter(|(k, _)| !k.starts_with("position_"))
             .collect();
-        let (law, _) = replay_law_with(&md, m.length_m, &r.trace.tau_cmd, None, None);
+        let (law, _) = replay_law_with(&md, m.length_m, &r.trace.tau_cmd, None, None).unwrap();
         assert!(matches!(law, Law::OpenLoop { .. }));
+    }
+
+    /// A PD-like discrete controller around the free arm (TF form), its reference a column.
+    fn discrete_run(n: usize) -> (ArmModel, Law, Vec<(String, Vec<f64>)>, Trace) {
+        let rig = Rig::paper();
+        let m = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
+        let TorqueProfile::Samples { torque_nm: r } =
+            TorqueProfile::band_limited_noise(0.05, 20.0, n as f64 * 1e-3, 1e-3, 3)
+        else {
+            unreachable!()
+        };
+        let controller = DiscreteController::transfer_function(
+            vec![2.5, -2.2],
+            vec![1.0, -0.6],
+            crate::controller::Reference::Column {
+                name: "r".into(),
+                samples: r.clone(),
+            },
+            crate::controller::Feedback::Theta,
+        )
+        .unwrap()
+        .with_limits(Some(-0.1), Some(0.1))
+        .unwrap();
+        let law = Law::Discrete { controller };
+        let mut sim = HybridSim::new(&m, false, HybridOptions::default()).unwrap();
+        let tr = sim.run(&law, n, None).unwrap();
+        (m, law, vec![("r".to_string(), r)], tr)
+    }
+
+    #[test]
+    fn discrete_controller_replays_from_its_metadata_and_the_reference_column() {
+        let (m, law, cols, tr) = discrete_run(3000);
+        let Law::Discrete { controller } = &law else {
+            unreachable!()
+        };
+        let peak = tr.tau_cmd.iter().fold(0.0f64, |m, u| m.max(u.abs()));
+        let held = tr.tau_cmd.iter().filter(|u| u.abs() == 0.1).count();
+        assert!(
+            held > 10 && held < tr.len() / 5,
+            "saturates: {held} held, peak {peak}"
+        );
+        let mut md = controller.metadata();
+        md.push(("contact".into(), "false".into()));
+        let (again, contact) = replay_law_for(
+            m.length_m,
+            &RunSignals {
+                theta: Some(&tr.theta),
+                columns: &cols,
+                ..RunSignals::new(&md, &tr.tau_cmd)
+            },
+        )
+        .unwrap();
+        assert!(!contact);
+        assert_eq!(again, law);
+        // The linear simulator runs the same law sample for sample (its memory too).
+        let d = m
+            .discretize(crate::Configuration::Free, m.sample_period_s)
+            .unwrap();
+        let lin = crate::linear::simulate_discrete(&d, &again, tr.len(), None);
+        let worst = lin
+            .tau_cmd
+            .iter()
+            .zip(&tr.tau_cmd)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-9, "linear vs hybrid command differs by {worst}");
+        // Errors name the key: a missing reference column, a misspelt controller.
+        let err = replay_law_for(m.length_m, &RunSignals::new(&md, &tr.tau_cmd))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("controller_reference") && err.contains("no such column"),
+            "{err}"
+        );
+        let md2: Vec<(String, String)> = md
+            .iter()
+            .map(|(k, v)| {
+                if k == "controller" {
+                    (k.clone(), "discret".to_string())
+                } else {
+                    (k.clone(), v.clone())
+                }
+            })
+            .collect();
+        let err = replay_law_for(m.length_m, &RunSignals::new(&md2, &tr.tau_cmd))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("controller_") && err.contains("`discret`"),
+            "{err}"
+        );
     }
 }

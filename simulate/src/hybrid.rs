@@ -1090,6 +1090,7 @@ impl HybridSim {
             self.delay_ticks / self.ticks_per_sample,
             self.delay_ticks % self.ticks_per_sample,
         );
+        let mut memory = law.memory();
         for k in 0..n_samples {
             self.bounces_this_sample = 0;
             let t = k as f64 * ts;
@@ -1098,7 +1099,7 @@ impl HybridSim {
                 self.hub_angle(&st.x),
                 self.hub_rate(&st.x),
             );
-            let u = law.torque(k, t, force, theta, theta_dot);
+            let u = law.step(&mut memory, k, t, force, theta, theta_dot);
             tr.t.push(t);
             tr.tau_cmd.push(u);
             tr.theta.push(theta);

@@ -1,5 +1,8 @@
-//! The explicit force law (Eq. 9) and open-loop torque profiles.
+//! The explicit force law (Eq. 9), open-loop torque profiles, and the [`Law`] a simulator
+//! runs each controller sample (a discrete controller from a run's metadata included,
+//! [`crate::controller`]).
 
+use crate::controller::{ControllerMemory, DiscreteController};
 use crate::rng::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -196,10 +199,55 @@ pub enum Law {
         /// Velocity gain in N·m·s/rad.
         kd: f64,
     },
+    /// A discrete linear controller `u = sat(C(z) (r − y))` (run metadata
+    /// `controller = discrete`, [`crate::controller`]). It has memory: run it through
+    /// [`Law::step`] with a [`Law::memory`] made at the start of the run.
+    Discrete {
+        /// The controller.
+        controller: DiscreteController,
+    },
 }
 
+/// What a [`Law`] remembers between samples of one run: nothing for the stateless laws, the
+/// past errors and commands of a [`Law::Discrete`]. Made by [`Law::memory`] at the start of
+/// every run, so replays of one law are independent and the law itself stays immutable (and
+/// `Sync`: the identification problem caches and shares laws across threads).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LawMemory(Option<ControllerMemory>);
+
 impl Law {
-    /// Commanded torque at sample `k` (time `t_s`) from the measured force, angle and velocity.
+    /// Memory at rest for one run of this law (see [`LawMemory`]).
+    pub fn memory(&self) -> LawMemory {
+        match self {
+            Law::Discrete { controller } => LawMemory(Some(controller.memory())),
+            _ => LawMemory(None),
+        }
+    }
+
+    /// Commanded torque at sample `k` (time `t_s`) from the measured force, angle and
+    /// velocity, advancing the law's memory by one sample: what the simulators call once per
+    /// controller sample, with `mem` from [`Law::memory`] at the start of the run.
+    #[inline(always)]
+    pub fn step(
+        &self,
+        mem: &mut LawMemory,
+        k: usize,
+        t_s: f64,
+        force_n: f64,
+        theta: f64,
+        theta_dot: f64,
+    ) -> f64 {
+        match (self, &mut mem.0) {
+            (Law::Discrete { controller }, Some(m)) => {
+                controller.step(m, k, force_n, theta, theta_dot)
+            }
+            _ => self.torque(k, t_s, force_n, theta, theta_dot),
+        }
+    }
+
+    /// Commanded torque at sample `k` (time `t_s`) from the measured force, angle and velocity,
+    /// for the stateless laws. A [`Law::Discrete`] answers as a controller at rest (no past
+    /// samples), i.e. only right at `k = 0`: in a loop use [`Law::step`].
     #[inline(always)]
     pub fn torque(&self, k: usize, t_s: f64, force_n: f64, theta: f64, theta_dot: f64) -> f64 {
         match self {
@@ -219,12 +267,16 @@ impl Law {
             Law::PositionLoop { profile, kp, kd } => {
                 profile.at(k, t_s) - kp * theta - kd * theta_dot
             }
+            Law::Discrete { controller } => {
+                controller.step(&mut controller.memory(), k, force_n, theta, theta_dot)
+            }
         }
     }
     /// The `controller` metadata value of run-format.md.
     pub fn controller(&self) -> &'static str {
         match self {
             Law::Explicit { .. } | Law::HoldThenClose { .. } => "explicit_force",
+            Law::Discrete { .. } => crate::controller::DISCRETE,
             _ => "open_loop",
         }
     }

@@ -7,7 +7,7 @@
 //! locked-contact model (Eq. 6) or the free-motion model (Appendix A), its state space and
 //! zero-order hold (Eq. 7–8, [`linalg`]) and the discrete simulator ([`linear`]); with effects
 //! it runs in the event-driven hybrid simulator ([`hybrid`]). Also: the explicit force law
-//! (Eq. 9, [`law`]), closed-loop poles, critical gains and sweeps, the noise-free
+//! (Eq. 9, [`law`]) and discrete controllers stated as data ([`controller`]), closed-loop poles, critical gains and sweeps, the noise-free
 //! replays of cli.md's `fitted` test with a non-monotone-aware critical-gain search and
 //! parallel stability maps ([`stability`]), one run classifier with its numbers
 //! ([`classify`]), the named parameter set that identification moves ([`params`]) and the
@@ -43,6 +43,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod classify;
+pub mod controller;
 pub mod effects;
 pub mod error;
 pub mod experiments;
@@ -62,8 +63,9 @@ pub mod stability;
 pub mod trace;
 
 pub use classify::{classify_run, Classification, ClassifySettings};
+pub use controller::{DiscreteController, Feedback, Reference};
 pub use error::{Result, SimError};
-pub use law::{ExplicitForce, Law, TorqueProfile};
+pub use law::{ExplicitForce, Law, LawMemory, TorqueProfile};
 pub use model::{
     ArmModel, Configuration, ContactSeparation, Discrete, Effects, JointFriction, Measurement,
     ModeSource, SensorFilter, StateSpace,

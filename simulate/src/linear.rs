@@ -50,28 +50,36 @@ pub fn simulate_discrete_into(
         (s, false) => *s = None,
     }
     let mut force = std::mem::take(&mut tr.force);
+    // The loops are monomorphised over the law's call: a stateless law is called as before
+    // (no memory in the ~10 ns loop), a discrete controller with its memory for this run.
     macro_rules! go {
-        ($n:literal) => {
-            run_fixed::<$n>(d, law, &x, tr, &mut force)
+        ($u:expr) => {
+            match nx {
+                2 => run_fixed::<2, _>(d, $u, &x, tr, &mut force),
+                4 => run_fixed::<4, _>(d, $u, &x, tr, &mut force),
+                6 => run_fixed::<6, _>(d, $u, &x, tr, &mut force),
+                8 => run_fixed::<8, _>(d, $u, &x, tr, &mut force),
+                10 => run_fixed::<10, _>(d, $u, &x, tr, &mut force),
+                12 => run_fixed::<12, _>(d, $u, &x, tr, &mut force),
+                _ => run_dyn(d, $u, &x, tr, &mut force),
+            }
         };
     }
-    match nx {
-        2 => go!(2),
-        4 => go!(4),
-        6 => go!(6),
-        8 => go!(8),
-        10 => go!(10),
-        12 => go!(12),
-        _ => run_dyn(d, law, &x, tr, &mut force),
+    match law {
+        Law::Discrete { controller } => {
+            let mut memory = controller.memory();
+            go!(|k, _t, f, th, thd| controller.step(&mut memory, k, f, th, thd))
+        }
+        _ => go!(|k, t, f, th, thd| law.torque(k, t, f, th, thd)),
     }
     if has_force {
         tr.force = force;
     }
 }
 
-fn run_fixed<const N: usize>(
+fn run_fixed<const N: usize, U: FnMut(usize, f64, f64, f64, f64) -> f64>(
     d: &Discrete,
-    law: &Law,
+    mut law: U,
     x0: &[f64],
     tr: &mut Trace,
     force: &mut [f64],
@@ -115,7 +123,7 @@ fn run_fixed<const N: usize>(
         } else {
             (dot_fixed(&hth, &x), dot_fixed(&hthd, &x))
         };
-        let u = law.torque(k, t, f, th, thd);
+        let u = law(k, t, f, th, thd);
         tr.t[k] = t;
         tr.tau_cmd[k] = u;
         tr.theta[k] = th;
@@ -135,7 +143,13 @@ fn run_fixed<const N: usize>(
     tr.strain = strain;
 }
 
-fn run_dyn(d: &Discrete, law: &Law, x0: &[f64], tr: &mut Trace, force: &mut [f64]) {
+fn run_dyn<U: FnMut(usize, f64, f64, f64, f64) -> f64>(
+    d: &Discrete,
+    mut law: U,
+    x0: &[f64],
+    tr: &mut Trace,
+    force: &mut [f64],
+) {
     let nx = d.n_x();
     let nq = nx / 2;
     let mut x = x0.to_vec();
@@ -158,7 +172,7 @@ fn run_dyn(d: &Discrete, law: &Law, x0: &[f64], tr: &mut Trace, force: &mut [f64
                 dot(&d.continuous.h_theta_dot, &x),
             )
         };
-        let u = law.torque(k, t, f, th, thd);
+        let u = law(k, t, f, th, thd);
         tr.t[k] = t;
         tr.tau_cmd[k] = u;
         tr.theta[k] = th;

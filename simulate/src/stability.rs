@@ -289,7 +289,7 @@ pub fn classify_logged(
     force: &[f64],
     dt: f64,
 ) -> Option<(Law, Classification)> {
-    let (law, _) = crate::experiments::replay_law(metadata, length_m, tau_cmd);
+    let (law, _) = crate::experiments::replay_law(metadata, length_m, tau_cmd).ok()?;
     let fd = law.explicit()?.fd;
     let c =
         crate::classify::classify_force(force, None, dt, fd, None, &ClassifySettings::measured());

@@ -1,5 +1,6 @@
 //! One module per subcommand; each exposes `Args` (clap) and `run(args) -> anyhow::Result<()>`.
 
+pub mod controller;
 pub mod datasets;
 pub mod demo;
 pub mod diagnose;

@@ -1162,6 +1162,7 @@ impl FeSim {
         self.contact_log.clear();
         self.state.t_s = 0.0;
         let dp = self.delay_periods as i64;
+        let mut memory = law.memory();
         for k in 0..n_samples {
             let t = k as f64 * ts;
             let x = self.state.x.as_slice();
@@ -1170,7 +1171,7 @@ impl FeSim {
                 dot(self.hub.as_slice(), &x[..n]),
                 dot(self.hub.as_slice(), &x[n..2 * n]),
             );
-            let u = law.torque(k, t, force, theta, theta_dot);
+            let u = law.step(&mut memory, k, t, force, theta, theta_dot);
             tr.t.push(t);
             tr.tau_cmd.push(u);
             tr.theta.push(theta);
