@@ -88,6 +88,7 @@ pub mod dist;
 pub mod error;
 pub mod filter;
 pub mod fit;
+pub mod horizon;
 pub mod initial;
 pub mod linalg;
 pub mod lm;

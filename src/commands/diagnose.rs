@@ -153,6 +153,8 @@ pub fn to_json(d: &Diagnosis, files: &CampaignFiles) -> Value {
             "bic": d.baseline.bic,
             "per_experiment": d.baseline.per_experiment,
             "params": d.baseline_fit.params_map(),
+            // Extensions of cli.md (docs/horizon-scores.md): k-step-ahead held-out fit %.
+            "held_out_horizons": d.baseline.horizons,
         },
         "effects": d.effects.iter().map(|e| {
             let mut v = json!({
@@ -178,7 +180,12 @@ pub fn to_json(d: &Diagnosis, files: &CampaignFiles) -> Value {
             "params": d.final_params(),
             "intervals_95": d.fit.intervals_map(),
             "per_experiment": d.final_fit.per_experiment,
+            "held_out_horizons": d.final_fit.horizons,
         },
+        // Which held-out score the candidates were compared on: `free_run`, or
+        // `horizon_0.100_s` when the baseline's free-run fit could not rank models (the
+        // gains are then in that score; docs/horizon-scores.md).
+        "score": d.score,
         "rejected": d.rejected.iter().map(|r| json!({
             "name": r.name, "why": r.why, "screened": r.screened,
         })).collect::<Vec<_>>(),

@@ -14,6 +14,7 @@ use flexarm_identify::campaign::FitData;
 use flexarm_identify::fit::{
     check_start_bounds, fit_campaign, is_bound_warning, FitSettings, FrictionGrid,
 };
+use flexarm_identify::horizon::{horizon_fits, DEFAULT_HORIZONS_S};
 use flexarm_identify::paramfile::ParamFile;
 use flexarm_identify::problem::Method;
 use flexarm_simulate::{Effects, Rig};
@@ -244,9 +245,21 @@ pub fn run(args: Args) -> Result<()> {
             ))
         })
         .collect();
+    // k-step-ahead fit % of the fitted model on the fitted runs (docs/horizon-scores.md): the
+    // free-run fit % of a loop that cycles or diverges is about 0 for any model. A model the
+    // scores cannot simulate gets none (an empty list), not an error.
+    let horizons: Vec<serde_json::Value> = (args.json)
+        .then(|| model.with_params(&fit.params).ok())
+        .flatten()
+        .and_then(|m| horizon_fits(&m, &data.runs, settings.method, &DEFAULT_HORIZONS_S, None).ok())
+        .unwrap_or_default()
+        .iter()
+        .map(|h| json!({"horizon_s": h.horizon_s, "fit_percent": h.fit_percent, "runs": h.blocks}))
+        .collect();
     if args.json {
         return print_json(&json!({
             "status": status,
+            "horizons": horizons,
             "fit_percent": fit.fit_percent,
             "nrmse": fit.nrmse,
             "params": fit.params_map(),
@@ -429,7 +442,7 @@ mod report {
                     .iter()
                     .find(|b| b.run_id == run.run_id && b.signal == sig)
             };
-            let driven = if run.closed_loop() {
+            let driven = if run.replays_own_loop() {
                 match settings.method {
                     flexarm_identify::problem::Method::ClosedLoop => {
                         "controller replayed from the reference"

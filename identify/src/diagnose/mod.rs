@@ -18,7 +18,10 @@
 //! 1. **Split**: per experiment, every second run (in file order) is held out; experiments
 //!    with a single run are used for estimation only (their fit % is reported as such).
 //! 2. **Baseline**: output-error fit ([`crate::fit`]) of the model without effects to the
-//!    estimation runs; fit % per run, signal and experiment on the held-out runs.
+//!    estimation runs; fit % per run, signal and experiment on the held-out runs. When its
+//!    held-out free-run fit % is within ±[`HORIZON_BELOW_FIT_PERCENT`] of 0 while a held-out
+//!    force loop does not settle, every held-out comparison below is made on the fit % of
+//!    predictions [`DECISION_HORIZON_S`] ahead instead ([`Score`], [`crate::horizon`]).
 //! 3. **Signatures** ([`signatures`]) of the current model against every run, each a number
 //!    with a noise-derived threshold, and the generic residual tests (whiteness, input
 //!    cross-correlation at lags ≥ 0, model-error model) of the estimation residuals.
@@ -359,7 +362,63 @@ pub struct StageFit {
     pub per_experiment: Vec<ExperimentFit>,
     /// Per run and signal, held-out and estimation runs.
     pub blocks: Vec<BlockFit>,
+    /// The free-run held-out fit % (equal to `fit_percent` except while diagnose decides on
+    /// a horizon score, [`Score`], when `fit_percent` holds that score).
+    #[serde(default)]
+    pub free_run_fit_percent: f64,
+    /// Held-out k-step-ahead fit % per horizon ([`crate::horizon`]; means over the
+    /// held-out blocks floored as the free-run means are). Empty where not computed: on the
+    /// baseline and the final model always, on the other stages only while diagnose
+    /// decides on a horizon score.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub horizons: Vec<HorizonScore>,
 }
+
+/// The held-out k-step-ahead fit % of a model at one horizon.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HorizonScore {
+    /// Horizon in s.
+    pub horizon_s: f64,
+    /// Mean fit % over the held-out blocks (NaN when none has a whole window).
+    pub fit_percent: f64,
+}
+
+/// Which held-out score diagnose compares candidates on.
+///
+/// The free-run fit % of a force loop that cycles or diverges measures how long a replay
+/// stays in phase, about 0 % for every model, right or wrong (`docs/horizon-scores.md`):
+/// when the baseline's held-out free-run fit % is within [`HORIZON_BELOW_FIT_PERCENT`] of
+/// 0 while a held-out force loop does not settle, every comparison of the search is made
+/// on the fit % of predictions [`DECISION_HORIZON_S`] ahead from the measured state
+/// instead.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Score {
+    /// The free-run (simulated) held-out fit % (cli.md `fit_percent`).
+    FreeRun,
+    /// The free-run fit % decides; the horizon scores are computed for the report.
+    FreeRunReported,
+    /// The held-out fit % of predictions this many seconds ahead decides.
+    Horizon(f64),
+}
+
+impl Score {
+    /// The JSON name (`free_run`, `horizon_0.100_s`).
+    pub fn name(&self) -> String {
+        match self {
+            Score::FreeRun | Score::FreeRunReported => "free_run".into(),
+            Score::Horizon(h) => crate::horizon::horizon_key(*h),
+        }
+    }
+}
+
+/// Within this of 0 (±, %), the baseline's held-out free-run fit % says the replay carries
+/// no information on the held-out variance (`‖y − ŷ‖ ≈ ‖y − ȳ‖`: a replay that settled
+/// against a measured loop that does not, whatever the model), and diagnose decides on the
+/// horizon score ([`Score`]). A free-run fit far below 0 is informative (the replay
+/// predicts a large, wrong response, which a better model removes) and keeps deciding.
+pub const HORIZON_BELOW_FIT_PERCENT: f64 = 5.0;
+/// The horizon (s) whose score decides when the free-run one cannot.
+pub const DECISION_HORIZON_S: f64 = 0.100;
 
 /// An effect accepted into the model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -480,6 +539,9 @@ pub struct Diagnosis {
     pub rejected: Vec<RejectedEffect>,
     /// The final model on the held-out data.
     pub final_fit: StageFit,
+    /// The held-out score every comparison was made on ([`Score::name`]: `free_run`, or
+    /// `horizon_0.100_s` when the free-run one could not rank models).
+    pub score: String,
     /// The final fit on the estimation runs (parameters, intervals).
     pub fit: FitResult,
     /// The final model (effects and fitted values).
@@ -772,6 +834,8 @@ struct Scoring<'a> {
     /// Every measured force loop of the campaign settles
     /// ([`crate::campaign::unsettled_force_loops`] is empty).
     settled: bool,
+    /// The held-out score compared.
+    by: Score,
 }
 
 impl Scoring<'_> {
@@ -780,7 +844,7 @@ impl Scoring<'_> {
     fn score(&self, start: &ArmModel, f: FitResult) -> Result<(ArmModel, FitResult, StageFit)> {
         let m = start.with_params(&f.params)?;
         let b = bic_of(&m, &self.est.runs, self.method, f.criteria.k)?;
-        let st = stage(&m, self.data, self.val, self.method, b, self.floor)?;
+        let st = stage(&m, self.data, self.val, self.method, b, self.floor, self.by)?;
         Ok((m, f, st))
     }
 
@@ -844,6 +908,7 @@ fn stage(
     method: Method,
     bic: f64,
     floor: &[String],
+    by: Score,
 ) -> Result<StageFit> {
     let blocks = evaluate(model, &data.runs, method)?;
     let held: Vec<&str> = val.iter().map(|&i| data.runs[i].run_id.as_str()).collect();
@@ -882,13 +947,77 @@ fn stage(
             runs,
         });
     }
+    // While a horizon decides, only that one is computed (the others are reported for
+    // the baseline and the final model).
+    let horizons = match by {
+        Score::FreeRun => Vec::new(),
+        Score::FreeRunReported => held_out_horizons(
+            model,
+            data,
+            val,
+            method,
+            floor,
+            &crate::horizon::DEFAULT_HORIZONS_S,
+        )?,
+        Score::Horizon(h) => held_out_horizons(model, data, val, method, floor, &[h])?,
+    };
+    let decided = match by {
+        Score::Horizon(h) => horizons
+            .iter()
+            .find(|x| x.horizon_s == h)
+            .map(|x| x.fit_percent)
+            .filter(|f| f.is_finite())
+            .unwrap_or(fit_percent),
+        _ => fit_percent,
+    };
     Ok(StageFit {
-        fit_percent,
+        fit_percent: decided,
         nrmse,
         bic,
         per_experiment,
         blocks,
+        free_run_fit_percent: fit_percent,
+        horizons,
     })
+}
+
+/// Held-out k-step-ahead fit % of `model` at `horizons_s`: on the held-out runs `val`,
+/// each block floored as [`mean_fit`] floors it (no lower than 0 % for a run in `floor`,
+/// −1000 % otherwise).
+fn held_out_horizons(
+    model: &ArmModel,
+    data: &FitData,
+    val: &[usize],
+    method: Method,
+    floor: &[String],
+    horizons_s: &[f64],
+) -> Result<Vec<HorizonScore>> {
+    let fits = crate::horizon::horizon_fits(model, &data.runs, method, horizons_s, Some(val))?;
+    Ok(fits
+        .iter()
+        .map(|f| {
+            let v: Vec<f64> = f
+                .blocks
+                .iter()
+                .filter(|b| !b.fit_percent.is_nan())
+                .map(|b| {
+                    if floor.contains(&b.run_id) {
+                        b.fit_percent.max(0.0)
+                    } else {
+                        b.fit_percent.max(-1000.0)
+                    }
+                })
+                .collect();
+            HorizonScore {
+                horizon_s: f.horizon_s,
+                fit_percent: if v.is_empty() {
+                    f64::NAN
+                } else {
+                    v.iter().sum::<f64>() / v.len() as f64
+                },
+            }
+        })
+        .collect())
 }
 
 /// Noise-free simulations of every run on `model` (`None` where one failed).
@@ -1229,6 +1358,18 @@ pub fn diagnose(
     }
     // On the whole records (before the cut above): the identify-grade fits' direct start.
     let settled = crate::campaign::unsettled_force_loops(&data.runs, base.length_m).is_empty();
+    // The runs whose measured force loop does not settle by the cli.md classifier (limit
+    // cycle, divergence, contact loss), on the whole records: where one is held out, a
+    // free-run score near 0 means lost phase, not a wrong model (`Score`).
+    let not_settling: Vec<String> = data
+        .runs
+        .iter()
+        .filter(|r| {
+            r.force_loop_class(base.length_m)
+                .is_some_and(|c| c.class != flexarm_simulate::RunClass::Stable)
+        })
+        .map(|r| r.run_id.clone())
+        .collect();
     let data = &cut;
     if data.runs.is_empty() {
         return Err(IdentifyError::Input {
@@ -1267,7 +1408,7 @@ pub fn diagnose(
         held_out: val_i.iter().map(|&i| data.runs[i].run_id.clone()).collect(),
     };
 
-    let scoring = Scoring {
+    let mut scoring = Scoring {
         est: &est,
         data,
         val: &val_i,
@@ -1275,6 +1416,7 @@ pub fn diagnose(
         floor: &floor_ids,
         direct_start: settings.direct_start,
         settled,
+        by: Score::FreeRun,
     };
     // Baseline.
     let fs0 = FitSettings {
@@ -1291,7 +1433,45 @@ pub fn diagnose(
         method,
         baseline_bic,
         &floor_ids,
+        Score::FreeRunReported,
     )?;
+    // Which held-out score decides: the free-run one, unless the baseline's is within
+    // HORIZON_BELOW_FIT_PERCENT of 0 while a held-out force loop does not settle, and the
+    // baseline has a horizon score (`Score`). Decided once, on the baseline: every later
+    // comparison is on one scale.
+    let unsettled_held_out: Vec<&str> = split
+        .held_out
+        .iter()
+        .filter(|r| not_settling.contains(r))
+        .map(|r| r.as_str())
+        .collect();
+    let by = match baseline
+        .horizons
+        .iter()
+        .find(|h| h.horizon_s == DECISION_HORIZON_S)
+    {
+        Some(h)
+            if baseline.fit_percent.abs() < HORIZON_BELOW_FIT_PERCENT
+                && !unsettled_held_out.is_empty()
+                && h.fit_percent.is_finite() =>
+        {
+            notes.push(format!(
+                "score: the baseline predicts the held-out runs at {:.2} % free-run (within \
+                 ±{HORIZON_BELOW_FIT_PERCENT} % of 0) and the measured force loop of {} does \
+                 not settle: a replay that has lost the phase of the measured loop ranks no \
+                 model. It predicts them at {:.2} % {:.0} ms ahead from the measured state; \
+                 candidates are compared on that score (each held-out \"fit %\" in these \
+                 notes and in the gains is that score)",
+                baseline.fit_percent,
+                unsettled_held_out.join(", "),
+                h.fit_percent,
+                1e3 * DECISION_HORIZON_S,
+            ));
+            Score::Horizon(DECISION_HORIZON_S)
+        }
+        _ => Score::FreeRun,
+    };
+    scoring.by = by;
     lap(&mut stages, "baseline fit");
     let residual_tests = residual_tests(&baseline_model, &est, method)?;
     let baseline_signatures = signatures_of(&baseline_model, data, method)?;
@@ -1301,6 +1481,11 @@ pub fn diagnose(
     let mut cur_model = baseline_model.clone();
     let mut cur_fit = baseline_fit.clone();
     let mut cur_stage = baseline.clone();
+    if let Score::Horizon(h) = by {
+        if let Some(x) = baseline.horizons.iter().find(|x| x.horizon_s == h) {
+            cur_stage.fit_percent = x.fit_percent;
+        }
+    }
     let mut cur_k = baseline_fit.criteria.k;
     let mut sigs = baseline_signatures.clone();
     let mut accepted: Vec<AcceptedEffect> = Vec::new();
@@ -1446,7 +1631,7 @@ pub fn diagnose(
             let extra = candidates::effect_params(&m0, name, n_base_modes);
             let k_after = cur_k + extra.len();
             let bic_after = bic_of(&m1, &screen.runs, method, k_after)?;
-            let st = stage(&m1, data, &val_i, method, f64::NAN, &floor_ids)?;
+            let st = stage(&m1, data, &val_i, method, f64::NAN, &floor_ids, by)?;
             let gain = st.fit_percent - cur_stage.fit_percent;
             let cur_force = force_fit(&cur_stage, &split.held_out, &floor_ids);
             let new_force = force_fit(&st, &split.held_out, &floor_ids);
@@ -1564,7 +1749,7 @@ pub fn diagnose(
                             + candidates::effect_params(&m0, a, n_base_modes).len()
                             + candidates::effect_params(&m0, b, n_base_modes).len();
                         let bic = bic_of(&m1, &screen.runs, method, k)?;
-                        let st = stage(&m1, data, &val_i, method, f64::NAN, &floor_ids)?;
+                        let st = stage(&m1, data, &val_i, method, f64::NAN, &floor_ids, by)?;
                         Ok((m1, st.fit_percent, bic - bic_before))
                     })();
                     let Ok((m1, held_out, bic_delta)) = screened else {
@@ -1771,7 +1956,7 @@ pub fn diagnose(
                     settings.refit_lm_iters,
                 )?;
                 let b = bic_of(&m, &est.runs, method, f.criteria.k)?;
-                let st = stage(&m, data, &val_i, method, b, &floor_ids)?;
+                let st = stage(&m, data, &val_i, method, b, &floor_ids, by)?;
                 Ok((m, f, st))
             };
             let _ = keep_refit_if_better(
@@ -2121,7 +2306,7 @@ pub fn diagnose(
                         method,
                         settings.screen_lm_iters,
                     )?;
-                    let st = stage(&m1, data, &val_i, method, f64::NAN, &floor_ids)?;
+                    let st = stage(&m1, data, &val_i, method, f64::NAN, &floor_ids, by)?;
                     Ok((m1, f1, st))
                 };
                 match without() {
@@ -2162,7 +2347,7 @@ pub fn diagnose(
                     .map(|i| {
                         let effects = effects_without(&base, &accepted, i);
                         let m = candidates::build(&base, rig, &effects, &values).ok()?;
-                        let st = stage(&m, data, &val_i, method, f64::NAN, &floor_ids).ok()?;
+                        let st = stage(&m, data, &val_i, method, f64::NAN, &floor_ids, by).ok()?;
                         let loss = cur_stage.fit_percent - st.fit_percent;
                         notes.push(format!(
                             "drop-one: without {}, nothing refitted: held-out {:.2} % (−{loss:.2})",
@@ -2402,7 +2587,7 @@ pub fn diagnose(
                     .collect(),
                 notes: Vec::new(),
             };
-            Ok(stage(m, &head, &val_i, method, f64::NAN, &floor_ids)?.fit_percent)
+            Ok(stage(m, &head, &val_i, method, f64::NAN, &floor_ids, by)?.fit_percent)
         };
         let polished =
             crate::fit::polish_contact(&cur_model, &cur_fit, &est, method).and_then(|f| {
@@ -2410,7 +2595,7 @@ pub fn diagnose(
                 let m = cur_model.with_params(&f.params)?;
                 // The polished fit's criteria are already those of the estimation runs'
                 // third-difference weighted residuals (`bic_of`'s).
-                let st = stage(&m, data, &val_i, method, f.criteria.bic, &floor_ids)?;
+                let st = stage(&m, data, &val_i, method, f.criteria.bic, &floor_ids, by)?;
                 Ok(Some((judged(&cur_model)?, judged(&m)?, m, f, st)))
             });
         match polished {
@@ -2506,13 +2691,47 @@ pub fn diagnose(
         _ => None,
     };
     lap(&mut stages, "stability");
-    let finding = finding_text(
+    // The final model's reported fit % is the free-run one whatever decided, with its
+    // horizon scores beside it.
+    cur_stage.fit_percent = cur_stage.free_run_fit_percent;
+    if cur_stage.horizons.len() < crate::horizon::DEFAULT_HORIZONS_S.len() {
+        cur_stage.horizons = held_out_horizons(
+            &cur_model,
+            data,
+            &val_i,
+            method,
+            &floor_ids,
+            &crate::horizon::DEFAULT_HORIZONS_S,
+        )?;
+        lap(&mut stages, "horizon scores");
+    }
+    let mut finding = finding_text(
         &baseline_signatures,
         &accepted,
         &baseline,
         &cur_stage,
         critical_kf.as_ref(),
     );
+    if let Score::Horizon(h) = by {
+        let at = |st: &StageFit| {
+            st.horizons
+                .iter()
+                .find(|x| x.horizon_s == h)
+                .map_or(f64::NAN, |x| x.fit_percent)
+        };
+        finding.push_str(&format!(
+            " The free-run held-out fit % could not rank models (baseline {:.2} %, within \
+             ±{HORIZON_BELOW_FIT_PERCENT} % of 0, with a held-out force loop that does not \
+             settle): \
+             candidates were compared on the held-out fit % of predictions {:.0} ms ahead \
+             from the measured state (baseline {:.2} %, final {:.2} %), and the gains above \
+             are in that score.",
+            baseline.fit_percent,
+            1e3 * h,
+            at(&baseline),
+            at(&cur_stage)
+        ));
+    }
     Ok(Diagnosis {
         split,
         baseline,
@@ -2522,6 +2741,7 @@ pub fn diagnose(
         effects: accepted,
         rejected,
         final_fit: cur_stage,
+        score: by.name(),
         fit: cur_fit,
         final_model: cur_model,
         baseline_model,
