@@ -15,6 +15,7 @@ fn identify_writes_cli_keys_and_a_usable_param_file() {
         .arg("identify")
         .arg(&camp)
         .args(["--rig", "paper", "--free", "mode1_hz,mode2_hz", "--json"])
+        .arg("--horizons")
         .args([
             "--nelder-mead-iters",
             "0",
@@ -38,6 +39,20 @@ fn identify_writes_cli_keys_and_a_usable_param_file() {
         "{start}"
     );
     assert!(!start["features"].as_array().unwrap().is_empty(), "{start}");
+    // --horizons: the fitted model predicts its own runs 20 ms and 100 ms ahead.
+    let hz = v["horizons"].as_array().expect("horizons");
+    let at: Vec<(f64, f64)> = hz
+        .iter()
+        .map(|h| {
+            (
+                h["horizon_s"].as_f64().unwrap(),
+                h["fit_percent"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(at.len(), 2, "{at:?}");
+    assert!((at[0].0 - 0.02).abs() < 1e-12 && (at[1].0 - 0.1).abs() < 1e-12);
+    assert!(at[0].1 > 80.0, "20 ms ahead: {at:?}");
     // The truth (read only here): no hidden effects, so the rig's table frequencies.
     let t: serde_json::Value = serde_json::from_slice(&std::fs::read(&truth).unwrap()).unwrap();
     for k in ["mode1_hz", "mode2_hz"] {

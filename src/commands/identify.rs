@@ -129,6 +129,11 @@ pub struct Args {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Also score the fitted model k-step-ahead (20 ms and 100 ms) on the fitted runs
+    /// (`--json` key `horizons`; docs/horizon-scores.md). Off by default: with friction or
+    /// separation in the model it costs several times the fit.
+    #[arg(long)]
+    pub horizons: bool,
     /// Write a report folder (SVG figures, index.md, index.html) here, whole or not at all.
     #[arg(long)]
     pub report: Option<PathBuf>,
@@ -245,10 +250,10 @@ pub fn run(args: Args) -> Result<()> {
             ))
         })
         .collect();
-    // k-step-ahead fit % of the fitted model on the fitted runs (docs/horizon-scores.md): the
-    // free-run fit % of a loop that cycles or diverges is about 0 for any model. A model the
-    // scores cannot simulate gets none (an empty list), not an error.
-    let horizons: Vec<serde_json::Value> = (args.json)
+    // With --horizons, the k-step-ahead fit % of the fitted model on the fitted runs
+    // (docs/horizon-scores.md): the free-run fit % of a loop that cycles or diverges is about
+    // 0 for any model. A model the scores cannot simulate gets none (an empty list).
+    let horizons: Vec<serde_json::Value> = (args.json && args.horizons)
         .then(|| model.with_params(&fit.params).ok())
         .flatten()
         .and_then(|m| horizon_fits(&m, &data.runs, settings.method, &DEFAULT_HORIZONS_S, None).ok())
