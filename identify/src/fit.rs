@@ -137,6 +137,12 @@ pub struct FitSettings {
     /// truth (17 and 13 of 20 against 20 and 16). No effect unless the static level is free.
     #[serde(default = "default_static_hold")]
     pub static_hold: bool,
+    /// After the start (and the reweighting on it), before the final LM: minimise the
+    /// multiple-shooting cost over windows that grow from the parameters reached, and start
+    /// the final free-run LM from its optimum ([`crate::shooting`]). `None` (the default):
+    /// no shooting stage.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shooting: Option<crate::shooting::ShootingSettings>,
 }
 
 /// How stage 1 of the staged start grids Coulomb and viscous friction on the free-motion
@@ -252,6 +258,7 @@ impl Default for FitSettings {
             regrid_above: default_regrid_above(),
             ridge_search: default_ridge_search(),
             static_hold: default_static_hold(),
+            shooting: None,
         }
     }
 }
@@ -396,6 +403,10 @@ pub struct FitResult {
     /// resonances ([`crate::start`]); `None` when none was tried.
     #[serde(default)]
     pub start: Option<crate::start::DataStart>,
+    /// What the shooting stage did ([`FitSettings::shooting`]); `None` when it was off or
+    /// could not run (a note says why).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shooting: Option<crate::shooting::ShootingReport>,
 }
 
 /// [`block_fits`] of `problem` at `p`, with their mean fit % and mean NRMSE.
@@ -1373,6 +1384,37 @@ fn fit_once(
         // every block whose model error exceeds its sensor noise).
         weight_by_residuals_at(&mut problem, &x0)?;
     }
+    let (x0, shooting) = match &settings.shooting {
+        Some(sh) => {
+            match crate::shooting::shooting_homotopy(model, &problem, &x0, sh, &lm_settings) {
+                Ok((x, rep)) => {
+                    notes.push(format!(
+                        "shooting: windows of {} s ({} stage(s)), free-run cost {:.1} -> {:.1}{}",
+                        rep.stages
+                            .iter()
+                            .map(|st| format!("{:.3}", st.window_s))
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                        rep.stages.len(),
+                        rep.free_run_cost_before,
+                        rep.free_run_cost_after,
+                        if rep.accepted {
+                            ""
+                        } else {
+                            " (higher: the final LM starts from the start instead)"
+                        }
+                    ));
+                    prof.lap("shooting stages", &mut notes);
+                    (x, Some(rep))
+                }
+                Err(e) => {
+                    notes.push(format!("shooting: not run ({e})"));
+                    (x0, None)
+                }
+            }
+        }
+        None => (x0, None),
+    };
     let (cost_nm, mut rep) = if settings.nelder_mead_iters > 0 && !settings.initial_estimates {
         let mut nm = NelderMeadSettings::relative(&x0, 0.0);
         nm.simplex_step = problem
@@ -1649,6 +1691,7 @@ fn fit_once(
         elapsed_s: t0.elapsed().as_secs_f64(),
         notes,
         start: data_start,
+        shooting,
     })
 }
 

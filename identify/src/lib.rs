@@ -96,6 +96,7 @@ pub mod paramfile;
 pub mod problem;
 pub mod rigid;
 pub mod rng;
+pub mod shooting;
 pub mod spectral;
 pub mod start;
 pub mod stats;

@@ -17,6 +17,7 @@ use flexarm_identify::fit::{
 use flexarm_identify::horizon::{horizon_fits, DEFAULT_HORIZONS_S};
 use flexarm_identify::paramfile::ParamFile;
 use flexarm_identify::problem::Method;
+use flexarm_identify::shooting::ShootingSettings;
 use flexarm_simulate::{Effects, Rig};
 use serde_json::json;
 use std::path::PathBuf;
@@ -123,6 +124,14 @@ pub struct Args {
     /// fit's ratio can exceed 2 (`identify/README.md`).
     #[arg(long, value_name = "RATIO", default_value_t = 0.0)]
     pub regrid: f64,
+    /// Before the final free-run LM, fit the multiple-shooting cost over windows that grow
+    /// (docs/shooting.md): for starts far from the data (modes tens of per cent off).
+    #[arg(long)]
+    pub shooting: bool,
+    /// With `--shooting`: the first window in s (default: three periods of the highest
+    /// resonance measured in the runs, at least 40 samples).
+    #[arg(long, value_name = "S", requires = "shooting")]
+    pub shooting_window_s: Option<f64>,
     /// Write the fitted parameter file (JSON) here.
     #[arg(long)]
     pub params_out: Option<PathBuf>,
@@ -199,8 +208,15 @@ pub fn run(args: Args) -> Result<()> {
             FrictionGridArg::Coordinate => FrictionGrid::Coordinate,
         },
         regrid_above: args.regrid,
+        shooting: args.shooting.then(|| ShootingSettings {
+            window_s: args.shooting_window_s,
+            ..ShootingSettings::default()
+        }),
         ..FitSettings::default()
     };
+    if let Some(sh) = &settings.shooting {
+        sh.validate().context("--shooting-window-s")?;
+    }
     if !(settings.regrid_above.is_finite() && settings.regrid_above >= 0.0) {
         bail!("--regrid must be a finite ratio ≥ 0 (0: never)");
     }
@@ -262,7 +278,7 @@ pub fn run(args: Args) -> Result<()> {
         .map(|h| json!({"horizon_s": h.horizon_s, "fit_percent": h.fit_percent, "runs": h.blocks}))
         .collect();
     if args.json {
-        return print_json(&json!({
+        let mut out = json!({
             "status": status,
             "horizons": horizons,
             "fit_percent": fit.fit_percent,
@@ -289,7 +305,26 @@ pub fn run(args: Args) -> Result<()> {
                 "dir": d.display().to_string(),
                 "files": report_files,
             })),
-        }));
+        });
+        // Only with --shooting: the output without it keeps its keys.
+        if let (Some(sh), Some(obj)) = (&fit.shooting, out.as_object_mut()) {
+            obj.insert(
+                "shooting".into(),
+                json!({
+                    "window_s": sh.window.window_s,
+                    "window_source": sh.window.source,
+                    // NaN (no resonance measured, or a window given) is written `null`.
+                    "lowest_hz": sh.window.lowest_hz,
+                    "highest_hz": sh.window.highest_hz,
+                    "stages": sh.stages,
+                    "free_run_cost_before": sh.free_run_cost_before,
+                    "free_run_cost_after": sh.free_run_cost_after,
+                    "accepted": sh.accepted,
+                    "elapsed_s": sh.elapsed_s,
+                }),
+            );
+        }
+        return print_json(&out);
     }
     println!(
         "{} runs, status {}, fit {:.1} %, {} simulations in {:.2} s",
@@ -922,5 +957,37 @@ mod report {
         }
         let _ = writeln!(body, "</ul>\n<p>flexarm {}</p>", env!("CARGO_PKG_VERSION"));
         (md, html_page(title, &body))
+    }
+}
+
+#[cfg(test)]
+mod shooting_flags {
+    use super::Args;
+    use clap::Parser;
+
+    #[derive(Debug, Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: Args,
+    }
+
+    #[test]
+    fn shooting_flags_parse() {
+        let c = Cli::try_parse_from(["identify", "camp", "--shooting"]).unwrap();
+        assert!(c.args.shooting);
+        assert_eq!(c.args.shooting_window_s, None);
+        let c = Cli::try_parse_from([
+            "identify",
+            "camp",
+            "--shooting",
+            "--shooting-window-s",
+            "0.05",
+        ])
+        .unwrap();
+        assert_eq!(c.args.shooting_window_s, Some(0.05));
+        // The window needs the stage.
+        assert!(Cli::try_parse_from(["identify", "camp", "--shooting-window-s", "0.05"]).is_err());
+        let c = Cli::try_parse_from(["identify", "camp"]).unwrap();
+        assert!(!c.args.shooting);
     }
 }
