@@ -156,9 +156,10 @@ pub struct OeProblem<'a> {
 }
 
 /// What a run's replay law depends on besides the run itself.
-type LawKey = (u64, u64, bool);
+pub(crate) type LawKey = (u64, u64, bool);
 
-fn law_key(m: &ArmModel) -> LawKey {
+/// The [`LawKey`] of a model: rod length, D/A step, whether there is a sensor.
+pub(crate) fn law_key(m: &ArmModel) -> LawKey {
     (
         m.length_m.to_bits(),
         m.chain

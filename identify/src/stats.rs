@@ -569,6 +569,43 @@ pub fn parameter_uncertainty(
     })
 }
 
+/// The minimum-norm least-squares solution of `X β ≈ y` by the SVD of the column-scaled `X`
+/// (rank-revealing, no normal equations): singular values at or below `rcond` times the
+/// largest are dropped, so unobserved directions of `β` stay 0. `X` row-major, finite.
+pub(crate) fn scaled_svd_solve(x: &[Vec<f64>], y: &[f64], rcond: f64) -> Vec<f64> {
+    let k = x.first().map_or(0, |r| r.len());
+    let d: Vec<f64> = (0..k)
+        .map(|j| x.iter().map(|row| row[j] * row[j]).sum::<f64>().sqrt())
+        .collect();
+    let scaled: Matrix = x
+        .iter()
+        .map(|row| {
+            row.iter()
+                .zip(&d)
+                .map(|(v, dj)| if *dj > 0.0 { v / dj } else { 0.0 })
+                .collect()
+        })
+        .collect();
+    let s = svd(&scaled);
+    let smax = s.s.first().copied().unwrap_or(0.0);
+    let mut beta = vec![0.0; k];
+    for i in 0..k {
+        if s.s[i] <= rcond * smax || s.s[i] == 0.0 {
+            continue;
+        }
+        let uty: f64 = (0..y.len()).map(|row| s.u[row][i] * y[row]).sum();
+        for j in 0..k {
+            beta[j] += s.v[j][i] * uty / s.s[i];
+        }
+    }
+    for j in 0..k {
+        if d[j] > 0.0 {
+            beta[j] /= d[j];
+        }
+    }
+    beta
+}
+
 /// Ordinary least squares `min ‖X β − y‖` with the full uncertainty report; `X` row-major.
 pub fn linear_least_squares(
     x: &Matrix,
@@ -591,36 +628,7 @@ pub fn linear_least_squares(
         });
     }
     check_finite("y", y)?;
-    // Solve by SVD of the column-scaled regressor (rank-revealing, no normal equations).
-    let d: Vec<f64> = (0..k)
-        .map(|j| x.iter().map(|row| row[j] * row[j]).sum::<f64>().sqrt())
-        .collect();
-    let scaled: Matrix = x
-        .iter()
-        .map(|row| {
-            row.iter()
-                .zip(&d)
-                .map(|(v, dj)| if *dj > 0.0 { v / dj } else { 0.0 })
-                .collect()
-        })
-        .collect();
-    let s = svd(&scaled);
-    let smax = s.s.first().copied().unwrap_or(0.0);
-    let mut beta = vec![0.0; k];
-    for i in 0..k {
-        if s.s[i] <= cfg.rcond * smax || s.s[i] == 0.0 {
-            continue;
-        }
-        let uty: f64 = (0..y.len()).map(|row| s.u[row][i] * y[row]).sum();
-        for j in 0..k {
-            beta[j] += s.v[j][i] * uty / s.s[i];
-        }
-    }
-    for j in 0..k {
-        if d[j] > 0.0 {
-            beta[j] /= d[j];
-        }
-    }
+    let beta = scaled_svd_solve(x, y, cfg.rcond);
     let r: Vec<f64> = x
         .iter()
         .zip(y)

@@ -17,7 +17,7 @@
 //! lengths long ([`crate::horizon::windows::MIN_ESTIMATION_SAMPLES`]), absorbs that: the
 //! state fitted over it explains the outputs the missing pulse would have changed.
 
-use crate::linalg::{svd, Matrix};
+use crate::linalg::Matrix;
 use crate::problem::Signal;
 use flexarm_simulate::hybrid::HybridSim;
 use flexarm_simulate::law::{Law, TorqueProfile};
@@ -278,42 +278,9 @@ pub fn gauss_newton_step(jac: &[Vec<f64>], r: &[f64]) -> Option<Vec<f64>> {
     if nx == 0 || jac.iter().flatten().any(|v| !v.is_finite()) || r.iter().any(|v| !v.is_finite()) {
         return None;
     }
-    let scale: Vec<f64> = (0..nx)
-        .map(|j| jac.iter().map(|row| row[j] * row[j]).sum::<f64>().sqrt())
-        .collect();
-    let scaled: Matrix = jac
-        .iter()
-        .map(|row| {
-            row.iter()
-                .zip(&scale)
-                .map(|(v, c)| if *c > 0.0 { v / c } else { 0.0 })
-                .collect()
-        })
-        .collect();
-    let d = svd(&scaled);
-    let s_max = d.s.first().copied().unwrap_or(0.0);
-    if s_max.is_nan() || s_max <= 0.0 {
-        return Some(vec![0.0; nx]);
-    }
-    let rows = scaled.len();
-    let mut z = vec![0.0; nx];
-    for k in 0..nx {
-        let s = d.s[k];
-        if s <= 1e-10 * s_max {
-            continue;
-        }
-        // uₖᵀ r over the real rows (the SVD pads short matrices with zero rows).
-        let ur: f64 = (0..rows.min(d.u.len())).map(|i| d.u[i][k] * r[i]).sum();
-        for (j, zj) in z.iter_mut().enumerate() {
-            *zj -= d.v[j][k] * ur / s;
-        }
-    }
-    Some(
-        z.iter()
-            .zip(&scale)
-            .map(|(v, c)| if *c > 0.0 { v / c } else { 0.0 })
-            .collect(),
-    )
+    // −J⁺ r: an all-zero or singular Jacobian leaves the state where it is.
+    let step = crate::stats::scaled_svd_solve(jac, r, 1e-10);
+    Some(step.iter().map(|v| -v).collect())
 }
 
 #[cfg(test)]

@@ -32,7 +32,7 @@ use crate::horizon::state::{
 use crate::horizon::windows::{windows, Window};
 use crate::linalg::Matrix;
 use crate::lm::LeastSquaresProblem;
-use crate::problem::{OeProblem, Signal, Transform};
+use crate::problem::{law_key, LawKey, OeProblem, Signal, Transform};
 use flexarm_simulate::hybrid::{HybridOptions, HybridSim};
 use flexarm_simulate::law::Law;
 use flexarm_simulate::{ArmModel, Measurement};
@@ -62,22 +62,6 @@ struct RunWindows<'p> {
     windows: Vec<Window>,
     /// The run's law shifted to each window's start.
     shifted: Vec<Law>,
-}
-
-/// What a run's law depends on besides the run (as [`OeProblem`]'s law cache): rod
-/// length, D/A step, whether there is a sensor.
-type LawKey = (u64, u64, bool);
-
-fn law_key(m: &ArmModel) -> LawKey {
-    (
-        m.length_m.to_bits(),
-        m.chain
-            .as_ref()
-            .map(|c| c.torque_per_count_nm())
-            .unwrap_or(0.0)
-            .to_bits(),
-        m.sensor.is_some(),
-    )
 }
 
 /// The multiple-shooting least-squares problem over the free parameters of an
