@@ -19,9 +19,9 @@ use anyhow::{bail, Context, Result};
 use flexarm_identify::controller_fit::{
     fit_controller, ControllerFitSettings, ControllerRun, OrderCriterion,
 };
-use flexarm_ingest::{read_run, ReadOptions, RunTable, SignalRule, SourceProfile};
+use flexarm_ingest::{read_run, ReadOptions, SignalRule, SourceProfile};
 use flexarm_simulate::controller::{Feedback, Reference};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// `--feedback`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -101,21 +101,6 @@ struct Loaded {
     sample_period_s: Option<f64>,
 }
 
-fn lookup<'a>(run: &'a RunTable, path: &Path, name: &str, flag: &str) -> Result<&'a [f64]> {
-    match run.column(name) {
-        Some(c) if name != "t" => Ok(c),
-        _ => bail!(
-            "{}: no column `{name}` ({flag}); the run has: {}",
-            path.display(),
-            run.column_names()
-                .into_iter()
-                .filter(|c| c != "t")
-                .collect::<Vec<_>>()
-                .join(", ")
-        ),
-    }
-}
-
 fn load(args: &Args) -> Result<Vec<Loaded>> {
     let mut opts = ReadOptions {
         signals: SignalRule::AnyColumns,
@@ -134,11 +119,12 @@ fn load(args: &Args) -> Result<Vec<Loaded>> {
     let mut out = Vec::with_capacity(args.runs.len());
     for path in &args.runs {
         let run = read_run(path, &opts)?;
-        let command = lookup(&run, path, "tau_cmd", "the command")?.to_vec();
-        let y = lookup(&run, path, feedback, "given by --feedback")?.to_vec();
+        let command = super::spectrum::lookup(&run, path, "tau_cmd", "the command")?.to_vec();
+        let y = super::spectrum::lookup(&run, path, feedback, "given by --feedback")?.to_vec();
         let reference = match constant {
             Some(v) => vec![v; command.len()],
-            None => lookup(&run, path, &args.reference, "given by --reference")?.to_vec(),
+            None => super::spectrum::lookup(&run, path, &args.reference, "given by --reference")?
+                .to_vec(),
         };
         out.push(Loaded {
             command,

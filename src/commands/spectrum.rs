@@ -183,11 +183,18 @@ struct Loaded {
     fs_hz: f64,
 }
 
-fn lookup<'a>(run: &'a RunTable, path: &Path, name: &str, flag: &str) -> Result<&'a [f64]> {
+/// A numeric column of `run` by name (not the time), or an error naming the file, the
+/// column, where the name came from (`why`, e.g. "given by --input") and the columns there are.
+pub(crate) fn lookup<'a>(
+    run: &'a RunTable,
+    path: &Path,
+    name: &str,
+    why: &str,
+) -> Result<&'a [f64]> {
     match run.column(name) {
         Some(c) if name != "t" => Ok(c),
         _ => bail!(
-            "{}: no column `{name}` (given by {flag}); the run has: {}",
+            "{}: no column `{name}` ({why}); the run has: {}",
             path.display(),
             run.column_names()
                 .into_iter()
@@ -268,12 +275,12 @@ fn load(args: &Args) -> Result<Vec<Loaded>> {
     for path in &args.runs {
         // the library's errors already name the file and the place
         let run = read_run(path, &opts)?;
-        let input = lookup(&run, path, &args.input, "--input")?;
-        let output = lookup(&run, path, &args.output, "--output")?;
+        let input = lookup(&run, path, &args.input, "given by --input")?;
+        let output = lookup(&run, path, &args.output, "given by --output")?;
         let reference = args
             .reference
             .as_deref()
-            .map(|r| lookup(&run, path, r, "--reference"))
+            .map(|r| lookup(&run, path, r, "given by --reference"))
             .transpose()?;
         let fs_hz = uniform_rate(&run, path)?;
         check_excited(path, &args.input, input)?;
