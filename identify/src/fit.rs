@@ -282,8 +282,11 @@ impl FitSettings {
 /// The parameters moved by default: everything the effects and the locked model bring that
 /// the standard experiments excite (modal frequencies and damping, friction, sensor
 /// stiffness, delay, filter cut-off). Inertia, sensor mass, contact gap/restitution/sensor
-/// damping and the torque limit stay fixed unless named.
+/// damping and the torque limit stay fixed unless named. A rig that states a `command_gain`
+/// (logs in device counts) moves it and the hub inertia too: they are the two scales the
+/// counts hide (the link's response to the command, and the hub's share of its inertia).
 pub fn default_free(p: &ParamSet) -> Vec<String> {
+    let counts = p.get("command_gain").is_some();
     p.params
         .iter()
         .filter(|q| {
@@ -298,6 +301,8 @@ pub fn default_free(p: &ParamSet) -> Vec<String> {
                 || n.starts_with("contact_")
                 || n == "sensor_zeta"
                 || n == "torque_limit_nm"
+                || n == "command_gain"
+                || (counts && n == "hub_inertia_kg_m2")
         })
         .map(|q| q.name.clone())
         .collect()

@@ -228,6 +228,12 @@ pub struct ArmModel {
     pub strain_gain: Option<(f64, Vec<f64>)>,
     /// Constant torque bias added at the joint in N·m (the `rigid` rig's `torque_offset_nm`).
     pub torque_offset_nm: f64,
+    /// Gain from the logged command to the joint torque (N·m per command unit) where the rig
+    /// states one (`command_gain` in the rig file, a fitted parameter); `None`: 1, the
+    /// command is the torque. It multiplies the command after its D/A quantisation and before
+    /// the torque limit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub command_gain: Option<f64>,
     /// Switchable effects.
     pub effects: Effects,
     /// Measurement chain.
@@ -363,6 +369,7 @@ impl ArmModel {
             sample_period_s: rig.sample_period_s,
             strain_gain: None,
             torque_offset_nm: 0.0,
+            command_gain: rig.command_gain,
             effects: Effects {
                 hub_root_coupling: rig.formulation == crate::rig::Formulation::Consistent,
                 ..Effects::default()
@@ -393,6 +400,11 @@ impl ArmModel {
     /// Number of link modes n.
     pub fn n_modes(&self) -> usize {
         self.modal.n_modes()
+    }
+
+    /// The joint torque per unit of command: [`ArmModel::command_gain`], 1 where unstated.
+    pub fn input_gain(&self) -> f64 {
+        self.command_gain.unwrap_or(1.0)
     }
 
     /// Root slopes `y_i'(0)` of the mode shapes: from the solved shapes when known, else
@@ -568,9 +580,10 @@ impl ArmModel {
             }
         }
         let g = self.hub_row();
+        let gain = self.input_gain();
         let mut b = vec![0.0; nx];
         for i in 0..nq {
-            b[nq + i] = (0..nq).map(|j| minv[(i, j)] * g[j]).sum();
+            b[nq + i] = gain * (0..nq).map(|j| minv[(i, j)] * g[j]).sum::<f64>();
         }
         let mut h_theta = vec![0.0; nx];
         h_theta[..nq].copy_from_slice(&g);

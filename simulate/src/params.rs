@@ -18,7 +18,7 @@ use crate::rig::ParamSpec;
 use serde::{Deserialize, Serialize};
 
 /// Every parameter name a model can have, besides `mode{i}_hz` and `mode{i}_zeta` (i ≥ 1).
-pub const PARAM_NAMES: [&str; 16] = [
+pub const PARAM_NAMES: [&str; 17] = [
     "joint_inertia_kg_m2",
     "torque_offset_nm",
     "hub_inertia_kg_m2",
@@ -35,6 +35,7 @@ pub const PARAM_NAMES: [&str; 16] = [
     "actuation_delay_s",
     "sensor_filter_hz",
     "torque_limit_nm",
+    "command_gain",
 ];
 
 /// Whether `name` is a parameter some model can have ([`PARAM_NAMES`], `mode{i}_hz`,
@@ -304,6 +305,17 @@ impl ParamSet {
                 level,
                 (i * 1e-3, i * 1e3),
                 false,
+                true,
+            );
+        }
+        if let Some(g) = m.command_gain {
+            p.push_rule(
+                "command_gain",
+                g,
+                "N·m/unit",
+                level,
+                (g * 1e-3, g * 1e3),
+                true,
                 true,
             );
         }
@@ -675,6 +687,7 @@ impl ArmModel {
                 "actuation_delay_s" => m.effects.actuation_delay_s = Some(v),
                 "sensor_filter_hz" => filter(&mut m).cutoff_hz = v,
                 "torque_limit_nm" => m.effects.torque_saturation_nm = Some(v),
+                "command_gain" => m.command_gain = Some(v),
                 other => {
                     return Err(SimError::UnknownParam {
                         name: other.to_string(),

@@ -36,6 +36,14 @@ pub struct Rig {
     /// Actuator torque limit in N·m (7.5 for the paper's motor), if known.
     #[serde(default)]
     pub torque_limit_nm: Option<f64>,
+    /// Start of the fitted gain from the logged command to the model's joint torque, for a
+    /// rig whose logs carry no published calibration (device counts): the model's torque is
+    /// `command_gain · tau_cmd`. Absent: the command is the joint torque in N·m (gain 1,
+    /// not a parameter). With the hub angle logged in counts as well, the gain absorbs the
+    /// encoder's counts per radian too (scaling every inertia and stiffness of the link by
+    /// one factor is the same model as scaling its input).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub command_gain: Option<f64>,
     /// Distance of the strain gauge from the hub in m, if the rig has one.
     #[serde(default)]
     pub strain_x_m: Option<f64>,
@@ -292,6 +300,18 @@ impl Rig {
         if let Some(v) = self.torque_limit_nm {
             pos("torque_limit_nm", v)?;
         }
+        if let Some(v) = self.command_gain {
+            pos("command_gain", v)?;
+            if self.beam.is_none() {
+                return Err(SimError::RigParse {
+                    path: origin.to_string(),
+                    message: "command_gain needs a [beam]: a rigid joint's gain and inertia \
+                              cannot be told apart (state the joint inertia in the command's \
+                              units instead)"
+                        .into(),
+                });
+            }
+        }
         if let Some(b) = &self.beam {
             pos("beam.length_m", b.length_m)?;
             pos("beam.width_m", b.width_m)?;
@@ -397,6 +417,7 @@ impl Rig {
                 Some(("hub_inertia_kg_m2", self.hub_inertia_kg_m2))
             }
             "torque_limit_nm" => self.torque_limit_nm.map(|v| ("torque_limit_nm", v)),
+            "command_gain" => self.command_gain.map(|v| ("command_gain", v)),
             "sensor_stiffness_n_per_m" => self
                 .sensor
                 .as_ref()
@@ -457,6 +478,13 @@ impl Rig {
                 || name.starts_with("contact_");
             if self.sensor.is_none() && needs_sensor {
                 return Err(refuse(name, "the rig has no [sensor]".into()));
+            }
+            if name == "command_gain" && self.command_gain.is_none() {
+                return Err(refuse(
+                    name,
+                    "the rig states no command_gain (give `command_gain = START` to fit one)"
+                        .into(),
+                ));
             }
             if spec.start.is_none() && spec.lower.is_none() && spec.upper.is_none() {
                 return Err(refuse(

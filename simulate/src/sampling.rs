@@ -16,6 +16,7 @@ pub(crate) struct Sampler {
     q_theta: Option<f64>,
     q_vel: Option<f64>,
     q_tau: Option<f64>,
+    gain: f64,
     limit_nm: Option<f64>,
     rng: Rng,
 }
@@ -31,6 +32,7 @@ impl Sampler {
             q_theta: chain.map(|c| c.angle_per_count_rad()),
             q_vel: chain.map(|c| c.velocity_per_count_rad_s()),
             q_tau: chain.map(|c| c.torque_per_count_nm()),
+            gain: model.input_gain(),
             limit_nm: model.effects.torque_saturation_nm,
             rng: Rng::new(seed),
         }
@@ -68,9 +70,10 @@ impl Sampler {
         strain + self.noise(self.meas.strain_noise)
     }
 
-    /// The torque applied for a command: quantised to D/A counts, then limited.
+    /// The torque applied for a command: quantised to D/A counts, times the command gain
+    /// (1 unless the rig states one), then limited.
     pub(crate) fn applied(&self, u: f64) -> f64 {
-        let ua = self.quant(u, self.q_tau);
+        let ua = self.gain * self.quant(u, self.q_tau);
         match self.limit_nm {
             Some(l) => ua.clamp(-l, l),
             None => ua,
