@@ -328,6 +328,8 @@ impl ArmModel {
     /// Builds the model of a rig with its modal data from `source` (n modes from the table, or
     /// `n_modes` solved), no effects, ideal measurements.
     pub fn from_rig(rig: &Rig, source: ModeSource, n_modes: Option<usize>) -> Result<ArmModel> {
+        // The caller's count, else the rig file's.
+        let n_modes = n_modes.or(rig.n_modes);
         let (length_m, modal) = match &rig.beam {
             None => (0.0, ModalData::rigid(0.0)),
             Some(beam) => {

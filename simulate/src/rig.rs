@@ -44,6 +44,10 @@ pub struct Rig {
     /// one factor is the same model as scaling its input).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub command_gain: Option<f64>,
+    /// How many link modes the model keeps (default 2, the paper's; at most 8): a rig whose
+    /// logs excite one mode states 1, and `unmodeled_mode` adds the next one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub n_modes: Option<usize>,
     /// Distance of the strain gauge from the hub in m, if the rig has one.
     #[serde(default)]
     pub strain_x_m: Option<f64>,
@@ -299,6 +303,17 @@ impl Rig {
         pos("hub_inertia_kg_m2", self.hub_inertia_kg_m2)?;
         if let Some(v) = self.torque_limit_nm {
             pos("torque_limit_nm", v)?;
+        }
+        if let Some(n) = self.n_modes {
+            if !(1..=8).contains(&n) || self.beam.is_none() {
+                return Err(SimError::RigParse {
+                    path: origin.to_string(),
+                    message: format!(
+                        "n_modes = {n}: a rig with a [beam] keeps 1 to 8 link modes (a rigid \
+                         joint has none)"
+                    ),
+                });
+            }
         }
         if let Some(v) = self.command_gain {
             pos("command_gain", v)?;
