@@ -146,6 +146,63 @@ pub struct Args {
     /// Write a report folder (SVG figures, index.md, index.html) here, whole or not at all.
     #[arg(long)]
     pub report: Option<PathBuf>,
+    /// Runs held out of the fit (files or folders): the fitted model, and the fit's start,
+    /// replayed on them (the same method), their fit % reported per run (`--json` key
+    /// `validation`) and, with `--report`, drawn measured against start and fitted.
+    #[arg(long, value_name = "RUN", num_args = 1..)]
+    pub validate: Vec<PathBuf>,
+}
+
+/// The fit's start: the fitted parameter set with every free parameter back at the value the
+/// fit started from.
+fn start_params(fit: &flexarm_identify::fit::FitResult) -> flexarm_simulate::ParamSet {
+    let mut p = fit.params.clone();
+    for e in &fit.estimates {
+        if e.initial.is_finite() {
+            // A start outside the final bounds (they follow the data start) is left out.
+            let _ = p.set(&e.name, e.initial);
+        }
+    }
+    p
+}
+
+/// One held-out run's fit, at the fit's start and at its end.
+#[derive(Debug, serde::Serialize)]
+struct Validation {
+    run_id: String,
+    experiment: String,
+    signal: String,
+    fit_percent_start: f64,
+    fit_percent: f64,
+}
+
+/// The fitted and the start model replayed on the held-out runs, per (run, signal) block.
+fn validate(
+    start: &flexarm_simulate::ArmModel,
+    fitted: &flexarm_simulate::ArmModel,
+    data: &FitData,
+    method: Method,
+) -> Result<Vec<Validation>> {
+    use flexarm_identify::diagnose::evaluate;
+    let after = evaluate(fitted, &data.runs, method).context("replaying the fitted model")?;
+    let before = evaluate(start, &data.runs, method).context("replaying the start")?;
+    Ok(after
+        .iter()
+        .map(|b| Validation {
+            run_id: b.run_id.clone(),
+            experiment: data
+                .runs
+                .iter()
+                .find(|r| r.run_id == b.run_id)
+                .map_or(String::new(), |r| r.experiment.clone()),
+            signal: b.signal.clone(),
+            fit_percent_start: before
+                .iter()
+                .find(|a| a.run_id == b.run_id && a.signal == b.signal)
+                .map_or(f64::NAN, |a| a.fit_percent),
+            fit_percent: b.fit_percent,
+        })
+        .collect())
 }
 
 /// Runs the command.
@@ -181,6 +238,12 @@ pub fn run(args: Args) -> Result<()> {
         // Fail before the fit, not after it.
         ReportDir::check_target(dir).context("--report")?;
     }
+    // The held-out runs are read (and refused) before the fit.
+    let held_out = if args.validate.is_empty() {
+        None
+    } else {
+        Some(FitData::load(&args.validate).context("--validate")?)
+    };
     // Force loops that diverged are fitted up to the onset (`FitData::cut_divergent`).
     let (mut data, cut) = FitData::load(&args.campaign)?.cut_divergent();
     data.notes.extend(cut);
@@ -228,6 +291,17 @@ pub fn run(args: Args) -> Result<()> {
     }
     let fit = fit_campaign(&model, &data, &settings)?;
     let status = serde_json::to_value(fit.status)?;
+    let validation = match &held_out {
+        Some(h) => {
+            let fitted = model.with_params(&fit.params)?;
+            let start = model.with_params(&start_params(&fit))?;
+            Some(validate(&start, &fitted, h, settings.method)?)
+        }
+        None => None,
+    };
+    let mean = |v: &[Validation], f: fn(&Validation) -> f64| {
+        v.iter().map(f).sum::<f64>() / v.len().max(1) as f64
+    };
     if let Some(out) = &args.params_out {
         let files = data.files();
         let pf = ParamFile::from_fit(&args.rig, modes, &model, &fit, &settings, &files)?;
@@ -236,7 +310,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     let report_files = match &args.report {
         Some(dir) => {
-            let rep = report::build(&args, &model, &data, &settings, &fit)
+            let rep = report::build(&args, &model, &data, &settings, &fit, held_out.as_ref())
                 .context("building the --report figures")?;
             rep.write(dir).context("--report")?;
             Some(
@@ -306,6 +380,17 @@ pub fn run(args: Args) -> Result<()> {
                 "files": report_files,
             })),
         });
+        // Only with --validate: the output without it keeps its keys.
+        if let (Some(v), Some(obj)) = (&validation, out.as_object_mut()) {
+            obj.insert(
+                "validation".into(),
+                json!({
+                    "fit_percent": mean(v, |b| b.fit_percent),
+                    "fit_percent_start": mean(v, |b| b.fit_percent_start),
+                    "runs": v,
+                }),
+            );
+        }
         // Only with --shooting: the output without it keeps its keys.
         if let (Some(sh), Some(obj)) = (&fit.shooting, out.as_object_mut()) {
             obj.insert(
@@ -336,6 +421,20 @@ pub fn run(args: Args) -> Result<()> {
     );
     if let Some(d) = &args.report {
         println!("  report: {}", d.join("index.html").display());
+    }
+    if let Some(v) = &validation {
+        println!(
+            "held out (--validate): {} blocks, fit {:.1} % (at the start {:.1} %)",
+            v.len(),
+            mean(v, |b| b.fit_percent),
+            mean(v, |b| b.fit_percent_start)
+        );
+        for b in v {
+            println!(
+                "  {:<26} {:<10} {:>7.1} %  (start {:.1} %)",
+                b.run_id, b.signal, b.fit_percent, b.fit_percent_start
+            );
+        }
     }
     for w in &warnings {
         eprintln!("warning: {w}");
@@ -456,6 +555,7 @@ mod report {
         data: &FitData,
         settings: &FitSettings,
         fit: &FitResult,
+        held_out: Option<&FitData>,
     ) -> Result<ReportDir> {
         let mut rep = ReportDir::new();
         let free: Vec<String> = fit.estimates.iter().map(|e| e.name.clone()).collect();
@@ -698,6 +798,17 @@ mod report {
         if !data.runs.iter().any(|r| r.experiment == "free_random") {
             spectrum_notes.push("no free_random run: no spectrum figure".into());
         }
+        if let Some(h) = held_out {
+            held_out_figures(
+                &mut rep,
+                &mut figures_list,
+                &mut used_stems,
+                model,
+                h,
+                settings,
+                fit,
+            )?;
+        }
         let (md, html) = index(
             args,
             model,
@@ -712,6 +823,120 @@ mod report {
         rep.add("index.md", md);
         rep.add("index.html", html);
         Ok(rep)
+    }
+
+    /// (signal, measured, at the start, fitted) of one held-out run.
+    type HeldOutSignal<'a> = (&'a str, Option<&'a Vec<f64>>, &'a Vec<f64>, &'a Vec<f64>);
+
+    /// Per held-out run (`--validate`): the measured signals against the fit's start and
+    /// against the fitted model, one panel each.
+    fn held_out_figures(
+        rep: &mut ReportDir,
+        figures_list: &mut Vec<(String, String)>,
+        used_stems: &mut Vec<String>,
+        model: &ArmModel,
+        held_out: &FitData,
+        settings: &FitSettings,
+        fit: &FitResult,
+    ) -> Result<()> {
+        let free: Vec<String> = fit.estimates.iter().map(|e| e.name.clone()).collect();
+        let start = super::start_params(fit);
+        let problem = OeProblem::new(model, &fit.params, &free, &held_out.runs, settings.method)
+            .context("setting up the held-out runs for the figures")?;
+        let after = fit_percents(model, &fit.params, held_out, settings)?;
+        let before = fit_percents(model, &start, held_out, settings)?;
+        for (k, run) in held_out.runs.iter().enumerate() {
+            let (Ok(t_start), Ok(t_fit)) = (
+                problem.simulate(&start, k),
+                problem.simulate(&fit.params, k),
+            ) else {
+                continue;
+            };
+            let mut stem = format!("held-out-{}", file_stem(&run.run_id));
+            while used_stems.contains(&stem) {
+                stem.push('_');
+            }
+            used_stems.push(stem.clone());
+            let mut pairs = Vec::new();
+            let signals: [HeldOutSignal<'_>; 3] = [
+                ("theta", run.theta.as_ref(), &t_start.theta, &t_fit.theta),
+                (
+                    "theta_dot",
+                    run.theta_dot.as_ref(),
+                    &t_start.theta_dot,
+                    &t_fit.theta_dot,
+                ),
+                ("force", run.force.as_ref(), &t_start.force, &t_fit.force),
+            ];
+            for (name, measured, s0, s1) in signals {
+                let Some(y) = measured else { continue };
+                if s0.len() != y.len() || s1.len() != y.len() {
+                    continue;
+                }
+                let pct = |m: &[(String, String, f64)]| {
+                    m.iter()
+                        .find(|(r, s, _)| r == &run.run_id && s == name)
+                        .map_or(String::new(), |(_, _, f)| format!(", fit {f:.1} %"))
+                };
+                pairs.push(SignalPair {
+                    name: format!("{name} (start)"),
+                    unit: unit_of(name).into(),
+                    measured: y,
+                    model: s0,
+                    note: Some(format!("the fit's start{}", pct(&before))),
+                });
+                pairs.push(SignalPair {
+                    name: format!("{name} (fitted)"),
+                    unit: unit_of(name).into(),
+                    measured: y,
+                    model: s1,
+                    note: Some(format!("fitted{}", pct(&after))),
+                });
+            }
+            if pairs.is_empty() {
+                continue;
+            }
+            let name = format!("{stem}.svg");
+            let fig = signals_figure(
+                &format!(
+                    "{} (held out): measured, at the start and fitted",
+                    run.run_id
+                ),
+                Some(format!(
+                    "{}, {} samples, not in the fit; model {}",
+                    run.experiment,
+                    run.len(),
+                    settings.method.as_str()
+                )),
+                run.sample_period_s,
+                &pairs,
+            );
+            rep.add(name.clone(), fig.to_svg());
+            figures_list.push((
+                name,
+                format!(
+                    "{} (held out): measured against the fit's start and the fitted model",
+                    run.run_id
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// (run, signal, fit %) of the model at `p` on `data`'s runs.
+    fn fit_percents(
+        model: &ArmModel,
+        p: &flexarm_simulate::ParamSet,
+        data: &FitData,
+        settings: &FitSettings,
+    ) -> Result<Vec<(String, String, f64)>> {
+        let m = model.with_params(p)?;
+        Ok(
+            flexarm_identify::diagnose::evaluate(&m, &data.runs, settings.method)?
+                .into_iter()
+                .map(|b| (b.run_id, b.signal, b.fit_percent))
+                .collect(),
+        )
     }
 
     /// `index.md` and `index.html`: the same content.
