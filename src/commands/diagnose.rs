@@ -231,6 +231,7 @@ fn run_figure(
     run: &flexarm_identify::campaign::FitRun,
     base: Option<&flexarm_simulate::Trace>,
     fin: Option<&flexarm_simulate::Trace>,
+    baseline_label: &str,
 ) -> Option<svg::Figure> {
     let ts = run.sample_period_s;
     let span_s = if run.experiment == "step" { 0.3 } else { 2.0 };
@@ -255,7 +256,7 @@ fn run_figure(
             series.push(
                 svg::Series::line(pts(&t, b, n), "#c0392b", 1.2)
                     .dashed("5 3")
-                    .labelled("baseline (locked contact)"),
+                    .labelled(baseline_label),
             );
         }
         if let Some(f) = f {
@@ -267,12 +268,21 @@ fn run_figure(
             series,
         ));
     };
+    // A run whose metadata states its own units (device counts) is drawn in them.
+    let own_units = run.meta("units").is_some();
+    let label = |name: &str, si: &str| {
+        if own_units {
+            format!("{name} (as logged)")
+        } else {
+            format!("{name} ({si})")
+        }
+    };
     if run.contact {
-        add("force (N)", run.force.as_ref(), |t| &t.force);
+        add(&label("force", "N"), run.force.as_ref(), |t| &t.force);
     }
-    add("theta (rad)", run.theta.as_ref(), |t| &t.theta);
+    add(&label("theta", "rad"), run.theta.as_ref(), |t| &t.theta);
     if !run.contact {
-        add("theta_dot (rad/s)", run.theta_dot.as_ref(), |t| {
+        add(&label("theta_dot", "rad/s"), run.theta_dot.as_ref(), |t| {
             &t.theta_dot
         });
     }
@@ -330,20 +340,51 @@ pub fn write_report(
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let base_sims = simulate_runs(&d.baseline_model, data, method)?;
     let fin_sims = simulate_runs(&d.final_model, data, method)?;
-    // One figure per experiment: its first held-out run, else its first run.
+    // One figure per experiment: its first held-out run, else its first run. Runs of no
+    // experiment of the run format (`other`) have no kind in common: each held-out one gets
+    // its figure (at most eight).
     let mut figures: Vec<(String, String)> = Vec::new();
     let mut exps: Vec<&str> = data.runs.iter().map(|r| r.experiment.as_str()).collect();
     exps.dedup();
     exps.sort();
     exps.dedup();
+    let mut picks: Vec<usize> = Vec::new();
     for x in exps {
+        let held_out = |r: &flexarm_identify::campaign::FitRun| {
+            r.experiment == x && d.split.held_out.contains(&r.run_id)
+        };
+        if x == "other" {
+            let all: Vec<usize> = (0..data.runs.len())
+                .filter(|&k| held_out(&data.runs[k]))
+                .take(8)
+                .collect();
+            if !all.is_empty() {
+                picks.extend(all);
+                continue;
+            }
+        }
         let pick = data
             .runs
             .iter()
-            .position(|r| r.experiment == x && d.split.held_out.contains(&r.run_id))
+            .position(held_out)
             .or_else(|| data.runs.iter().position(|r| r.experiment == x));
-        let Some(k) = pick else { continue };
-        if let Some(fig) = run_figure(&data.runs[k], base_sims[k].as_ref(), fin_sims[k].as_ref()) {
+        picks.extend(pick);
+    }
+    let label = format!(
+        "baseline ({})",
+        match flexarm_identify::diagnose::baseline_name(&d.baseline_model) {
+            "locked-contact" => "locked contact",
+            other => other,
+        }
+    );
+    for k in picks {
+        let x = data.runs[k].experiment.as_str();
+        if let Some(fig) = run_figure(
+            &data.runs[k],
+            base_sims[k].as_ref(),
+            fin_sims[k].as_ref(),
+            &label,
+        ) {
             let name = format!("fit_{}.svg", data.runs[k].run_id);
             write_atomic(&dir.join(&name), &fig.to_svg())?;
             figures.push((name, format!("{} ({})", data.runs[k].run_id, x)));

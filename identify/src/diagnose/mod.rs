@@ -1181,6 +1181,58 @@ fn push_candidates<'a>(
     }
 }
 
+/// The candidates that cannot change a signal of `data` on `base`'s rig, with why:
+/// contact separation and the sensor filter act on the force alone, so they are not
+/// applicable where the rig has no force sensor or no run logs a force.
+fn inapplicable_candidates(
+    base: &ArmModel,
+    data: &FitData,
+    settings: &DiagnoseSettings,
+) -> Vec<(String, String)> {
+    let why = if base.sensor.is_none() {
+        Some(format!(
+            "not applicable: rig `{}` has no force sensor",
+            base.rig
+        ))
+    } else if !data.runs.iter().any(|r| r.force.is_some()) {
+        Some("not applicable: no run logs a force".to_string())
+    } else {
+        None
+    };
+    let Some(why) = why else {
+        return Vec::new();
+    };
+    ["contact_separation", "sensor_filter"]
+        .iter()
+        .filter(|n| settings.candidates.iter().any(|c| c == *n))
+        .map(|n| (n.to_string(), why.clone()))
+        .collect()
+}
+
+/// The candidates (not `excluded`) every signature pointing to which was measured on no run
+/// of the campaign ([`Signature::runs`]).
+fn unwatched_candidates(
+    signatures: &[Signature],
+    settings: &DiagnoseSettings,
+    excluded: &[String],
+) -> Vec<String> {
+    settings
+        .candidates
+        .iter()
+        .filter(|c| !excluded.contains(c))
+        .filter(|c| {
+            let mut pointing = signatures.iter().filter(|s| s.points_to.contains(c));
+            let mut any = false;
+            let blind = pointing.all(|s| {
+                any = true;
+                s.runs == 0
+            });
+            any && blind
+        })
+        .cloned()
+        .collect()
+}
+
 /// The effects `names` switched on at their default magnitudes on `base`.
 fn effects_of<'a>(base: &ArmModel, names: impl IntoIterator<Item = &'a str>) -> Effects {
     names.into_iter().fold(Effects::default(), |e, n| {
@@ -1492,6 +1544,31 @@ pub fn diagnose(
     let mut last_why: BTreeMap<String, RejectedEffect> = BTreeMap::new();
     let mut screened_any = 0usize;
     let mut excluded: Vec<String> = Vec::new();
+    // Candidates that cannot change any signal the campaign logs are not screened.
+    let inapplicable = inapplicable_candidates(&base, data, settings);
+    for (name, why) in &inapplicable {
+        excluded.push(name.clone());
+        last_why.insert(
+            name.clone(),
+            RejectedEffect {
+                name: name.clone(),
+                why: why.clone(),
+                screened: None,
+            },
+        );
+    }
+    // Candidates that no signature could look at on this campaign (every signature pointing
+    // to them was measured on no run): their signatures' silence is no evidence, so the fit
+    // decides, every round.
+    let unwatched = unwatched_candidates(&baseline_signatures, settings, &excluded);
+    if !unwatched.is_empty() {
+        notes.push(format!(
+            "no signature of {} could be measured on this campaign (each reads a kind of run \
+             or a signal it does not have: force, joint rate, steps of the run format, free \
+             random runs); they are screened by their fit every round",
+            unwatched.join(", ")
+        ));
+    }
     // Every candidate that has passed a screening (held-out gain and BIC) in some round.
     let mut ever_passed: Vec<String> = Vec::new();
     // Per accepted single effect: the candidate that came second in its round, with the
@@ -1516,6 +1593,7 @@ pub fn diagnose(
             &excluded,
             &on,
         );
+        push_candidates(&mut cands, &unwatched, settings, &excluded, &on);
         if settings.screen_all {
             push_candidates(&mut cands, &settings.candidates, settings, &excluded, &on);
         }
@@ -1533,6 +1611,24 @@ pub fn diagnose(
             for s in sigs.iter().filter(|s| s.points_to.contains(name)) {
                 for (k, v) in &s.initial {
                     values.insert(k.clone(), *v);
+                }
+            }
+            // A rig that states no torque limit gets none of its own scale: the screening
+            // starts at the largest torque the logs command (a limit that clips nothing),
+            // not at the effect's default (the paper's motor), unless a signature measured
+            // a level.
+            if name == "torque_saturation"
+                && base.rig_torque_limit_nm.is_none()
+                && !values.contains_key("torque_limit_nm")
+            {
+                let peak = screen
+                    .runs
+                    .iter()
+                    .flat_map(|r| r.tau_cmd.iter())
+                    .fold(0.0f64, |m, v| m.max(v.abs()));
+                if peak > 0.0 {
+                    let gain = values.get("command_gain").copied().unwrap_or(1.0);
+                    values.insert("torque_limit_nm".into(), peak * gain);
                 }
             }
             if name == "contact_separation" {
@@ -1642,14 +1738,16 @@ pub fn diagnose(
                 .map(|x| format!("{} {:.1}", x.experiment, x.fit_percent))
                 .collect::<Vec<_>>()
                 .join(", ");
+            let force_part = if cur_force.is_finite() || new_force.is_finite() {
+                format!("; contact force {cur_force:.1} → {new_force:.1} %")
+            } else {
+                String::new()
+            };
             notes.push(format!(
-                "round {}: {name}: held-out {:.2} → {:.2} % ({per_exp}; contact force {:.1} → \
-                 {:.1} %), BIC {:+.1}",
+                "round {}: {name}: held-out {:.2} → {:.2} % ({per_exp}{force_part}), BIC {:+.1}",
                 accepted.len() + 1,
                 cur_stage.fit_percent,
                 st.fit_percent,
-                cur_force,
-                new_force,
                 bic_delta
             ));
             let g = Gain {
@@ -2711,6 +2809,7 @@ pub fn diagnose(
         &baseline,
         &cur_stage,
         critical_kf.as_ref(),
+        baseline_name(&base),
     );
     if let Score::Horizon(h) = by {
         let at = |st: &StageFit| {
@@ -2757,6 +2856,16 @@ fn fmt_opt(x: Option<f64>) -> String {
         .unwrap_or_else(|| "none below the scan limit".into())
 }
 
+/// What the baseline model is, in words: the paper's locked-contact model where the rig has
+/// a force sensor, the free link (Appendix A) where it has none.
+pub fn baseline_name(base: &ArmModel) -> &'static str {
+    if base.sensor.is_some() {
+        "locked-contact"
+    } else {
+        "free-link"
+    }
+}
+
 /// The finding in one paragraph, from the measured numbers.
 fn finding_text(
     sigs: &[Signature],
@@ -2764,25 +2873,26 @@ fn finding_text(
     baseline: &StageFit,
     fin: &StageFit,
     kf: Option<&CriticalKf>,
+    baseline_name: &str,
 ) -> String {
     let get = |n: &str| sigs.iter().find(|s| s.name == n);
     let mut s = String::new();
     if accepted.is_empty() {
         s.push_str(&format!(
-            "The locked-contact baseline explains the held-out runs to {:.1} % and no signature \
-             of a missing effect passes its noise threshold: nothing is added.",
+            "The {baseline_name} baseline explains the held-out runs to {:.1} % and no \
+             signature of a missing effect passes its noise threshold: nothing is added.",
             baseline.fit_percent
         ));
         return s;
     }
     s.push_str(&format!(
-        "The locked-contact baseline fits the held-out runs to {:.1} %. ",
+        "The {baseline_name} baseline fits the held-out runs to {:.1} %. ",
         baseline.fit_percent
     ));
     if let Some(sep) = get("separation").filter(|x| x.fired) {
         s.push_str(&format!("{}. ", capitalise(&sep.detail)));
     }
-    if let Some(d) = get("delay") {
+    if let Some(d) = get("delay").filter(|x| x.runs > 0) {
         s.push_str(&format!("{}. ", capitalise(&d.detail)));
     }
     if let Some(i) = get("impacts").filter(|x| x.fired) {

@@ -32,6 +32,11 @@ pub struct Signature {
     pub detail: String,
     /// Starting values suggested by the measurement (parameter name, value).
     pub initial: Vec<(String, f64)>,
+    /// How many runs it was measured on: 0 when the campaign has no run of the kind it
+    /// reads (a force signature on runs without force, a step signature without steps),
+    /// so that its silence is no evidence against the effects it points to.
+    #[serde(default)]
+    pub runs: usize,
 }
 
 impl Signature {
@@ -52,7 +57,13 @@ impl Signature {
             points_to: points_to.iter().map(|s| s.to_string()).collect(),
             detail,
             initial: Vec::new(),
+            runs: 0,
         }
+    }
+
+    fn on_runs(mut self, runs: usize) -> Signature {
+        self.runs = runs;
+        self
     }
 }
 
@@ -163,6 +174,7 @@ fn separation(views: &[RunView<'_>], qf: f64) -> Signature {
     let mut n_tension = 0usize;
     let mut best: Option<(f64, f64, f64, f64, f64, String)> = None; // (len_ms, start_ms, pred, mean, sd, run)
     let (mut thr_n, mut thr_sigma) = (0.0, 0.0);
+    let mut used = 0usize;
     for v in views {
         let (Some(f), Some(sim)) = (&v.run.force, v.sim) else {
             continue;
@@ -170,6 +182,7 @@ fn separation(views: &[RunView<'_>], qf: f64) -> Signature {
         if !v.run.contact || sim.force.len() != f.len() {
             continue;
         }
+        used += 1;
         let sf = noise_sigma(f, qf / 12f64.sqrt());
         let zero = 3.0 * sf + qf;
         let tension = zero + 3.0 * sf;
@@ -227,6 +240,7 @@ fn separation(views: &[RunView<'_>], qf: f64) -> Signature {
         &["contact_separation"],
         detail,
     )
+    .on_runs(used)
 }
 
 /// Force spikes after intervals at zero: count in the data beyond the model's own count.
@@ -254,6 +268,7 @@ fn impacts(views: &[RunView<'_>], qf: f64) -> Signature {
     let mut peaks = Vec::new();
     let mut zlens = Vec::new();
     let mut ts = 1e-3;
+    let mut used = 0usize;
     for v in views {
         let (Some(f), Some(sim)) = (&v.run.force, v.sim) else {
             continue;
@@ -261,6 +276,7 @@ fn impacts(views: &[RunView<'_>], qf: f64) -> Signature {
         if !v.run.contact || sim.force.len() != f.len() {
             continue;
         }
+        used += 1;
         ts = v.run.sample_period_s;
         let sf = noise_sigma(f, qf / 12f64.sqrt());
         let zero = 3.0 * sf + qf;
@@ -293,6 +309,7 @@ fn impacts(views: &[RunView<'_>], qf: f64) -> Signature {
         &["contact_separation"],
         detail,
     )
+    .on_runs(used)
 }
 
 /// Sum of squares of `y[k0..k0+w]` against `yhat` shifted later by `d` samples.
@@ -426,7 +443,8 @@ fn delay(views: &[RunView<'_>], qa: f64, qf: f64) -> Signature {
     }
     // Half a sample: the shift grid resolves 0.05 samples, the noise test above decides
     // whether the early misfit is real.
-    let mut sig = Signature::new("delay", median, 0.5 * ts, "s", &["actuation_delay"], detail);
+    let mut sig = Signature::new("delay", median, 0.5 * ts, "s", &["actuation_delay"], detail)
+        .on_runs(shifts.len());
     if median > 0.0 {
         sig.initial.push(("actuation_delay_s".into(), median));
     }
@@ -440,6 +458,7 @@ fn stick(views: &[RunView<'_>], qv: f64) -> Signature {
     let mut longest = (0usize, String::new());
     let mut ts = 1e-3;
     let mut breakaways = Vec::new();
+    let mut used = 0usize;
     for v in views {
         let (Some(thd), Some(sim)) = (&v.run.theta_dot, v.sim) else {
             continue;
@@ -447,6 +466,7 @@ fn stick(views: &[RunView<'_>], qv: f64) -> Signature {
         if sim.theta_dot.len() != thd.len() {
             continue;
         }
+        used += 1;
         ts = v.run.sample_period_s;
         let sv = noise_sigma(thd, qv / 12f64.sqrt());
         let zero = 3.0 * sv + qv;
@@ -498,7 +518,8 @@ fn stick(views: &[RunView<'_>], qv: f64) -> Signature {
         "fraction of samples",
         &["joint_friction"],
         detail,
-    );
+    )
+    .on_runs(used);
     if !breakaways.is_empty() {
         let b = breakaways.iter().sum::<f64>() / breakaways.len() as f64;
         sig.detail
@@ -554,6 +575,7 @@ fn damping(model: &ArmModel, views: &[RunView<'_>], qf: f64) -> Signature {
         }
     }
     let mut zetas = Vec::new();
+    let mut free_used = 0usize;
     if model.n_modes() > 0 {
         for v in views {
             let (Some(thd), Some(sim)) = (&v.run.theta_dot, v.sim) else {
@@ -576,6 +598,7 @@ fn damping(model: &ArmModel, views: &[RunView<'_>], qf: f64) -> Signature {
             ) else {
                 continue;
             };
+            free_used += 1;
             let pm = find_resonances_frf(&a, &cfgp);
             let pp = find_resonances_frf(&b, &cfgp);
             for q in &pp {
@@ -639,7 +662,8 @@ fn damping(model: &ArmModel, views: &[RunView<'_>], qf: f64) -> Signature {
     // Value: the larger of the decay excess and (scaled) damping-ratio excess; the decay
     // threshold 0.2 is the scatter of the late/early ratio of a 1 s noisy record.
     let value = decay.max(zeta_excess * 50.0);
-    let mut sig = Signature::new("damping", value, 0.2, "1", &["modal_damping"], detail);
+    let mut sig = Signature::new("damping", value, 0.2, "1", &["modal_damping"], detail)
+        .on_runs(ratios.len() + free_used);
     sig.initial = initial;
     sig
 }
@@ -678,10 +702,12 @@ fn missing_mode(model: &ArmModel, views: &[RunView<'_>]) -> Signature {
             .collect()
     };
     let mut extra: Vec<(f64, f64)> = Vec::new();
+    let mut used = 0usize;
     for v in views {
         let Some((_, peaks)) = free_run_peaks(v) else {
             continue;
         };
+        used += 1;
         for p in peaks {
             if nominal.iter().all(|h| (p.hz / h - 1.0).abs() > 0.15) {
                 extra.push((p.hz, p.prominence_db));
@@ -710,6 +736,7 @@ fn missing_mode(model: &ArmModel, views: &[RunView<'_>]) -> Signature {
         &["unmodeled_mode"],
         detail,
     )
+    .on_runs(used)
 }
 
 /// The fundamental resonance of the free-motion runs' measured joint-rate response
@@ -731,6 +758,7 @@ fn resonances(model: &ArmModel, views: &[RunView<'_>]) -> Signature {
     // The free-motion peaks, ascending: with the hub on the root slope the free natural
     // frequencies are the ω_i themselves, so they start the candidate's modal frequencies.
     let mut free_peaks: Option<Vec<f64>> = None;
+    let mut used = 0usize;
     for v in views {
         let nominal = &free;
         if nominal.is_empty() {
@@ -739,6 +767,7 @@ fn resonances(model: &ArmModel, views: &[RunView<'_>]) -> Signature {
         let Some((a, measured)) = free_run_peaks(v) else {
             continue;
         };
+        used += 1;
         if free_peaks.is_none() && !measured.is_empty() {
             let mut hz: Vec<f64> = measured.iter().map(|r| r.hz).collect();
             hz.sort_by(f64::total_cmp);
@@ -786,7 +815,7 @@ fn resonances(model: &ArmModel, views: &[RunView<'_>]) -> Signature {
                 ),
             );
             sig.initial = initial;
-            sig
+            sig.on_runs(used)
         }
         None => Signature::new(
             "resonances",
@@ -795,7 +824,8 @@ fn resonances(model: &ArmModel, views: &[RunView<'_>]) -> Signature {
             "%",
             &["hub_root_coupling"],
             "no resonance of the measured joint-rate response to compare".into(),
-        ),
+        )
+        .on_runs(used),
     }
 }
 
@@ -849,7 +879,8 @@ fn filter(views: &[RunView<'_>], qf: f64) -> Signature {
         med * 1e3,
         lags.len()
     );
-    let mut sig = Signature::new("filter", med, 0.1 * ts, "s", &["sensor_filter"], detail);
+    let mut sig = Signature::new("filter", med, 0.1 * ts, "s", &["sensor_filter"], detail)
+        .on_runs(lags.len());
     if med > 0.0 {
         // A second-order Butterworth delays by about √2 / (2π f_c) at low frequency.
         let hz = (2f64.sqrt() / (std::f64::consts::TAU * med)).clamp(100.0, 5000.0);
@@ -914,7 +945,8 @@ fn saturation(views: &[RunView<'_>], _qa: f64, _qf: f64) -> Signature {
         "ratio",
         &["torque_saturation"],
         detail,
-    );
+    )
+    .on_runs(pts.len());
     sig.initial
         .push(("torque_limit_nm".into(), level.max(1e-2)));
     sig
