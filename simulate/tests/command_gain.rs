@@ -45,7 +45,7 @@ fn max_rel_diff(a: &[f64], b: &[f64]) -> f64 {
 #[test]
 fn a_gain_on_the_command_is_the_command_scaled() {
     let rig = Rig::paper();
-    let mut rng = Rng::new(2026_12_25);
+    let mut rng = Rng::new(20_261_225);
     let cases = [
         ("", false),
         ("modal_damping", false),
