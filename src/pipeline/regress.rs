@@ -57,6 +57,38 @@ pub struct Tolerance {
     pub rel_err_abs: f64,
     /// The fit % may drop by this many points.
     pub fit_percent_drop: f64,
+    /// A real-data case's fitted value may move by this relative amount from the recorded
+    /// one (default 0.05): real logs have no truth, so the recorded fit is the reference.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub real_rel_change: Option<f64>,
+}
+
+/// A real-data case (`[[real]]`): measured logs, read through a source profile, fitted with
+/// a rig file, scored on held-out runs. Paths are relative to the set file's folder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RealCase {
+    /// Name (unique across the set, the baseline's key).
+    pub name: String,
+    /// Folder of the logs.
+    pub logs: PathBuf,
+    /// Source profile that maps them (`flexarm ingest --profile`).
+    pub profile: PathBuf,
+    /// Rig file.
+    pub rig: PathBuf,
+    /// Effects of the fitted model (empty: the baseline).
+    #[serde(default)]
+    pub effects: String,
+    /// The runs fitted: file names starting with one of these.
+    pub fit: Vec<String>,
+    /// The runs held out and scored: file names starting with one of these.
+    #[serde(default)]
+    pub validate: Vec<String>,
+    /// Fitted parameters whose value is compared with the recorded one.
+    pub check: Vec<String>,
+    /// Slices the case belongs to (`real` runs in CI; every case is in `full`).
+    #[serde(default)]
+    pub slices: Vec<String>,
 }
 
 /// One case.
@@ -116,6 +148,9 @@ pub struct RegressSet {
     /// The cases.
     #[serde(rename = "case")]
     pub cases: Vec<Case>,
+    /// The real-data cases.
+    #[serde(default, rename = "real")]
+    pub real: Vec<RealCase>,
 }
 
 impl RegressSet {
@@ -198,6 +233,22 @@ pub fn load_set(path: &Path) -> Result<RegressSet> {
             }
         }
     }
+    for (i, c) in s.real.iter().enumerate() {
+        if !names.insert(c.name.clone()) {
+            bail!(
+                "{}: key `real[{i}].name`: `{}` appears twice",
+                path.display(),
+                c.name
+            );
+        }
+        if c.check.is_empty() || c.fit.is_empty() {
+            bail!(
+                "{}: key `real[{i}].{}`: names nothing",
+                path.display(),
+                if c.check.is_empty() { "check" } else { "fit" }
+            );
+        }
+    }
     if s.fe_elements.is_some_and(|n| n < 2) {
         bail!("{}: key `fe_elements`: must be >= 2", path.display());
     }
@@ -225,9 +276,16 @@ pub struct CaseResult {
     /// Diagnosis: what was named and how it compares with the hidden effects.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub detection: Option<Detection>,
-    /// The campaign generator (`modal` when absent: v1's baselines).
+    /// The campaign generator (`modal` when absent: v1's baselines; `real` for measured
+    /// logs).
     #[serde(default = "modal", skip_serializing_if = "is_modal")]
     pub generator: String,
+    /// A real-data case's fitted values of its `check` parameters.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub values: BTreeMap<String, f64>,
+    /// A real-data case's fit % on its held-out runs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub held_out_fit_percent: Option<f64>,
 }
 
 fn modal() -> String {
@@ -342,6 +400,8 @@ pub fn run_case(set: &RegressSet, case: &Case, generator: &str, work: &Path) -> 
             elapsed_s: t0.elapsed().as_secs_f64(),
             error: None,
             generator: generator.to_string(),
+            values: BTreeMap::new(),
+            held_out_fit_percent: None,
         })
     })();
     let _ = std::fs::remove_dir_all(&dir);
@@ -354,7 +414,114 @@ pub fn run_case(set: &RegressSet, case: &Case, generator: &str, work: &Path) -> 
         error: Some(format!("{e:#}")),
         detection: None,
         generator: generator.to_string(),
+        values: BTreeMap::new(),
+        held_out_fit_percent: None,
     }))
+}
+
+/// The log files of `dir` whose names start with one of `prefixes`, sorted.
+fn logs_matching(dir: &Path, prefixes: &[String]) -> Result<Vec<PathBuf>> {
+    let mut out: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file())
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| !n.starts_with('.') && prefixes.iter().any(|x| n.starts_with(x)))
+        })
+        .collect();
+    out.sort();
+    if out.is_empty() {
+        bail!(
+            "{}: no file name starts with {}",
+            dir.display(),
+            prefixes.join(" or ")
+        );
+    }
+    Ok(out)
+}
+
+/// Reads log files through a source profile into a campaign.
+fn read_logs(files: &[PathBuf], profile: &flexarm_ingest::SourceProfile) -> Result<FitData> {
+    let opts = flexarm_ingest::ReadOptions {
+        profile: Some(profile.clone()),
+        ..Default::default()
+    };
+    let mut tables = Vec::new();
+    for f in files {
+        for t in flexarm_ingest::read_run_segments(f, &opts)? {
+            tables.push((f.clone(), t));
+        }
+    }
+    Ok(FitData::from_tables(&tables)?)
+}
+
+/// Runs one real-data case: the fit on its `fit` runs, the fitted model scored on its
+/// `validate` runs. `root` is the set file's folder.
+pub fn run_real_case(case: &RealCase, root: &Path) -> CaseResult {
+    let t0 = std::time::Instant::now();
+    let result = (|| -> Result<CaseResult> {
+        let at = |p: &Path| root.join(p);
+        let rig_path = at(&case.rig);
+        let rig_arg = rig_path.to_string_lossy().to_string();
+        let rig = Rig::load(&rig_arg).with_context(|| format!("loading rig {rig_arg}"))?;
+        let profile = flexarm_ingest::SourceProfile::load(&at(&case.profile))?;
+        let logs = at(&case.logs);
+        let data = read_logs(&logs_matching(&logs, &case.fit)?, &profile)?;
+        let source = if rig.modal_table.is_some() {
+            ModeSource::Table
+        } else {
+            ModeSource::Solve
+        };
+        let base = ArmModel::from_rig(&rig, source, None)?;
+        let model = model_with_effects(&rig, &base, &case.effects)?.with_stated_starts()?;
+        let settings = FitSettings::default();
+        let fit = fit_campaign(&model, &data, &settings)?;
+        let est = fit.params_map();
+        let mut values = BTreeMap::new();
+        for p in &case.check {
+            let v = est
+                .get(p)
+                .with_context(|| format!("case {}: the fitted model has no `{p}`", case.name))?;
+            values.insert(p.clone(), *v);
+        }
+        let held_out_fit_percent = if case.validate.is_empty() {
+            None
+        } else {
+            let held = read_logs(&logs_matching(&logs, &case.validate)?, &profile)?;
+            let fitted = model.with_params(&fit.params)?;
+            let blocks =
+                flexarm_identify::diagnose::evaluate(&fitted, &held.runs, settings.method)?;
+            let n = blocks.len().max(1) as f64;
+            Some(blocks.iter().map(|b| b.fit_percent).sum::<f64>() / n).filter(|f| f.is_finite())
+        };
+        Ok(CaseResult {
+            rel_err: BTreeMap::new(),
+            fit_percent: Some(fit.fit_percent).filter(|f| f.is_finite()),
+            status: serde_json::to_value(fit.status)?
+                .as_str()
+                .unwrap_or("?")
+                .to_string(),
+            elapsed_s: t0.elapsed().as_secs_f64(),
+            error: None,
+            detection: None,
+            generator: "real".into(),
+            values,
+            held_out_fit_percent,
+        })
+    })();
+    result.unwrap_or_else(|e| CaseResult {
+        rel_err: BTreeMap::new(),
+        fit_percent: None,
+        status: "error".into(),
+        elapsed_s: t0.elapsed().as_secs_f64(),
+        error: Some(format!("case {}: {e:#}", case.name)),
+        detection: None,
+        generator: "real".into(),
+        values: BTreeMap::new(),
+        held_out_fit_percent: None,
+    })
 }
 
 /// One comparison with the baseline.
@@ -445,6 +612,33 @@ pub fn compare(
             limit,
             pass: limit.is_some_and(|l| v.is_finite() && v >= l),
         });
+        // Real data: each value against the recorded one, and the held-out fit %.
+        let change = tol.real_rel_change.unwrap_or(0.05);
+        for (p, v) in &r.values {
+            let bv = b.and_then(|b| b.values.get(p)).copied();
+            let rel = bv.map_or(f64::NAN, |bv| (v / bv - 1.0).abs());
+            out.push(Check {
+                case: name.clone(),
+                what: format!("change.{p}"),
+                value: rel,
+                baseline: bv,
+                limit: bv.map(|_| change),
+                pass: rel.is_finite() && rel <= change,
+            });
+        }
+        if r.held_out_fit_percent.is_some() || b.is_some_and(|b| b.held_out_fit_percent.is_some()) {
+            let bv = b.and_then(|b| b.held_out_fit_percent);
+            let limit = bv.map(|bv| bv - tol.fit_percent_drop);
+            let v = r.held_out_fit_percent.unwrap_or(f64::NAN);
+            out.push(Check {
+                case: name.clone(),
+                what: "held_out_fit_percent".into(),
+                value: v,
+                baseline: bv,
+                limit,
+                pass: limit.is_some_and(|l| v.is_finite() && v >= l),
+            });
+        }
     }
     out
 }
@@ -485,22 +679,35 @@ pub fn run(opts: &RegressOptions) -> Result<(Value, bool)> {
                     .any(|s| s == &opts.slice || *s == format!("{}@{g}", opts.slice))
         })
         .collect();
+    let mut real: Vec<&RealCase> = set
+        .real
+        .iter()
+        .filter(|c| opts.slice == "full" || c.slices.iter().any(|s| s == &opts.slice))
+        .collect();
     if let Some(m) = opts.max {
         cases.truncate(m);
+        real.truncate(m.saturating_sub(cases.len()));
     }
-    if cases.is_empty() {
+    if cases.is_empty() && real.is_empty() {
         bail!("{}: no case in slice `{}`", opts.set.display(), opts.slice);
     }
     std::fs::create_dir_all(&opts.work)
         .with_context(|| format!("creating {}", opts.work.display()))?;
-    let results: Vec<(String, Result<CaseResult>)> = cases
+    let mut results: Vec<(String, Result<CaseResult>)> = cases
         .par_iter()
         .map(|(c, g)| (set.key(c, g), run_case(&set, c, g, &opts.work)))
         .collect();
-    let generator_of: BTreeMap<String, String> = cases
+    let root = opts.set.parent().unwrap_or(Path::new("."));
+    for c in &real {
+        results.push((c.name.clone(), Ok(run_real_case(c, root))));
+    }
+    let mut generator_of: BTreeMap<String, String> = cases
         .iter()
         .map(|(c, g)| (set.key(c, g), g.to_string()))
         .collect();
+    for c in &real {
+        generator_of.insert(c.name.clone(), "real".into());
+    }
     let mut ok = BTreeMap::new();
     let mut errors = Vec::new();
     for (n, r) in results {
@@ -627,6 +834,51 @@ mod tests {
             );
         }
         assert_eq!((&v1.fit, &v1.tolerance), (&v2.fit, &v2.tolerance));
+    }
+
+    #[test]
+    fn a_real_case_fails_when_a_value_moves_or_the_held_out_fit_drops() {
+        let v2 = set("v2.toml");
+        let real = v2.real.iter().find(|c| c.name == "krauss-slfr").unwrap();
+        assert_eq!(real.slices, ["real"]);
+        let recorded = CaseResult {
+            rel_err: BTreeMap::new(),
+            fit_percent: Some(87.0),
+            status: "converged".into(),
+            elapsed_s: 1.0,
+            error: None,
+            detection: None,
+            generator: "real".into(),
+            values: [("mode1_hz".to_string(), 2.5)].into_iter().collect(),
+            held_out_fit_percent: Some(91.0),
+        };
+        let base = Baseline {
+            version: v2.version.clone(),
+            flexarm_version: String::new(),
+            cases: [("krauss-slfr".to_string(), recorded.clone())]
+                .into_iter()
+                .collect(),
+        };
+        let check = |r: CaseResult| -> Vec<(String, bool)> {
+            let results = [("krauss-slfr".to_string(), r)].into_iter().collect();
+            compare(&v2, &results, &base)
+                .into_iter()
+                .map(|c| (c.what, c.pass))
+                .collect()
+        };
+        assert!(check(recorded.clone()).iter().all(|(_, p)| *p));
+        let mut moved = recorded.clone();
+        moved.values.insert("mode1_hz".into(), 2.5 * 1.06);
+        let c = check(moved);
+        assert!(c.contains(&("change.mode1_hz".into(), false)), "{c:?}");
+        let mut worse = recorded.clone();
+        worse.held_out_fit_percent = Some(89.5);
+        let c = check(worse);
+        assert!(c.contains(&("held_out_fit_percent".into(), false)), "{c:?}");
+        let mut lost = recorded;
+        lost.held_out_fit_percent = None;
+        let c = check(lost);
+        assert!(c.contains(&("held_out_fit_percent".into(), false)), "{c:?}");
     }
 
     #[test]
