@@ -1,6 +1,7 @@
 //! The Krauss ruler arm end to end (docs/realdata.md): its real logs
-//! (`../shared/realdata/krauss-slfr/`, device counts, a position loop) ingested through the
-//! loop profile, identified on the ten swept sines with the loop replayed and scored on the
+//! (`../shared/realdata/krauss-slfr/`, device counts, a position loop) ingested through its
+//! profile, identified on the ten swept sines with the rig file's loop (`[controller]`)
+//! replayed around the simulated arm and scored on the
 //! held-out steps and fixed sines, then diagnosed as a campaign. The bands are around what
 //! the release build measures, wide enough for the optimiser's path to move, narrow enough
 //! that a fitter that stops explaining the real arm fails here.
@@ -14,7 +15,7 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
-/// The logs ingested with the loop profile (every run carries its controller).
+/// The logs ingested with the Krauss profile (no controller keys: the rig file's loop applies).
 fn ingested(tag: &str) -> PathBuf {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let data = root.join("../shared/realdata/krauss-slfr");
@@ -34,7 +35,7 @@ fn ingested(tag: &str) -> PathBuf {
     files.sort();
     assert_eq!(files.len(), 16, "{files:?}");
     args.extend(files);
-    let profile = root.join("ingest/profiles/krauss-slfr-loop.toml");
+    let profile = root.join("ingest/profiles/krauss-slfr.toml");
     args.extend(["--profile".into(), s(&profile).into()]);
     args.extend(["--out".into(), s(&out).into()]);
     let a: Vec<&str> = args.iter().map(|x| x.as_str()).collect();

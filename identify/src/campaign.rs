@@ -244,6 +244,30 @@ pub struct FitData {
     pub notes: Vec<String>,
 }
 
+/// Run tables with the files they were read from.
+type Tables = Vec<(PathBuf, RunTable)>;
+
+/// `table` with `controller`'s keys where its metadata names no controller of its own.
+pub fn with_controller(
+    path: &Path,
+    table: RunTable,
+    controller: &[(String, String)],
+) -> Result<RunTable> {
+    let own = table
+        .metadata()
+        .keys()
+        .any(|k| k == "controller" || k.starts_with("controller_"));
+    if own {
+        return Ok(table);
+    }
+    table
+        .with_metadata(controller.iter().cloned().collect())
+        .map_err(|e| IdentifyError::Input {
+            path: path.display().to_string(),
+            message: format!("the rig file's [controller]: {e}"),
+        })
+}
+
 impl FitData {
     /// From run tables already in memory.
     pub fn from_tables(tables: &[(PathBuf, RunTable)]) -> Result<FitData> {
@@ -265,6 +289,33 @@ impl FitData {
 
     /// Loads a campaign: one folder of runs, or a list of run files (any form ingest reads).
     pub fn load(paths: &[PathBuf]) -> Result<FitData> {
+        FitData::load_with(paths, None)
+    }
+
+    /// [`FitData::load`], a run whose metadata names no controller (no `controller` or
+    /// `controller_*` key) taking `controller`'s keys: the rig file's `[controller]`
+    /// ([`flexarm_simulate::rig::RigController::metadata`]). A run's own keys win.
+    pub fn load_with(
+        paths: &[PathBuf],
+        controller: Option<&[(String, String)]>,
+    ) -> Result<FitData> {
+        let mut d = FitData::load_tables(paths)?;
+        if let Some(c) = controller {
+            d.0 =
+                d.0.into_iter()
+                    .map(|(p, t)| {
+                        let t = with_controller(&p, t, c)?;
+                        Ok((p, t))
+                    })
+                    .collect::<Result<Vec<_>>>()?;
+        }
+        let mut out = FitData::from_tables(&d.0)?;
+        out.notes = d.1;
+        Ok(out)
+    }
+
+    /// The tables of a campaign's files, and the notes on files skipped.
+    fn load_tables(paths: &[PathBuf]) -> Result<(Tables, Vec<String>)> {
         let opts = flexarm_ingest::ReadOptions::default();
         let err = |p: &Path, e: flexarm_ingest::IngestError| IdentifyError::Input {
             path: p.display().to_string(),
@@ -310,9 +361,7 @@ impl FitData {
                 message: "no run files found".into(),
             });
         }
-        let mut d = FitData::from_tables(&tables)?;
-        d.notes = notes;
-        Ok(d)
+        Ok((tables, notes))
     }
 
     /// The input files (for provenance).
@@ -558,6 +607,46 @@ mod tests {
             msg.contains("accel-only.csv") && msg.contains("`tau_cmd`"),
             "{msg}"
         );
+    }
+
+    #[test]
+    fn a_run_without_a_controller_takes_the_rigs_and_a_run_with_one_keeps_its_own() {
+        let path = Path::new("krauss-like.csv");
+        let n = 64;
+        let t: Vec<f64> = (0..n).map(|k| k as f64 * 2e-3).collect();
+        let x: Vec<f64> = (0..n).map(|k| (k as f64 * 0.1).sin()).collect();
+        let cols = vec![
+            ("tau_cmd".to_string(), x.clone()),
+            ("theta".to_string(), x.clone()),
+            ("setpoint".to_string(), x),
+        ];
+        let rig_loop: Vec<(String, String)> = [
+            ("controller", "discrete"),
+            ("controller_num", "2 -1.9"),
+            ("controller_den", "1 -0.9"),
+            ("controller_reference", "setpoint"),
+            ("controller_feedback", "theta"),
+        ]
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect();
+        let bare = RunTable::new(t.clone(), cols.clone(), Default::default(), path).unwrap();
+        let taken = with_controller(path, bare, &rig_loop).unwrap();
+        let run = FitRun::from_table(path, &taken).unwrap();
+        assert_eq!(run.meta("controller"), Some("discrete"));
+        assert!(run.replays_own_loop());
+        // The reference column travels with the run, as for a run that states the keys.
+        assert_eq!(run.columns.len(), 1);
+        assert_eq!(run.columns[0].0, "setpoint");
+        // A run that names its own controller keeps it.
+        let own: flexarm_ingest::Metadata = [("controller".to_string(), "open_loop".to_string())]
+            .into_iter()
+            .collect();
+        let table = RunTable::new(t, cols, own, path).unwrap();
+        let kept = with_controller(path, table, &rig_loop).unwrap();
+        let run = FitRun::from_table(path, &kept).unwrap();
+        assert_eq!(run.meta("controller"), Some("open_loop"));
+        assert!(run.columns.is_empty());
     }
 
     #[test]

@@ -48,6 +48,10 @@ pub struct Rig {
     /// logs excite one mode states 1, and `unmodeled_mode` adds the next one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub n_modes: Option<usize>,
+    /// The rig's own discrete loop (`[controller]`): runs whose metadata names no controller
+    /// are replayed with it (docs/controllers.md). A run's own `controller` keys win.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller: Option<RigController>,
     /// Distance of the strain gauge from the hub in m, if the rig has one.
     #[serde(default)]
     pub strain_x_m: Option<f64>,
@@ -73,6 +77,84 @@ pub struct Rig {
     /// [`crate::params::BoundRule`].
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub params: std::collections::BTreeMap<String, ParamSpec>,
+}
+
+/// The reference of a rig's controller: a logged column, or a constant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum ControllerReference {
+    /// A constant reference.
+    Constant(f64),
+    /// A column of the run.
+    Column(String),
+}
+
+/// A rig file's `[controller]`: the run metadata keys of a `controller = discrete` run
+/// without their `controller_` prefix, coefficients as arrays (in powers of z⁻¹).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigController {
+    /// Numerator of `C(z)` (with `den`; or the state space `a`, `b`, `c`, `d`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub num: Option<Vec<f64>>,
+    /// Denominator of `C(z)`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub den: Option<Vec<f64>>,
+    /// State matrix, row-major.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a: Option<Vec<f64>>,
+    /// Input column.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b: Option<Vec<f64>>,
+    /// Output row.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub c: Option<Vec<f64>>,
+    /// Feedthrough.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub d: Option<f64>,
+    /// The reference: a logged column's name or a number.
+    pub reference: ControllerReference,
+    /// The measured signal fed back: `theta`, `theta_dot` or `force`.
+    pub feedback: String,
+    /// Lower limit of the command.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub output_min: Option<f64>,
+    /// Upper limit of the command.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub output_max: Option<f64>,
+}
+
+impl RigController {
+    /// The run metadata it stands for (`controller = discrete`, `controller_num`, ...).
+    pub fn metadata(&self) -> Vec<(String, String)> {
+        use crate::controller::format_coefficients as fc;
+        let mut m = vec![(
+            "controller".to_string(),
+            crate::controller::DISCRETE.to_string(),
+        )];
+        let mut put = |k: &str, v: Option<String>| {
+            if let Some(v) = v {
+                m.push((format!("controller_{k}"), v));
+            }
+        };
+        put("num", self.num.as_deref().map(fc));
+        put("den", self.den.as_deref().map(fc));
+        put("a", self.a.as_deref().map(fc));
+        put("b", self.b.as_deref().map(fc));
+        put("c", self.c.as_deref().map(fc));
+        put("d", self.d.map(|v| format!("{v}")));
+        put(
+            "reference",
+            Some(match &self.reference {
+                ControllerReference::Constant(v) => format!("{v}"),
+                ControllerReference::Column(c) => c.clone(),
+            }),
+        );
+        put("feedback", Some(self.feedback.clone()));
+        put("output_min", self.output_min.map(|v| format!("{v}")));
+        put("output_max", self.output_max.map(|v| format!("{v}")));
+        m
+    }
 }
 
 /// One parameter's start and bounds in a rig file (`[params.NAME]`), in the parameter's SI
@@ -314,6 +396,17 @@ impl Rig {
                     ),
                 });
             }
+        }
+        if let Some(c) = &self.controller {
+            // The same checks as a run's metadata (a column reference is checked per run).
+            let meta = c.metadata();
+            let any_column = |_: &str| Some(vec![0.0]);
+            crate::controller::DiscreteController::from_metadata(&meta, &any_column).map_err(
+                |e| SimError::RigParse {
+                    path: origin.to_string(),
+                    message: format!("[controller]: {}", e.to_string().replace("controller_", "")),
+                },
+            )?;
         }
         if let Some(v) = self.command_gain {
             pos("command_gain", v)?;

@@ -7,7 +7,7 @@ use crate::svg;
 use anyhow::{bail, Context, Result};
 use flexarm_identify::campaign::FitData;
 use flexarm_identify::diagnose::{
-    diagnose, load_campaign, simulate_runs, CampaignFiles, DiagnoseSettings, Diagnosis,
+    diagnose, load_campaign_with, simulate_runs, CampaignFiles, DiagnoseSettings, Diagnosis,
 };
 use flexarm_identify::fit::FitSettings;
 use flexarm_identify::paramfile::ParamFile;
@@ -77,16 +77,18 @@ pub fn run(args: Args) -> Result<()> {
         (Some(Modes::Table), _) | (None, true) => "table",
         _ => "solve",
     };
-    let (data, files) = load_campaign(&args.campaign).with_context(|| {
-        format!(
-            "loading the campaign {}",
-            args.campaign
-                .iter()
-                .map(|p| p.display().to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        )
-    })?;
+    let rig_loop = rig.controller.as_ref().map(|c| c.metadata());
+    let (data, files) =
+        load_campaign_with(&args.campaign, rig_loop.as_deref()).with_context(|| {
+            format!(
+                "loading the campaign {}",
+                args.campaign
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })?;
     let load_s = t0.elapsed().as_secs_f64();
     let mut settings = DiagnoseSettings {
         screen_all: args.screen_all,

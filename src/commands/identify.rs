@@ -238,14 +238,16 @@ pub fn run(args: Args) -> Result<()> {
         // Fail before the fit, not after it.
         ReportDir::check_target(dir).context("--report")?;
     }
+    // Runs that name no controller are replayed with the rig file's `[controller]`.
+    let rig_loop = rig.controller.as_ref().map(|c| c.metadata());
     // The held-out runs are read (and refused) before the fit.
     let held_out = if args.validate.is_empty() {
         None
     } else {
-        Some(FitData::load(&args.validate).context("--validate")?)
+        Some(FitData::load_with(&args.validate, rig_loop.as_deref()).context("--validate")?)
     };
     // Force loops that diverged are fitted up to the onset (`FitData::cut_divergent`).
-    let (mut data, cut) = FitData::load(&args.campaign)?.cut_divergent();
+    let (mut data, cut) = FitData::load_with(&args.campaign, rig_loop.as_deref())?.cut_divergent();
     data.notes.extend(cut);
     if data.runs.is_empty() {
         bail!("every run's force loop diverged at once: nothing to fit");

@@ -442,8 +442,14 @@ fn logs_matching(dir: &Path, prefixes: &[String]) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
-/// Reads log files through a source profile into a campaign.
-fn read_logs(files: &[PathBuf], profile: &flexarm_ingest::SourceProfile) -> Result<FitData> {
+/// Reads log files through a source profile into a campaign (runs that name no controller
+/// take the rig's `[controller]`).
+fn read_logs(
+    files: &[PathBuf],
+    profile: &flexarm_ingest::SourceProfile,
+    rig: &Rig,
+) -> Result<FitData> {
+    let rig_loop = rig.controller.as_ref().map(|c| c.metadata());
     let opts = flexarm_ingest::ReadOptions {
         profile: Some(profile.clone()),
         ..Default::default()
@@ -451,6 +457,10 @@ fn read_logs(files: &[PathBuf], profile: &flexarm_ingest::SourceProfile) -> Resu
     let mut tables = Vec::new();
     for f in files {
         for t in flexarm_ingest::read_run_segments(f, &opts)? {
+            let t = match &rig_loop {
+                Some(c) => flexarm_identify::campaign::with_controller(f, t, c)?,
+                None => t,
+            };
             tables.push((f.clone(), t));
         }
     }
@@ -468,7 +478,7 @@ pub fn run_real_case(case: &RealCase, root: &Path) -> CaseResult {
         let rig = Rig::load(&rig_arg).with_context(|| format!("loading rig {rig_arg}"))?;
         let profile = flexarm_ingest::SourceProfile::load(&at(&case.profile))?;
         let logs = at(&case.logs);
-        let data = read_logs(&logs_matching(&logs, &case.fit)?, &profile)?;
+        let data = read_logs(&logs_matching(&logs, &case.fit)?, &profile, &rig)?;
         let source = if rig.modal_table.is_some() {
             ModeSource::Table
         } else {
@@ -489,7 +499,7 @@ pub fn run_real_case(case: &RealCase, root: &Path) -> CaseResult {
         let held_out_fit_percent = if case.validate.is_empty() {
             None
         } else {
-            let held = read_logs(&logs_matching(&logs, &case.validate)?, &profile)?;
+            let held = read_logs(&logs_matching(&logs, &case.validate)?, &profile, &rig)?;
             let fitted = model.with_params(&fit.params)?;
             let blocks =
                 flexarm_identify::diagnose::evaluate(&fitted, &held.runs, settings.method)?;

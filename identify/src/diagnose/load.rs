@@ -83,6 +83,15 @@ pub fn list_campaign_dir(dir: &Path) -> Result<CampaignFiles> {
 
 /// Loads a campaign: a folder (its run files by name) or a list of run files.
 pub fn load_campaign(paths: &[PathBuf]) -> Result<(FitData, CampaignFiles)> {
+    load_campaign_with(paths, None)
+}
+
+/// [`load_campaign`], runs that name no controller taking the rig file's `[controller]`
+/// keys ([`FitData::load_with`]).
+pub fn load_campaign_with(
+    paths: &[PathBuf],
+    controller: Option<&[(String, String)]>,
+) -> Result<(FitData, CampaignFiles)> {
     let mut files = CampaignFiles::default();
     for p in paths {
         if p.is_dir() {
@@ -98,7 +107,7 @@ pub fn load_campaign(paths: &[PathBuf]) -> Result<(FitData, CampaignFiles)> {
             });
         }
     }
-    let mut data = FitData::load(&files.read)?;
+    let mut data = FitData::load_with(&files.read, controller)?;
     data.notes.extend(
         files
             .skipped

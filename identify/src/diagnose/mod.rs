@@ -92,7 +92,9 @@ pub mod candidates;
 pub mod load;
 pub mod signatures;
 
-pub use load::{is_run_file_name, list_campaign_dir, load_campaign, CampaignFiles};
+pub use load::{
+    is_run_file_name, list_campaign_dir, load_campaign, load_campaign_with, CampaignFiles,
+};
 pub use signatures::Signature;
 
 use crate::campaign::{FitData, FitRun};
