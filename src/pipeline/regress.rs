@@ -320,6 +320,23 @@ pub struct Baseline {
     pub cases: BTreeMap<String, CaseResult>,
 }
 
+/// The rig's model as a case fits it: its table's modes where it has one, else solved.
+fn base_model(rig: &Rig) -> Result<ArmModel> {
+    let source = if rig.modal_table.is_some() {
+        ModeSource::Table
+    } else {
+        ModeSource::Solve
+    };
+    Ok(ArmModel::from_rig(rig, source, None)?)
+}
+
+/// A checked parameter's fitted value, or an error naming the case.
+fn fitted_value(est: &BTreeMap<String, f64>, p: &str, case: &str) -> Result<f64> {
+    est.get(p)
+        .copied()
+        .with_context(|| format!("case {case}: the fitted model has no `{p}`"))
+}
+
 /// Runs one case on one generator in a scratch folder under `work`.
 pub fn run_case(set: &RegressSet, case: &Case, generator: &str, work: &Path) -> Result<CaseResult> {
     let t0 = std::time::Instant::now();
@@ -335,12 +352,7 @@ pub fn run_case(set: &RegressSet, case: &Case, generator: &str, work: &Path) -> 
     let camp = write_campaign_dir(&spec, &dir, Format::Csv)
         .with_context(|| format!("case {}: generating the campaign", case.name))?;
     let result = (|| -> Result<CaseResult> {
-        let source = if rig.modal_table.is_some() {
-            ModeSource::Table
-        } else {
-            ModeSource::Solve
-        };
-        let base = ArmModel::from_rig(&rig, source, None)?;
+        let base = base_model(&rig)?;
         let model = model_with_effects(&rig, &base, &case.fit_effects)?;
         let data = FitData::load(std::slice::from_ref(&dir))?;
         let settings = FitSettings {
@@ -355,9 +367,7 @@ pub fn run_case(set: &RegressSet, case: &Case, generator: &str, work: &Path) -> 
         let est = fit.params_map();
         let mut rel_err = BTreeMap::new();
         for p in &case.check {
-            let e = est
-                .get(p)
-                .with_context(|| format!("case {}: the fitted model has no `{p}`", case.name))?;
+            let e = fitted_value(&est, p, &case.name)?;
             let t = camp
                 .truth
                 .params
@@ -479,22 +489,14 @@ pub fn run_real_case(case: &RealCase, root: &Path) -> CaseResult {
         let profile = flexarm_ingest::SourceProfile::load(&at(&case.profile))?;
         let logs = at(&case.logs);
         let data = read_logs(&logs_matching(&logs, &case.fit)?, &profile, &rig)?;
-        let source = if rig.modal_table.is_some() {
-            ModeSource::Table
-        } else {
-            ModeSource::Solve
-        };
-        let base = ArmModel::from_rig(&rig, source, None)?;
+        let base = base_model(&rig)?;
         let model = model_with_effects(&rig, &base, &case.effects)?.with_stated_starts()?;
         let settings = FitSettings::default();
         let fit = fit_campaign(&model, &data, &settings)?;
         let est = fit.params_map();
         let mut values = BTreeMap::new();
         for p in &case.check {
-            let v = est
-                .get(p)
-                .with_context(|| format!("case {}: the fitted model has no `{p}`", case.name))?;
-            values.insert(p.clone(), *v);
+            values.insert(p.clone(), fitted_value(&est, p, &case.name)?);
         }
         let held_out_fit_percent = if case.validate.is_empty() {
             None
