@@ -51,7 +51,7 @@
 //!    step of 5, a kept identify-grade fit is repeated from its own optimum while it gains
 //!    (`repeat_identify`, at most [`IDENTIFY_REPEATS`] times; its staged start re-runs its
 //!    grids, so the fit is not idempotent), and the ranking is redone against it.
-//! 5. **Strongest first**: with two or more accepted, each is removed from the final model in
+//! 5. **Strongest first**: with one or more accepted, each is removed from the final model in
 //!    turn (the others kept, a screening refit) and the effects are ordered by the held-out
 //!    contact-force fit % that removal costs (all signals when no removal costs the force
 //!    anything): see `rank_strongest_first` for why the force. An effect whose removal
@@ -2385,7 +2385,7 @@ pub fn diagnose(
     // below) only ranks again, against the repeated fit.
     let mut rank_pass = 0;
     loop {
-        while accepted.len() >= 2 {
+        while !accepted.is_empty() {
             let tag = if rank_pass == 0 {
                 ""
             } else {
