@@ -288,6 +288,45 @@ pub struct CaseResult {
     pub held_out_fit_percent: Option<f64>,
 }
 
+impl CaseResult {
+    /// A fit's figures, nothing checked yet.
+    fn of_fit(
+        fit: &flexarm_identify::fit::FitResult,
+        generator: &str,
+        t0: std::time::Instant,
+    ) -> Result<CaseResult> {
+        Ok(CaseResult {
+            rel_err: BTreeMap::new(),
+            fit_percent: Some(fit.fit_percent).filter(|f| f.is_finite()),
+            status: serde_json::to_value(fit.status)?
+                .as_str()
+                .unwrap_or("?")
+                .to_string(),
+            elapsed_s: t0.elapsed().as_secs_f64(),
+            error: None,
+            detection: None,
+            generator: generator.to_string(),
+            values: BTreeMap::new(),
+            held_out_fit_percent: None,
+        })
+    }
+
+    /// A case whose fit could not be made.
+    fn failed(generator: &str, t0: std::time::Instant, error: String) -> CaseResult {
+        CaseResult {
+            rel_err: BTreeMap::new(),
+            fit_percent: None,
+            status: "error".into(),
+            elapsed_s: t0.elapsed().as_secs_f64(),
+            error: Some(error),
+            detection: None,
+            generator: generator.to_string(),
+            values: BTreeMap::new(),
+            held_out_fit_percent: None,
+        }
+    }
+}
+
 fn modal() -> String {
     "modal".into()
 }
@@ -402,31 +441,12 @@ pub fn run_case(set: &RegressSet, case: &Case, generator: &str, work: &Path) -> 
         Ok(CaseResult {
             detection,
             rel_err,
-            fit_percent: Some(fit.fit_percent).filter(|f| f.is_finite()),
-            status: serde_json::to_value(fit.status)?
-                .as_str()
-                .unwrap_or("?")
-                .to_string(),
-            elapsed_s: t0.elapsed().as_secs_f64(),
-            error: None,
-            generator: generator.to_string(),
-            values: BTreeMap::new(),
-            held_out_fit_percent: None,
+            ..CaseResult::of_fit(&fit, generator, t0)?
         })
     })();
     let _ = std::fs::remove_dir_all(&dir);
     // A fit that cannot be made is a figure of the set too (recorded, compared).
-    Ok(result.unwrap_or_else(|e| CaseResult {
-        rel_err: BTreeMap::new(),
-        fit_percent: None,
-        status: "error".into(),
-        elapsed_s: t0.elapsed().as_secs_f64(),
-        error: Some(format!("{e:#}")),
-        detection: None,
-        generator: generator.to_string(),
-        values: BTreeMap::new(),
-        held_out_fit_percent: None,
-    }))
+    Ok(result.unwrap_or_else(|e| CaseResult::failed(generator, t0, format!("{e:#}"))))
 }
 
 /// The log files of `dir` whose names start with one of `prefixes`, sorted.
@@ -509,31 +529,12 @@ pub fn run_real_case(case: &RealCase, root: &Path) -> CaseResult {
             Some(blocks.iter().map(|b| b.fit_percent).sum::<f64>() / n).filter(|f| f.is_finite())
         };
         Ok(CaseResult {
-            rel_err: BTreeMap::new(),
-            fit_percent: Some(fit.fit_percent).filter(|f| f.is_finite()),
-            status: serde_json::to_value(fit.status)?
-                .as_str()
-                .unwrap_or("?")
-                .to_string(),
-            elapsed_s: t0.elapsed().as_secs_f64(),
-            error: None,
-            detection: None,
-            generator: "real".into(),
             values,
             held_out_fit_percent,
+            ..CaseResult::of_fit(&fit, "real", t0)?
         })
     })();
-    result.unwrap_or_else(|e| CaseResult {
-        rel_err: BTreeMap::new(),
-        fit_percent: None,
-        status: "error".into(),
-        elapsed_s: t0.elapsed().as_secs_f64(),
-        error: Some(format!("case {}: {e:#}", case.name)),
-        detection: None,
-        generator: "real".into(),
-        values: BTreeMap::new(),
-        held_out_fit_percent: None,
-    })
+    result.unwrap_or_else(|e| CaseResult::failed("real", t0, format!("case {}: {e:#}", case.name)))
 }
 
 /// One comparison with the baseline.
