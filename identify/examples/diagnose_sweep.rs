@@ -14,6 +14,14 @@
 //! campaign of `flexarm demo --seed N`; `--effects SPEC` hides the effects of SPEC
 //! (`datasets generate --effects` syntax, e.g. `sensor_filter:hz=300`) on every seed, for the
 //! detectability floors (detection against magnitude, one effect at a time).
+//!
+//! Physics other than the fitted model's (issue 31, item 4): `--spread` draws the rig
+//! itself per seed (`CampaignSpec::rig_spread`: frequencies ×0.71–1.41, sensor stiffness
+//! ×0.5–2, hub inertia ×0.8–1.25, undamped on half the seeds, so a drawn `modal_damping` is
+//! then absent); `--generator fe[:N]` writes the runs with the finite-element link of N
+//! elements (default 12, every mode), whose hidden set adds `hub_root_coupling` and, where
+//! its third mode shows, `unmodeled_mode`. With either, the true set is the truth's
+//! `effects_on`.
 
 #[path = "cli_args/mod.rs"]
 mod cli_args;
@@ -36,6 +44,19 @@ fn main() {
     // `--effects SPEC`: the same hidden effects (`E1[:k=v,..],..`, magnitudes given) on every
     // seed instead of the random draw; for measuring detection against magnitude.
     let fixed = cli_args::flag(&args, "--effects");
+    let spread = args.iter().any(|a| a == "--spread");
+    let generator = match cli_args::flag(&args, "--generator").as_deref() {
+        None | Some("modal") => flexarm_datasets::Generator::Modal,
+        Some(g) if g.starts_with("fe") => flexarm_datasets::Generator::Fe {
+            elements: g
+                .strip_prefix("fe:")
+                .map_or(12, |n| n.parse().expect("--generator fe:N")),
+            modes: None,
+        },
+        Some(other) => panic!("--generator {other}: expected modal or fe[:N]"),
+    };
+    let foreign = spread || generator != flexarm_datasets::Generator::Modal;
+    let mut exact = 0usize;
     let rig = Rig::paper();
     let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();
     let settings = DiagnoseSettings {
@@ -91,7 +112,14 @@ fn main() {
         } else {
             common::draw(seed)
         };
-        let (data, truth) = common::campaign_with_truth(seed, spec.clone());
+        let (data, truth) = common::foreign_campaign(seed, spec.clone(), spread, generator);
+        let names: Vec<String> = if foreign {
+            let mut v = truth.effects_on.clone();
+            v.sort();
+            v
+        } else {
+            names.iter().map(|s| s.to_string()).collect()
+        };
         let t0 = Instant::now();
         let d = match diagnose(&base, &rig, &data, &settings) {
             Ok(d) => d,
@@ -154,6 +182,11 @@ fn main() {
             }
         }
         let named: Vec<String> = d.effects.iter().map(|e| e.name.clone()).collect();
+        let mut sorted_named = named.clone();
+        sorted_named.sort();
+        let mut sorted_true = names.clone();
+        sorted_true.sort();
+        exact += (sorted_named == sorted_true) as usize;
         println!(
             "seed {seed:3}: true [{}] named [{}]  held-out {:.1} → {:.1} %  {dt:.1} s  ({})",
             names.join(", "),
@@ -216,7 +249,7 @@ fn main() {
             }
         };
         for e in &d.effects {
-            if names.contains(&e.name.as_str()) {
+            if names.contains(&e.name) {
                 for (n, v) in &e.params {
                     check(n, *v);
                 }
@@ -234,7 +267,7 @@ fn main() {
         let rows: Vec<String> = if names.is_empty() {
             vec!["none".into()]
         } else {
-            names.iter().map(|s| s.to_string()).collect()
+            names.clone()
         };
         if names.is_empty() {
             clean += 1;
@@ -242,10 +275,7 @@ fn main() {
                 clean_false += 1;
             }
         }
-        wrong_names += named
-            .iter()
-            .filter(|n| !names.contains(&n.as_str()))
-            .count();
+        wrong_names += named.iter().filter(|n| !names.contains(n)).count();
         for r in &rows {
             *truth_count.entry(r.clone()).or_default() += 1;
             let row = confusion.entry(r.clone()).or_default();
@@ -258,6 +288,7 @@ fn main() {
         }
     }
     let mut cols: Vec<String> = common::EFFECTS.iter().map(|s| s.to_string()).collect();
+    cols.push("hub_root_coupling".into());
     cols.push("none".into());
     println!("\nconfusion (rows: true effect, or none; columns: named; a seed with several");
     println!("true effects counts in each of its rows)\n");
@@ -286,9 +317,9 @@ fn main() {
         );
     }
     println!("\ndetection rate (true effect named):");
-    for e in common::EFFECTS {
-        if let Some(n) = truth_count.get(e) {
-            let hit = confusion[e].get(e).copied().unwrap_or(0);
+    for e in common::EFFECTS.iter().chain(&["hub_root_coupling"]) {
+        if let Some(n) = truth_count.get(*e) {
+            let hit = confusion[*e].get(*e).copied().unwrap_or(0);
             println!(
                 "  {e:<20} {hit}/{n} = {:.0} %",
                 100.0 * hit as f64 / *n as f64
@@ -320,6 +351,7 @@ fn main() {
             );
         }
     }
+    println!("exact hidden set named: {exact}/{seeds}");
     println!(
         "clean campaigns with something accepted: {clean_false}/{clean}; names not in the truth \
          (all seeds): {wrong_names}; mean {:.1} s per diagnosis",

@@ -17,12 +17,24 @@
 //! restarts' costs are printed before the seed's line. With `--direct-start`:
 //! `FitSettings::direct_start` (the direct-replay fit refined closed-loop, kept when cheaper).
 //! `--stall-restarts N`, `--no-direct-intervals`, `--no-breakaway-search` and
-//! `--no-ridge-search` and `--no-static-hold` set those defaults of `FitSettings`,
+//! `--no-ridge-search`, `--no-static-hold`, `--no-data-start`, `--no-staged-start`,
+//! `--no-initial-estimates`, `--no-static-scan` and `--reweight N` set those defaults of
+//! `FitSettings` (the ablation of docs/ablation.md), `--free P1,P2` its free parameters,
 //! `--friction-grid joint|coordinate`
 //! and `--regrid X` its `friction_grid` and `regrid_above`. With `--z`: per seed, where the
 //! truth sits in each interval (its distance from the estimate over the interval's half on
 //! that side; beyond ±1 is out), the fit's cost on the data's noise levels over n/2, and the
 //! open-loop runs' at the fit and at the truth.
+//!
+//! Physics other than the fitted model's (issue 31, item 4): `--spread` draws the paper rig
+//! per seed (`CampaignSpec::rig_spread`: frequencies ×0.71–1.41, sensor stiffness ×0.5–2,
+//! hub inertia ×0.8–1.25, undamped on half the seeds) instead of `rig_of_seed`'s ±8 %;
+//! `--generator fe[:N]` writes the runs with the finite-element link (N elements, default
+//! 12). With either, each seed is fitted with its true effects (the truth's `effects_on`,
+//! so `hub_root_coupling` on the FE, and no `modal_damping` on an undamped seed) from the
+//! paper's rig file; `--effects ""` makes every campaign clean. `--drawn-shapes` (with
+//! `--spread`): the fitted model takes the drawn hub inertia and the mode shapes solved for
+//! it, its frequencies and sensor stiffness still started from the rig file's.
 
 #[path = "cli_args/mod.rs"]
 mod cli_args;
@@ -66,6 +78,20 @@ fn main() {
         _ => Method::ClosedLoop,
     };
     let effects = get("--effects").unwrap_or_else(|| common::EFFECTS.to_string());
+    let spread = args.iter().any(|a| a == "--spread");
+    let generator = match get("--generator").as_deref() {
+        None | Some("modal") => flexarm_datasets::Generator::Modal,
+        Some(g) if g.starts_with("fe") => flexarm_datasets::Generator::Fe {
+            elements: g
+                .strip_prefix("fe:")
+                .map_or(12, |n| n.parse().expect("--generator fe:N")),
+            modes: None,
+        },
+        Some(other) => panic!("--generator {other}: expected modal or fe[:N]"),
+    };
+    let foreign = spread || generator != flexarm_datasets::Generator::Modal;
+    // Seeds with every estimate within its tolerance, and each fit's time.
+    let (mut all_ok, mut times) = (0usize, Vec::new());
     let rig = Rig::paper();
     let nominal = common::nominal(&rig, &effects);
     let ts = nominal.sample_period_s;
@@ -93,6 +119,16 @@ fn main() {
         regrid_above: get("--regrid")
             .and_then(|s| s.parse().ok())
             .unwrap_or(FitSettings::default().regrid_above),
+        // The ablation switches (docs/ablation.md): each turns one step of the procedure off.
+        data_start: !args.iter().any(|a| a == "--no-data-start"),
+        staged_start: !args.iter().any(|a| a == "--no-staged-start"),
+        initial_estimates: !args.iter().any(|a| a == "--no-initial-estimates"),
+        static_scan: !args.iter().any(|a| a == "--no-static-scan"),
+        reweight_passes: get("--reweight")
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(FitSettings::default().reweight_passes),
+        // `--free P1,P2,..`: these parameters move (default: `fit::default_free`).
+        free: get("--free").map(|s| s.split(',').map(String::from).collect()),
         ..FitSettings::default()
     };
     if starts > 0 {
@@ -104,7 +140,24 @@ fn main() {
     let mut pairs: std::collections::BTreeMap<String, usize> = Default::default();
     let (mut sims, mut sim_s, mut total_s, mut fails) = (0u64, 0.0, 0.0, 0usize);
     for seed in first..first + seeds {
-        let (data, truth) = common::campaign(&common::rig_of_seed(seed), &effects, seed);
+        let (data, truth) = if foreign {
+            common::foreign_campaign(&effects, seed, common::recovery_runs(), spread, generator)
+        } else {
+            common::campaign(&common::rig_of_seed(seed), &effects, seed)
+        };
+        let nominal = if spread && args.iter().any(|a| a == "--drawn-shapes") {
+            // The drawn rig's hub inertia and so its mode shapes (solved from the beam), its
+            // EI and sensor stiffness at the rig file's values: the model class of the
+            // generator, the start still the rig file's frequencies.
+            let (mut r, _) = flexarm_datasets::draw_rig(&rig, seed).unwrap();
+            r.beam = rig.beam.clone();
+            r.sensor = rig.sensor.clone();
+            common::nominal(&r, &truth.effects_on.join(","))
+        } else if foreign {
+            common::nominal(&rig, &truth.effects_on.join(","))
+        } else {
+            nominal.clone()
+        };
         let mut fit = match fit_campaign(&nominal, &data, &settings) {
             Ok(f) => f,
             Err(e) => {
@@ -142,6 +195,13 @@ fn main() {
         sims += fit.simulations;
         sim_s += fit.simulate_s;
         total_s += fit.elapsed_s;
+        times.push(fit.elapsed_s);
+        all_ok += fit.estimates.iter().all(|e| {
+            truth
+                .params
+                .get(&e.name)
+                .is_none_or(|&t| error(&e.name, e.value, t, ts).abs() <= tolerance(&e.name))
+        }) as usize;
         print!(
             "seed {seed}: {:?} fit {:.1}% {:.1}s {} sims {} LM it |",
             fit.status, fit.fit_percent, fit.elapsed_s, fit.simulations, fit.lm_iterations
@@ -179,7 +239,9 @@ fn main() {
             );
         }
         for e in &fit.estimates {
-            let t = truth.params[&e.name];
+            let Some(&t) = truth.params.get(&e.name) else {
+                continue;
+            };
             let err = error(&e.name, e.value, t, ts);
             let inside = e.interval_95.map(|(a, b)| a <= t && t <= b);
             print!(
@@ -286,6 +348,13 @@ fn main() {
             println!("  {p}: {n}");
         }
     }
+    let n_fit = times.len();
+    let med_t = median(&mut times);
+    println!(
+        "\nevery estimate within its tolerance: {all_ok}/{n_fit} seeds; fit time median \
+         {med_t:.2} s, max {:.2} s",
+        times.last().copied().unwrap_or(f64::NAN)
+    );
     println!(
         "\n{sims} run simulations in {sim_s:.1} s ({:.1}/s), {:.0} % of {total_s:.1} s fitting",
         sims as f64 / sim_s.max(1e-9),

@@ -101,7 +101,28 @@ pub fn campaign(seed: u64, effects: Option<String>) -> FitData {
 /// it).
 #[allow(dead_code)]
 pub fn campaign_with_truth(seed: u64, effects: Option<String>) -> (FitData, Truth) {
-    let spec = CampaignSpec::new(Rig::paper(), effects, seed);
+    campaign_of(CampaignSpec::new(Rig::paper(), effects, seed))
+}
+
+/// As [`campaign_with_truth`] on physics other than the fitted model's: `spread` draws the
+/// rig itself from the seed (`CampaignSpec::rig_spread`: EI ×0.5–2, sensor stiffness ×0.5–2,
+/// hub inertia ×0.8–1.25, undamped on half the seeds), `generator` the simulator that writes
+/// the runs (the FE link adds `hub_root_coupling`, and `unmodeled_mode` where its third
+/// mode shows). The hidden set is then the truth's `effects_on`, not the draw.
+#[allow(dead_code)]
+pub fn foreign_campaign(
+    seed: u64,
+    effects: Option<String>,
+    spread: bool,
+    generator: flexarm_datasets::Generator,
+) -> (FitData, Truth) {
+    let mut spec = CampaignSpec::new(Rig::paper(), effects, seed);
+    spec.rig_spread = spread;
+    spec.generator = generator;
+    campaign_of(spec)
+}
+
+fn campaign_of(spec: CampaignSpec) -> (FitData, Truth) {
     let mut w = MemoryWriter::default();
     let c = generate(&spec, &mut w).expect("campaign");
     let mut tables = Vec::new();

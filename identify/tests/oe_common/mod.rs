@@ -92,6 +92,31 @@ pub fn campaign_with(
     (data, c.truth)
 }
 
+/// As [`campaign_with`] on physics other than the fitted model's (issue 31, item 4): the
+/// paper rig drawn per seed (`spread`: `CampaignSpec::rig_spread`) and the runs written by
+/// `generator` (the modal simulator or the finite-element link).
+pub fn foreign_campaign(
+    effects: &str,
+    seed: u64,
+    runs: Vec<(ExperimentKind, usize)>,
+    spread: bool,
+    generator: flexarm_datasets::Generator,
+) -> (FitData, Truth) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("campaign");
+    let mut spec = CampaignSpec::new(
+        Rig::paper(),
+        (!effects.is_empty()).then(|| effects.to_string()),
+        seed,
+    );
+    spec.runs = runs;
+    spec.rig_spread = spread;
+    spec.generator = generator;
+    let c = write_campaign_dir(&spec, &out, Format::Csv).unwrap();
+    let data = FitData::load(&[out]).unwrap();
+    (data, c.truth)
+}
+
 /// Effects of the rigid-rig campaigns ([`rigid_campaign`]).
 pub const RIGID_EFFECTS: &str = "joint_friction";
 
