@@ -48,6 +48,7 @@ pub mod effects;
 pub mod error;
 pub mod experiments;
 pub mod fe;
+pub mod hub_shapes;
 pub mod hybrid;
 pub mod law;
 pub mod linalg;

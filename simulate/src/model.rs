@@ -248,6 +248,11 @@ pub struct ArmModel {
     /// [`crate::ParamSet::from_model`] puts in place of the relative bounds.
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub param_specs: std::collections::BTreeMap<String, crate::rig::ParamSpec>,
+    /// The rig's beam, whose Eq. 2 shapes the mode-shape constants follow when the hub
+    /// inertia is changed ([`crate::hub_shapes`]); `None` (no beam, or a rig with a
+    /// `command_gain`): they stay as built.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shape_beam: Option<crate::rig::Beam>,
 }
 
 /// Which mechanical configuration the linear matrices describe.
@@ -381,6 +386,10 @@ impl ArmModel {
             rig_filter_hz: rig.sensor.as_ref().and_then(|s| s.filter_hz),
             rig_torque_limit_nm: rig.torque_limit_nm,
             param_specs: rig.params.clone(),
+            // With a command gain the inertias are in the units the logs' counts set, and
+            // the beam gives the shapes' proportions only: the hub/beam ratio that Eq. 2's
+            // shapes depend on is not known, so they stay as built.
+            shape_beam: rig.beam.clone().filter(|_| rig.command_gain.is_none()),
         };
         // Curvature at the gauge needs shapes; for tabulated data borrow the solver's shapes.
         if let (Some(x), Some(beam)) = (rig.strain_x_m, &rig.beam) {

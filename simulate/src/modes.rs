@@ -162,6 +162,22 @@ fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
 }
 
 /// ∫₀ˡ f(x) dx by composite 10-point Gauss–Legendre on `panels` panels.
+/// The nodes of [`integrate`] on `[0, l]` and their Gauss weights (before the panels'
+/// `h / 2`), in its order.
+fn quadrature_nodes(l: f64, panels: usize) -> (Vec<f64>, Vec<f64>) {
+    let (xg, wg) = gauss_legendre(10);
+    let h = l / panels as f64;
+    let (mut x, mut w) = (Vec::new(), Vec::new());
+    for p in 0..panels {
+        let a = p as f64 * h;
+        for (xi, wi) in xg.iter().zip(&wg) {
+            x.push(a + 0.5 * h * (xi + 1.0));
+            w.push(*wi);
+        }
+    }
+    (x, w)
+}
+
 fn integrate(l: f64, panels: usize, f: impl Fn(f64) -> f64) -> f64 {
     let (xg, wg) = gauss_legendre(10);
     let h = l / panels as f64;
@@ -244,6 +260,76 @@ pub fn solve_modes_with(
     n: usize,
     cond: RootCondition,
 ) -> Result<ModalData> {
+    solve_modes_from(beam, hub_inertia_kg_m2, n, cond, None)
+}
+
+/// As [`solve_modes`], each root looked for first near `guesses` (β l of the same modes at a
+/// nearby hub, e.g. [`ModeShape::beta_per_m`] × l), by a bracket widened from the guess;
+/// where any is not found within ±0.5 the whole range is scanned as in [`solve_modes`].
+pub fn solve_modes_near(
+    beam: &Beam,
+    hub_inertia_kg_m2: f64,
+    n: usize,
+    guesses: &[f64],
+) -> Result<ModalData> {
+    solve_modes_from(
+        beam,
+        hub_inertia_kg_m2,
+        n,
+        RootCondition::Physical,
+        Some(guesses),
+    )
+}
+
+/// Bisection of `det` on `[a, b]` (a sign change) to a relative width of 1e-15.
+fn bisect(det: &dyn Fn(f64) -> f64, mut a: f64, mut b: f64) -> f64 {
+    let mut da = det(a);
+    for _ in 0..200 {
+        let m = 0.5 * (a + b);
+        let dm = det(m);
+        if dm == 0.0 || (b - a) < 1e-15 * m {
+            return m;
+        }
+        if dm.signum() == da.signum() {
+            a = m;
+            da = dm;
+        } else {
+            b = m;
+        }
+    }
+    0.5 * (a + b)
+}
+
+/// The root of `det` nearest `guess` within ±0.5 (a bracket of 0.01 widened both ways).
+fn root_near(det: &dyn Fn(f64) -> f64, guess: f64) -> Option<f64> {
+    let step = 1e-2;
+    let d0 = det(guess);
+    if d0 == 0.0 {
+        return Some(guess);
+    }
+    let (mut lo, mut hi) = (guess, guess);
+    let (mut dlo, mut dhi) = (d0, d0);
+    while hi - guess < 0.5 {
+        let (nlo, nhi) = ((lo - step).max(0.05), hi + step);
+        let (elo, ehi) = (det(nlo), det(nhi));
+        if ehi.signum() != dhi.signum() {
+            return Some(bisect(det, hi, nhi));
+        }
+        if elo.signum() != dlo.signum() {
+            return Some(bisect(det, nlo, lo));
+        }
+        (lo, hi, dlo, dhi) = (nlo, nhi, elo, ehi);
+    }
+    None
+}
+
+fn solve_modes_from(
+    beam: &Beam,
+    hub_inertia_kg_m2: f64,
+    n: usize,
+    cond: RootCondition,
+    guesses: Option<&[f64]>,
+) -> Result<ModalData> {
     let l = beam.length_m;
     let mu = beam.mu_kg_per_m();
     let ei = beam.ei_n_m2();
@@ -252,35 +338,29 @@ pub fn solve_modes_with(
     let det = |bl: f64| det4(&bc_matrix(bl / l, l, mu, hub, tip, cond));
     // Roots of the characteristic determinant in β l, skipping the rigid mode at 0.
     let bl_max = (n as f64 + 3.0) * std::f64::consts::PI + 5.0;
-    let step = 1e-3;
-    let mut roots = Vec::with_capacity(n);
-    let mut x0 = 0.05;
-    let mut d0 = det(x0);
-    while roots.len() < n && x0 < bl_max {
-        let x1 = x0 + step;
-        let d1 = det(x1);
-        if d0 == 0.0 || d0.signum() != d1.signum() {
-            let (mut a, mut b, mut da) = (x0, x1, d0);
-            for _ in 0..200 {
-                let m = 0.5 * (a + b);
-                let dm = det(m);
-                if dm == 0.0 || (b - a) < 1e-15 * m {
-                    a = m;
-                    b = m;
-                    break;
+    let near: Option<Vec<f64>> = guesses
+        .filter(|g| g.len() >= n)
+        .and_then(|g| g[..n].iter().map(|&x| root_near(&det, x)).collect())
+        .filter(|r: &Vec<f64>| r.windows(2).all(|w| w[1] > w[0] + 1.0));
+    let roots = match near {
+        Some(r) => r,
+        None => {
+            let step = 1e-3;
+            let mut roots = Vec::with_capacity(n);
+            let mut x0 = 0.05;
+            let mut d0 = det(x0);
+            while roots.len() < n && x0 < bl_max {
+                let x1 = x0 + step;
+                let d1 = det(x1);
+                if d0 == 0.0 || d0.signum() != d1.signum() {
+                    roots.push(bisect(&det, x0, x1));
                 }
-                if dm.signum() == da.signum() {
-                    a = m;
-                    da = dm;
-                } else {
-                    b = m;
-                }
+                x0 = x1;
+                d0 = d1;
             }
-            roots.push(0.5 * (a + b));
+            roots
         }
-        x0 = x1;
-        d0 = d1;
-    }
+    };
     if roots.len() < n {
         return Err(SimError::ModeSolver {
             wanted: n,
@@ -288,6 +368,8 @@ pub fn solve_modes_with(
             beta_l_max: bl_max,
         });
     }
+    let (nodes, weights) = quadrature_nodes(l, 64);
+    let mut values: Vec<Vec<f64>> = Vec::with_capacity(n);
     let mut shapes = Vec::with_capacity(n);
     for (i, &bl) in roots.iter().enumerate() {
         let beta = bl / l;
@@ -337,19 +419,29 @@ pub fn solve_modes_with(
         for c in shape.coef.iter_mut() {
             *c *= scale;
         }
+        // The shape at the quadrature nodes, once, for every integral below.
+        values.push(nodes.iter().map(|&x| shape.value(x)).collect());
         shapes.push(shape);
     }
     let omega_sq: Vec<f64> = roots.iter().map(|bl| (bl / l).powi(4) * ei / mu).collect();
     let y_tip = shapes.iter().map(|s| s.value(l)).collect();
     let a = 0.5 * mu * l.powi(3) / 3.0;
-    let e = shapes
+    // The sums of `integrate`, in its order, on the values kept.
+    let sum = |f: &dyn Fn(usize) -> f64| -> f64 {
+        let mut s = 0.0;
+        for (k, w) in weights.iter().enumerate() {
+            s += w * f(k);
+        }
+        0.5 * (l / 64.0) * s
+    };
+    let e = values
         .iter()
-        .map(|s| 0.5 * integrate(l, 64, |x| mu * x * s.value(x)))
+        .map(|v| 0.5 * sum(&|k| mu * nodes[k] * v[k]))
         .collect();
     let c = (0..n)
         .map(|i| {
             (0..n)
-                .map(|j| 0.5 * integrate(l, 64, |x| mu * shapes[i].value(x) * shapes[j].value(x)))
+                .map(|j| 0.5 * sum(&|k| mu * values[i][k] * values[j][k]))
                 .collect()
         })
         .collect();
