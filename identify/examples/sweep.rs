@@ -19,7 +19,8 @@
 //! `--stall-restarts N`, `--no-direct-intervals`, `--no-breakaway-search` and
 //! `--no-ridge-search`, `--no-static-hold`, `--no-data-start`, `--no-staged-start`,
 //! `--no-initial-estimates`, `--no-static-scan` and `--reweight N` set those defaults of
-//! `FitSettings` (the ablation of docs/ablation.md), `--free P1,P2` its free parameters,
+//! `FitSettings` (the ablation of docs/foreign-sweeps.md), `--free P1,P2` its free
+//! parameters, `--free-hub` the default ones and the hub inertia,
 //! `--friction-grid joint|coordinate`
 //! and `--regrid X` its `friction_grid` and `regrid_above`. With `--z`: per seed, where the
 //! truth sits in each interval (its distance from the estimate over the interval's half on
@@ -157,6 +158,19 @@ fn main() {
             common::nominal(&rig, &truth.effects_on.join(","))
         } else {
             nominal.clone()
+        };
+        // `--free-hub`: the hub inertia moves too (and with it the mode shapes, Eq. 2).
+        let settings = if args.iter().any(|a| a == "--free-hub") {
+            let mut f = flexarm_identify::fit::default_free(&nominal.params());
+            if !f.iter().any(|n| n == "hub_inertia_kg_m2") {
+                f.push("hub_inertia_kg_m2".into());
+            }
+            FitSettings {
+                free: Some(f),
+                ..settings.clone()
+            }
+        } else {
+            settings.clone()
         };
         let mut fit = match fit_campaign(&nominal, &data, &settings) {
             Ok(f) => f,

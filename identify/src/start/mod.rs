@@ -103,6 +103,7 @@ pub fn resonances_are_linear(model: &ArmModel) -> bool {
 /// Whether `name` is a parameter the start places.
 fn placed(name: &str) -> bool {
     name == "sensor_stiffness_n_per_m"
+        || name == "hub_inertia_kg_m2"
         || name
             .strip_prefix("mode")
             .and_then(|r| r.strip_suffix("_hz"))
