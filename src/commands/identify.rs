@@ -58,7 +58,9 @@ pub struct Args {
     #[arg(long)]
     pub effects: Option<String>,
     /// Parameters to move, comma-separated (default: modes, damping, friction, sensor
-    /// stiffness, delay, filter cut-off of the effects that are on).
+    /// stiffness, delay, filter cut-off of the effects that are on). Names written `+NAME`
+    /// are moved beside the default ones (`--free +hub_inertia_kg_m2`: the hub inertia too,
+    /// and with it the mode shapes; docs/foreign-sweeps.md).
     #[arg(long, value_delimiter = ',')]
     pub free: Option<Vec<String>>,
     /// How closed-loop runs are driven.
@@ -151,6 +153,32 @@ pub struct Args {
     /// `validation`) and, with `--report`, drawn measured against start and fitted.
     #[arg(long, value_name = "RUN", num_args = 1..)]
     pub validate: Vec<PathBuf>,
+}
+
+/// `--free`: the names given, or with `+NAME` entries the default list and those names.
+/// Mixing the two forms is refused (which list was meant is not clear).
+fn free_list(
+    given: Option<&[String]>,
+    params: &flexarm_simulate::ParamSet,
+) -> Result<Option<Vec<String>>> {
+    let Some(given) = given else {
+        return Ok(None);
+    };
+    let added = given.iter().filter(|n| n.starts_with('+')).count();
+    if added == 0 {
+        return Ok(Some(given.to_vec()));
+    }
+    if added != given.len() {
+        bail!("--free: either every name with a leading `+` (added to the default) or none");
+    }
+    let mut free = flexarm_identify::fit::default_free(params);
+    for n in given {
+        let n = n.trim_start_matches('+');
+        if !free.iter().any(|f| f == n) {
+            free.push(n.to_string());
+        }
+    }
+    Ok(Some(free))
 }
 
 /// The fit's start: the fitted parameter set with every free parameter back at the value the
@@ -253,7 +281,7 @@ pub fn run(args: Args) -> Result<()> {
         bail!("every run's force loop diverged at once: nothing to fit");
     }
     let settings = FitSettings {
-        free: args.free.clone(),
+        free: free_list(args.free.as_deref(), &model.params())?,
         method: match args.method {
             MethodArg::Direct => Method::Direct,
             MethodArg::ClosedLoop => Method::ClosedLoop,
