@@ -45,17 +45,7 @@ fn main() {
     // seed instead of the random draw; for measuring detection against magnitude.
     let fixed = cli_args::flag(&args, "--effects");
     let spread = args.iter().any(|a| a == "--spread");
-    let generator = match cli_args::flag(&args, "--generator").as_deref() {
-        None | Some("modal") => flexarm_datasets::Generator::Modal,
-        Some(g) if g.starts_with("fe") => flexarm_datasets::Generator::Fe {
-            elements: g
-                .strip_prefix("fe:")
-                .map_or(12, |n| n.parse().expect("--generator fe:N")),
-            modes: None,
-        },
-        Some(other) => panic!("--generator {other}: expected modal or fe[:N]"),
-    };
-    let foreign = spread || generator != flexarm_datasets::Generator::Modal;
+    let (generator, foreign) = cli_args::generator(&args);
     let mut exact = 0usize;
     let rig = Rig::paper();
     let base = ArmModel::from_rig(&rig, ModeSource::Table, None).unwrap();

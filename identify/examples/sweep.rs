@@ -80,17 +80,7 @@ fn main() {
     };
     let effects = get("--effects").unwrap_or_else(|| common::EFFECTS.to_string());
     let spread = args.iter().any(|a| a == "--spread");
-    let generator = match get("--generator").as_deref() {
-        None | Some("modal") => flexarm_datasets::Generator::Modal,
-        Some(g) if g.starts_with("fe") => flexarm_datasets::Generator::Fe {
-            elements: g
-                .strip_prefix("fe:")
-                .map_or(12, |n| n.parse().expect("--generator fe:N")),
-            modes: None,
-        },
-        Some(other) => panic!("--generator {other}: expected modal or fe[:N]"),
-    };
-    let foreign = spread || generator != flexarm_datasets::Generator::Modal;
+    let (generator, foreign) = cli_args::generator(&args);
     // Seeds with every estimate within its tolerance, and each fit's time.
     let (mut all_ok, mut times) = (0usize, Vec::new());
     let rig = Rig::paper();
