@@ -290,7 +290,9 @@ fn main() {
             // ±1 is outside.
             print!("    z:");
             for e in &fit.estimates {
-                let t = truth.params[&e.name];
+                let Some(&t) = truth.params.get(&e.name) else {
+                    continue;
+                };
                 if let Some((a, b)) = e.interval_95 {
                     let log = e.value > 0.0 && a > 0.0 && t > 0.0;
                     let f = |u: f64| if log { u.ln() } else { u };
@@ -316,7 +318,10 @@ fn main() {
             let tp: Vec<String> = fit
                 .estimates
                 .iter()
-                .map(|e| format!("{}={:.5e}", e.name, truth.params[&e.name]))
+                .map(|e| {
+                    let t = truth.params.get(&e.name).copied().unwrap_or(f64::NAN);
+                    format!("{}={t:.5e}", e.name)
+                })
                 .collect();
             println!("    truth: {}", tp.join(" "));
         }
