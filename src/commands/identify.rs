@@ -155,32 +155,6 @@ pub struct Args {
     pub validate: Vec<PathBuf>,
 }
 
-/// `--free`: the names given, or with `+NAME` entries the default list and those names.
-/// Mixing the two forms is refused (which list was meant is not clear).
-fn free_list(
-    given: Option<&[String]>,
-    params: &flexarm_simulate::ParamSet,
-) -> Result<Option<Vec<String>>> {
-    let Some(given) = given else {
-        return Ok(None);
-    };
-    let added = given.iter().filter(|n| n.starts_with('+')).count();
-    if added == 0 {
-        return Ok(Some(given.to_vec()));
-    }
-    if added != given.len() {
-        bail!("--free: either every name with a leading `+` (added to the default) or none");
-    }
-    let mut free = flexarm_identify::fit::default_free(params);
-    for n in given {
-        let n = n.trim_start_matches('+');
-        if !free.iter().any(|f| f == n) {
-            free.push(n.to_string());
-        }
-    }
-    Ok(Some(free))
-}
-
 /// The fit's start: the fitted parameter set with every free parameter back at the value the
 /// fit started from.
 fn start_params(fit: &flexarm_identify::fit::FitResult) -> flexarm_simulate::ParamSet {
@@ -281,7 +255,7 @@ pub fn run(args: Args) -> Result<()> {
         bail!("every run's force loop diverged at once: nothing to fit");
     }
     let settings = FitSettings {
-        free: free_list(args.free.as_deref(), &model.params())?,
+        free: super::free_list::free_list(args.free.as_deref(), &model.params())?,
         method: match args.method {
             MethodArg::Direct => Method::Direct,
             MethodArg::ClosedLoop => Method::ClosedLoop,

@@ -4,6 +4,7 @@ pub mod controller;
 pub mod datasets;
 pub mod demo;
 pub mod diagnose;
+mod free_list;
 pub mod identify;
 pub mod ingest;
 pub mod inspect;
