@@ -79,15 +79,20 @@ pub fn campaign_with(
     seed: u64,
     runs: Vec<(ExperimentKind, usize)>,
 ) -> (FitData, Truth) {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("campaign");
     let mut spec = CampaignSpec::new(
         rig.clone(),
         (!effects.is_empty()).then(|| effects.to_string()),
         seed,
     );
     spec.runs = runs;
-    let c = write_campaign_dir(&spec, &out, Format::Csv).unwrap();
+    written_and_read(&spec)
+}
+
+/// Writes the campaign of `spec` as CSV files and reads it back as the fitter would.
+fn written_and_read(spec: &CampaignSpec) -> (FitData, Truth) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("campaign");
+    let c = write_campaign_dir(spec, &out, Format::Csv).unwrap();
     let data = FitData::load(&[out]).unwrap();
     (data, c.truth)
 }
@@ -102,8 +107,6 @@ pub fn foreign_campaign(
     spread: bool,
     generator: flexarm_datasets::Generator,
 ) -> (FitData, Truth) {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("campaign");
     let mut spec = CampaignSpec::new(
         Rig::paper(),
         (!effects.is_empty()).then(|| effects.to_string()),
@@ -112,9 +115,7 @@ pub fn foreign_campaign(
     spec.runs = runs;
     spec.rig_spread = spread;
     spec.generator = generator;
-    let c = write_campaign_dir(&spec, &out, Format::Csv).unwrap();
-    let data = FitData::load(&[out]).unwrap();
-    (data, c.truth)
+    written_and_read(&spec)
 }
 
 /// Effects of the rigid-rig campaigns ([`rigid_campaign`]).
