@@ -697,8 +697,8 @@ impl ArmModel {
         }
         // The mode shapes follow the hub (Eq. 2) where the model knows its beam.
         if m.hub_inertia_kg_m2 != self.hub_inertia_kg_m2 {
-            if let Some(beam) = self.shape_beam.clone() {
-                crate::hub_shapes::follow_hub(&mut m, &beam, self.hub_inertia_kg_m2)?;
+            if let Some(beam) = &self.shape_beam {
+                crate::hub_shapes::follow_hub(&mut m, beam, self.hub_inertia_kg_m2)?;
             }
         }
         Ok(m)
